@@ -1,0 +1,1 @@
+"""First-party workbench plugins, each behind a protocol of the core package."""

@@ -1,0 +1,1 @@
+"""Small shared pieces: errors, atomic output, camera projection, rotations."""

@@ -1,0 +1,1 @@
+"""Benchmarks, synthetic ground truth and peers run side by side."""

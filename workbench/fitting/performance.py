@@ -1,0 +1,148 @@
+"""The Performance: the fit of a video, and its versioned ``.npz`` file (docs/formats.md).
+
+The paper's sextuple <P, u; e_t, R_t, t_t, D_t> plus what any tool needs to
+rebuild every frame's mesh without the model:
+``V_t = identity_vertices + tensordot(expression[t], expression_basis, 1)``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from workbench import __version__
+from workbench.core.camera import project, transform
+from workbench.core.errors import FormatVersionError, InputFileError
+from workbench.core.io import atomic_path
+
+FORMAT = "workbench.performance"
+FORMAT_VERSION = 1
+
+ARRAYS = ("landmarks", "fitted_landmarks", "valid", "identity", "expression", "rotation", "translation",
+          "focal", "principal_point", "image_size", "residual", "identity_vertices", "expression_basis",
+          "triangles", "landmark_vertices")
+
+
+@dataclass(eq=False)
+class Performance:
+    """Fit of a video (T frames, 68 landmarks, K identity and E expression coefficients, N vertices).
+
+    Attributes
+    ----------
+    landmarks : (T, 68, 2) float
+        Detected landmarks, NaN where the frame is invalid.
+    fitted_landmarks : (T, 68, 2) float
+        Projection of the landmark vertices, without D_t; NaN where invalid
+        or where a landmark has no vertex.
+    valid : (T,) bool
+    identity : (K,) float
+        Identity coefficients u (PCA standard deviations).
+    expression : (T, E) float
+    rotation : (T, 3, 3) float
+    translation : (T, 3) float
+        mm, camera space.
+    focal : float
+        Focal length in pixels.
+    principal_point : (2,) float
+    image_size : (2,) int
+        (width, height).
+    residual : (T, 68, 2) float
+        D_t = landmarks - fitted_landmarks.
+    identity_vertices : (N, 3) float
+        Neutral identity mesh I (mm).
+    expression_basis : (E, N, 3) float
+    triangles : (F, 3) int
+    landmark_vertices : (T, 68) int
+        Vertex of each landmark in each frame; -1 where none.
+    meta : dict
+        format, version, model, model_checksum, expression_basis,
+        expression_names, video, fps, frame_count, software, reasons (per
+        invalid frame), fit statistics.
+    """
+
+    landmarks: np.ndarray
+    fitted_landmarks: np.ndarray
+    valid: np.ndarray
+    identity: np.ndarray
+    expression: np.ndarray
+    rotation: np.ndarray
+    translation: np.ndarray
+    focal: float
+    principal_point: np.ndarray
+    image_size: np.ndarray
+    residual: np.ndarray
+    identity_vertices: np.ndarray
+    expression_basis: np.ndarray
+    triangles: np.ndarray
+    landmark_vertices: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return self.valid.shape[0]
+
+    def vertices(self, t: int, identity_vertices: np.ndarray | None = None) -> np.ndarray:
+        """Model-space mesh ``V_t = I + E_t`` of frame ``t``, (N, 3); ``identity_vertices`` replaces I."""
+        I = self.identity_vertices if identity_vertices is None else identity_vertices
+        return I + np.tensordot(self.expression[t], self.expression_basis, axes=1)
+
+    def camera_vertices(self, t: int, identity_vertices: np.ndarray | None = None) -> np.ndarray:
+        """Camera-space mesh ``R_t V_t + t_t`` (N, 3) in mm."""
+        return transform(self.vertices(t, identity_vertices), self.rotation[t], self.translation[t])
+
+    def project(self, X: np.ndarray) -> np.ndarray:
+        """Pixels of camera-space points (..., 3)."""
+        return project(X, self.focal, self.principal_point)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the ``.npz`` atomically (temporary name, then rename)."""
+        meta = dict(self.meta, format=FORMAT, version=FORMAT_VERSION, software=__version__)
+        arrays = {k: np.asarray(getattr(self, k)) for k in ARRAYS}
+        with atomic_path(path, suffix=".npz") as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+
+
+def load_performance(path: str | os.PathLike, *, model_checksum: str | None = None) -> Performance:
+    """Read a Performance file, checking its format version (and model checksum if given).
+
+    Raises
+    ------
+    InputFileError
+        Not an ``.npz`` Performance file, or arrays missing.
+    FormatVersionError
+        Another format version, or fitted with another model.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputFileError(path, "file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise InputFileError(path, f"not a workbench Performance file (.npz): {exc}") from None
+    if "meta" not in data:
+        raise InputFileError(path, "not a workbench Performance file: no 'meta' entry")
+    try:
+        meta = json.loads(str(data.pop("meta")))
+    except json.JSONDecodeError as exc:
+        raise InputFileError(path, f"corrupt 'meta' JSON ({exc})") from None
+    if meta.get("format") != FORMAT:
+        raise InputFileError(path, f"not a Performance file (format is {meta.get('format')!r})")
+    if meta.get("version") != FORMAT_VERSION:
+        raise FormatVersionError(path, f"Performance format version {meta.get('version')} is not supported "
+                                       f"(this workbench reads version {FORMAT_VERSION}); refit the video")
+    if model_checksum is not None and meta.get("model_checksum") != model_checksum:
+        raise FormatVersionError(path, f"fitted with model {meta.get('model')} checksum "
+                                       f"{meta.get('model_checksum')}, but the loaded model has checksum "
+                                       f"{model_checksum}; refit or point WORKBENCH_MODEL_DIR at that model")
+    missing = [k for k in ARRAYS if k not in data]
+    if missing:
+        raise InputFileError(path, f"Performance file lacks arrays: {', '.join(missing)}")
+    data["focal"] = float(data["focal"])
+    return Performance(meta=meta, **data)

@@ -1,0 +1,35 @@
+"""Plugin discovery through entry points, imported lazily, checked against a Protocol.
+
+Groups (declared in ``setup.cfg`` under ``[options.entry_points]``):
+
+``workbench.landmark_detectors``
+    factories returning a :class:`workbench.fitting.landmarks.LandmarkDetector`.
+
+A third party adds a plugin the same way, in its own package's metadata.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import entry_points
+from typing import Any
+
+from workbench.core.errors import WorkbenchError
+
+GROUPS = ("workbench.landmark_detectors",)
+
+
+def available(group: str) -> dict:
+    """Entry points of ``group`` by name (nothing is imported)."""
+    return {ep.name: ep for ep in entry_points(group=group)}
+
+
+def load(group: str, name: str, protocol: type | None = None, **kwargs: Any) -> Any:
+    """Import plugin ``name`` of ``group``, call its factory with ``kwargs``, check ``protocol``."""
+    eps = available(group)
+    if name not in eps:
+        known = ", ".join(sorted(eps)) or "none installed"
+        raise WorkbenchError(f"no plugin {name!r} in {group} (available: {known})")
+    obj = eps[name].load()(**kwargs)
+    if protocol is not None and not isinstance(obj, protocol):
+        raise WorkbenchError(f"plugin {name!r} of {group} does not implement {protocol.__name__}")
+    return obj

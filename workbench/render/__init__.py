@@ -1,0 +1,1 @@
+"""Rasterisation of the model mesh into images."""

@@ -1,0 +1,1 @@
+"""Streaming video and image input/output."""

@@ -1,0 +1,1 @@
+"""Drawing: the only place that builds pictures of the pipeline's state."""
