@@ -207,7 +207,9 @@ def fit_landmarks(
         else:
             start = prev.copy() if prev is not None else _pnp_state(model, landmarks[i], focal, c, E)
             (s,), _, _ = gauss_newton(lmodel, [landmarks[i]], [start], u, focal, c, W, fit_identity=False,
-                                      prev=prev, iterations=options.frame_iterations)
+                                      prev=prev,
+                                      # a cold start (no previous frame) needs more iterations
+                                      iterations=options.frame_iterations * (1 if prev is not None else 4))
             R[i], tr[i], ex[i] = s.R, s.t, s.e
             has = s.lm_index >= 0
             lm_vertices[i, has] = lmodel.vertices[s.lm_index[has]]

@@ -37,11 +37,11 @@ class FitWeights:
     """Weights of the fitting energy (see module docstring). Units: mm^-2 per coefficient^2."""
 
     identity: float = 2.0
-    expression: float = 0.3
+    expression: float = 1.0
     jaw: float = 0.5
     temporal_expression: float = 6.0
     temporal_translation: float = 0.05
-    temporal_rotation: float = 2000.0
+    temporal_rotation: float = 10000.0
     n_identity: int = 63
 
 
@@ -78,14 +78,28 @@ class LandmarkModel:
         self.band_left = np.array([pos[int(v)] for v in band if V[v, 0] > 0])
         self.in_chain = np.isin(self.vertices, chain)
         self.mean = V[self.vertices]
-        self.id_basis = model.identity_basis[:, self.vertices]
-        self.exp_basis = basis.shapes[:, self.vertices]
+        self.id_basis = np.ascontiguousarray(model.identity_basis[:, self.vertices])
+        self.exp_basis = np.ascontiguousarray(basis.shapes[:, self.vertices])
         self.normals = _vertex_normals(V, model.triangles)[self.vertices]
+        self._identity_key, self._identity = None, None
 
-    def positions(self, u: np.ndarray, e: np.ndarray) -> np.ndarray:
-        """(C, 3) model-space positions of the candidate vertices."""
-        P = self.mean + np.tensordot(u, self.id_basis[: len(u)], axes=1)
-        return P + np.tensordot(e, self.exp_basis, axes=1)
+    def identity_positions(self, u: np.ndarray) -> np.ndarray:
+        """(C, 3) neutral identity positions of the candidate vertices (cached for the last ``u``)."""
+        key = u.tobytes()
+        if key != self._identity_key:
+            k = len(u)
+            C = self.mean.shape[0]
+            self._identity = self.mean + (u @ self.id_basis[:k].reshape(k, 3 * C)).reshape(C, 3)
+            self._identity_key = key
+        return self._identity
+
+    def positions(self, u: np.ndarray, e: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
+        """Model-space positions ``I + E e`` of the candidate vertices ``index`` (default all), (n, 3)."""
+        I = self.identity_positions(u)
+        if index is None:
+            E, C = self.exp_basis.shape[:2]
+            return I + (e @ self.exp_basis.reshape(E, 3 * C)).reshape(C, 3)
+        return I[index] + np.einsum("e,eij->ij", e, self.exp_basis[:, index])
 
     def jaw_vertices(self, P, R, t, f, c, landmarks) -> np.ndarray:
         """Candidate index (into :attr:`vertices`) of every landmark for this pose.
@@ -180,10 +194,9 @@ def gauss_newton(
         rs, blocks = [], []
         total = 0.0
         for i, (s, l) in enumerate(zip(sts, landmarks)):
-            P = lmodel.positions(uu, s.e)
             sel = np.flatnonzero(s.lm_index >= 0)
             ci = s.lm_index[sel]
-            X = P[ci] @ s.R.T + s.t
+            X = lmodel.positions(uu, s.e, ci) @ s.R.T + s.t
             scale = f / np.median(X[:, 2])  # px per mm at the face
             w = np.sqrt(lm_w[sel])[:, None] / scale
             r = ((project(X, f, c) - l[sel]) * w).ravel()

@@ -108,12 +108,9 @@ def _extended_shapes(model: FaceModel) -> tuple[np.ndarray, tuple]:
     add("mouth_corners_down", {v: (0, -6.0, 0) for v in corners}, mouth_fixed + mid_lip)
 
     lower_face = upper_lip + lower_lip + corners + chin + [int(v) for v in boundary]
-    for side, eye, (top, bottom) in (
-        ("right", eye_r, ((37, 41), (38, 40))),
-        ("left", eye_l, ((43, 47), (44, 46))),
-    ):
+    for side, (top, bottom) in (("right", ((37, 41), (38, 40))), ("left", ((43, 47), (44, 46)))):
         blink = {int(L[a]): 0.9 * (V[L[b]] - V[L[a]]) for a, b in (top, bottom)}
-        add(f"blink_{side}", blink, lower_face + brow_r + brow_l + nose + [v for v in eye if v not in blink])
+        add(f"blink_{side}", blink, lower_face + brow_r + brow_l + nose + eye_r + eye_l)
     for side, brow, other in (("right", brow_r, brow_l), ("left", brow_l, brow_r)):
         fixed = lower_face + eye_r + eye_l + nose + other
         add(f"brow_raise_{side}", {v: (0, 8.0, 0) for v in brow}, fixed)

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import ModelFileError
+from workbench.core.paths import shared_dir
 
 #: Environment variable naming the model directory.
 MODEL_DIR_ENV = "WORKBENCH_MODEL_DIR"
@@ -47,19 +48,13 @@ CONTOUR_FILE = "sfm_model_contours.json"
 def default_model_dir() -> Path:
     """Directory of the face model: ``$WORKBENCH_MODEL_DIR``, else ``../shared/models/sfm``.
 
-    The fallback is resolved against the current directory first, then against
-    the repository that holds this package (so tests and CI find it from any
-    working directory inside the checkout).
+    The fallback is resolved by :func:`workbench.core.paths.shared_dir` (so
+    tests and CI find it from any working directory inside the checkout).
     """
     env = os.environ.get(MODEL_DIR_ENV)
     if env:
         return Path(env)
-    rel = Path("..") / "shared" / "models" / "sfm"
-    here = Path.cwd() / rel
-    if here.is_dir():
-        return here.resolve()
-    repo = Path(__file__).resolve().parents[2]
-    return (repo / rel).resolve()
+    return shared_dir() / "models" / "sfm"
 
 
 class _Reader:

@@ -125,3 +125,54 @@ def open_frames(path: str | os.PathLike) -> FrameSource:
     if not ok or frame is None or n <= 0:
         raise InputFileError(path, "video has no decodable frames (empty or truncated)")
     return FrameSource(path, w, h, fps if fps > 0 else 30.0, n, False)
+
+
+class VideoWriter:
+    """Write frames to a video atomically (temporary name, renamed on :meth:`close`).
+
+    Use as a context manager; if the block raises, the partial file is removed
+    and an existing file under the final name is left untouched.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.mp4`` (MPEG-4 part 2, ``mp4v``) or ``.avi`` (MJPG).
+    fps : float
+    size : (2,) int
+        (width, height).
+    """
+
+    def __init__(self, path: str | os.PathLike, fps: float, size: tuple):
+        from workbench.core.io import atomic_path
+
+        self.path = Path(path)
+        self.size = (int(size[0]), int(size[1]))
+        self._ctx = atomic_path(self.path)
+        self._tmp = self._ctx.__enter__()
+        fourcc = "MJPG" if self.path.suffix.lower() == ".avi" else "mp4v"
+        self._writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps or 30.0),
+                                       self.size)
+        if not self._writer.isOpened():
+            self._ctx.__exit__(RuntimeError, RuntimeError("open"), None)
+            raise InputFileError(self.path, "cannot open a video writer for this file type")
+        self.n_frames = 0
+
+    def write(self, frame: np.ndarray) -> None:
+        """Append one BGR frame of the writer's size."""
+        if frame.shape[1::-1] != self.size:
+            raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]}, writer expects {self.size}")
+        self._writer.write(np.ascontiguousarray(frame))
+        self.n_frames += 1
+
+    def close(self, error: BaseException | None = None) -> None:
+        self._writer.release()
+        if error is None:
+            self._ctx.__exit__(None, None, None)
+        else:
+            self._ctx.__exit__(type(error), error, error.__traceback__)
+
+    def __enter__(self) -> "VideoWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(exc)

@@ -1,0 +1,43 @@
+"""Shared fixtures: the face model and fits of the real data in ../shared/data (computed once)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.core.paths import shared_dir
+
+DATA = shared_dir() / "data"
+D18 = DATA / "videos" / "liveportrait_d18.mp4"
+IMAGE_0010 = DATA / "faces" / "eos_300w" / "image_0010.png"
+
+
+def read_pts(path) -> np.ndarray:
+    """iBUG .pts file -> (68, 2) float, converted to pixel-centre coordinates (minus 0.5 px)."""
+    lines = open(path).read().split("{")[1].split("}")[0].split()
+    return np.array(lines, dtype=float).reshape(-1, 2) - 0.5
+
+
+@pytest.fixture(scope="session")
+def model():
+    from workbench.model.sfm import load_model
+
+    return load_model()
+
+
+@pytest.fixture(scope="session")
+def d18_fit(model):
+    """(FitResult, LandmarkTrack) of all 216 frames of d18 with the extended basis."""
+    from workbench.fitting.pipeline import fit_file
+
+    return fit_file(D18, model=model, basis="extended")
+
+
+@pytest.fixture(scope="session")
+def d18_fit_sfm(model, d18_fit):
+    """Same landmarks, fitted with the SFM's 6 blendshapes only."""
+    from workbench.fitting.fit import fit_landmarks
+    from workbench.model.expressions import expression_basis
+
+    track = d18_fit[1]
+    return fit_landmarks(model, expression_basis(model, "sfm"), track.landmarks, track.valid, (480, 480))

@@ -1,0 +1,189 @@
+"""The ``workbench`` command line. Thin: every command calls the library."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from workbench.core.errors import WorkbenchError
+
+
+def _progress(total: int, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="frame", dynamic_ncols=True, file=sys.stderr,
+                disable=None if total > 1 else True)
+
+
+def cmd_fit(args) -> int:
+    from workbench.fitting.fit import FitOptions
+    from workbench.fitting.pipeline import fit_file, summary
+    from workbench.video.io import open_frames
+
+    src = open_frames(args.input)
+    n = src.frame_count if args.frames is None else min(args.frames[1], src.frame_count) - args.frames[0]
+    bar = _progress(n, "tracking")
+    fit_bar = None
+
+    def on_fit(k):
+        nonlocal fit_bar
+        if fit_bar is None:
+            bar.close()
+            fit_bar = _progress(n, "fitting")
+        fit_bar.n = k
+        fit_bar.refresh() if k == n or k % 10 == 0 else None
+
+    options = FitOptions(focal=args.focal) if args.focal else FitOptions()
+    result, track = fit_file(args.input, basis=args.basis, options=options, frames=args.frames,
+                             on_frame=bar.update, on_fit=on_fit)
+    (fit_bar or bar).close()
+    perf = result.performance
+    perf.save(args.output)
+    s = summary(perf, result.timings)
+    print(f"wrote {args.output}")
+    print(f"frames fitted: {s['fitted']}/{s['frames']}   without a face: {s['without_face']}")
+    for k, why in sorted(track.reasons.items())[:10]:
+        print(f"  frame {k}: {why}")
+    print(f"mean reprojection error (inner landmarks): {s['reprojection_px']:.2f} px = "
+          f"{s['reprojection_nme']:.4f} of the outer-eye-corner distance")
+    print(f"focal length: {s['focal_px']:.1f} px   identity fit: {s['identity_s']:.2f} s")
+    print(f"time per frame: tracking {s['tracking_ms_per_frame']:.2f} ms + fitting {s['fit_ms_per_frame']:.2f} ms")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from workbench.fitting.performance import load_performance
+    from workbench.video.io import VideoWriter, open_frames
+    from workbench.viz.overlay import draw_overlay
+
+    perf = load_performance(args.performance)
+    video = args.video or perf.meta.get("video")
+    src = open_frames(video)
+    first = int(perf.meta.get("first_frame", 0))
+    out = Path(args.output)
+    if args.frame is not None or out.suffix.lower() in (".png", ".jpg"):
+        import cv2
+
+        from workbench.core.io import atomic_path
+
+        t = args.frame or 0
+        img = draw_overlay(src.read(first + t), perf, t)
+        with atomic_path(out) as tmp:
+            if not cv2.imwrite(str(tmp), img):
+                raise WorkbenchError(f"{out}: cannot write an image of this type")
+        print(f"wrote {out} (frame {t})")
+        return 0
+    start, stop = args.frames or (0, perf.n_frames)
+    bar = _progress(stop - start, "drawing")
+    with VideoWriter(out, src.fps, (src.width, src.height)) as w:
+        for i, frame in src.frames(first + start, first + stop):
+            w.write(draw_overlay(frame, perf, i - first))
+            bar.update()
+    bar.close()
+    print(f"wrote {out} ({stop - start} frames)")
+    return 0
+
+
+def cmd_models_info(args) -> int:
+    from workbench.model.expressions import expression_basis
+    from workbench.model.sfm import load_model
+
+    m = load_model(args.model_dir)
+    ext = expression_basis(m, "extended")
+    info = {
+        "directory": str(m.directory),
+        "name": m.name,
+        "checksum": m.checksum,
+        "vertices": m.n_vertices,
+        "triangles": int(m.triangles.shape[0]),
+        "identity_components": m.n_identity,
+        "eigenvalues_mm2": [round(float(m.eigenvalues[0]), 1), round(float(m.eigenvalues[-1]), 3)],
+        "texture_coordinates": int(m.texcoords.shape[0]),
+        "blendshapes": list(m.blendshape_names),
+        "extended_expressions": list(ext.names[len(m.blendshape_names):]),
+        "landmarks_with_vertex": int((m.landmark_to_vertex >= 0).sum()),
+        "contour_chains": [int(m.contour_right.size), int(m.contour_left.size)],
+        "boundary_loop_vertices": int(m.boundary_loop.size),
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        for k, v in info.items():
+            print(f"{k:24s} {v}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """Fit the shared demo video and draw the fit on it."""
+    from workbench.core.paths import demo_video
+
+    out = Path(args.output)
+    video = demo_video()
+    perf = out / "d18.perf.npz"
+    print(f"demo: fitting {video}")
+    rc = main(["fit", str(video), "-o", str(perf)])
+    if rc == 0:
+        rc = main(["show", str(perf), "-o", str(out / "d18.overlay.mp4")])
+    if rc == 0:
+        rc = main(["show", str(perf), "--frame", "40", "-o", str(out / "d18.overlay_40.png")])
+    return rc
+
+
+def _range(text: str) -> tuple:
+    a, _, b = text.partition(":")
+    return int(a or 0), int(b) if b else 10**9
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="workbench", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    f = sub.add_parser("fit", help="fit the face model to every frame of a video (or one image)")
+    f.add_argument("input", help="video or image file")
+    f.add_argument("-o", "--output", required=True, help="Performance file to write (.npz)")
+    f.add_argument("--basis", default="extended", choices=("extended", "sfm"), help="expression basis")
+    f.add_argument("--focal", type=float, help="known focal length in pixels (default: estimated)")
+    f.add_argument("--frames", type=_range, help="frame range start:stop")
+    f.set_defaults(func=cmd_fit)
+
+    s = sub.add_parser("show", help="draw landmarks and the fitted mesh on the video (PNG or MP4)")
+    s.add_argument("performance", help="Performance file (.npz)")
+    s.add_argument("-o", "--output", required=True, help=".png for one frame, .mp4/.avi for a range")
+    s.add_argument("--video", help="video file (default: the one named in the Performance file)")
+    s.add_argument("--frame", type=int, help="one frame (PNG output)")
+    s.add_argument("--frames", type=_range, help="frame range start:stop (video output)")
+    s.set_defaults(func=cmd_show)
+
+    d = sub.add_parser("demo", help="run the pipeline on the shared demo video")
+    d.add_argument("-o", "--output", default="out/demo", help="output directory (default out/demo)")
+    d.set_defaults(func=cmd_demo)
+
+    m = sub.add_parser("models", help="face-model commands")
+    msub = m.add_subparsers(dest="models_command", required=True)
+    mi = msub.add_parser("info", help="print what was loaded from the model directory")
+    mi.add_argument("--model-dir", help="model directory (default: $WORKBENCH_MODEL_DIR or ../shared/models/sfm)")
+    mi.add_argument("--json", action="store_true")
+    mi.set_defaults(func=cmd_models_info)
+
+    from workbench.evaluate import commands as ev
+
+    ev.add_commands(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except WorkbenchError as exc:
+        print(f"workbench {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""Fit a video or image file end to end: decode, track landmarks, fit, Performance."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core.errors import InputFileError
+from workbench.fitting.fit import FitOptions, FitResult, fit_landmarks
+from workbench.fitting.landmarks import LandmarkDetector, LandmarkTrack, track_frames
+from workbench.model.expressions import expression_basis
+from workbench.model.sfm import FaceModel, load_model
+from workbench.video.io import open_frames
+
+
+def default_detector(name: str = "dlib") -> LandmarkDetector:
+    """The landmark-detector plugin ``name`` (entry-point group ``workbench.landmark_detectors``)."""
+    from workbench.plugins import load
+
+    return load("workbench.landmark_detectors", name, LandmarkDetector)
+
+
+def fit_file(
+    path: str | os.PathLike,
+    *,
+    model: FaceModel | None = None,
+    basis: str = "extended",
+    detector: LandmarkDetector | None = None,
+    options: FitOptions = FitOptions(),
+    frames: tuple | None = None,
+    on_frame=None,
+    on_fit=None,
+) -> tuple[FitResult, LandmarkTrack]:
+    """Fit the model to every frame of a video or image file.
+
+    Parameters
+    ----------
+    path : path-like
+        Video (anything FFmpeg via OpenCV decodes) or image.
+    model : FaceModel, optional
+        Defaults to :func:`workbench.model.load_model`.
+    basis : {"extended", "sfm"}
+        Expression basis.
+    detector : LandmarkDetector, optional
+        Defaults to the ``dlib`` plugin.
+    options : FitOptions
+    frames : (start, stop), optional
+        Fit only this range of frames.
+    on_frame, on_fit : callable, optional
+        Progress callbacks (one call per tracked frame; per fitted frame count).
+
+    Raises
+    ------
+    InputFileError
+        The file cannot be decoded, or no frame has a face.
+    """
+    path = Path(path)
+    model = model or load_model()
+    src = open_frames(path)
+    start, stop = (0, src.frame_count) if frames is None else (frames[0], min(frames[1], src.frame_count))
+    detector = detector or default_detector()
+    track = track_frames(((i - start, f) for i, f in src.frames(start, stop)), stop - start, detector, model,
+                         progress=on_frame)
+    if not track.valid.any():
+        raise InputFileError(path, f"no face found in any of its {stop - start} frames")
+    meta = dict(video=str(path.resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
+                reasons={str(k): v for k, v in track.reasons.items()}, detector=detector.name,
+                detections=track.n_detections, is_image=src.is_image)
+    result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
+                           (src.width, src.height), options=options, meta=meta, progress=on_fit)
+    result.timings["tracking"] = track.seconds
+    return result, track
+
+
+def summary(perf, timings: dict) -> dict:
+    """Numbers ``workbench fit`` prints: frames, invalid frames, reprojection error, times."""
+    from workbench.model.landmarks import normalised_error
+
+    inner = np.arange(17, 68)
+    inner = inner[np.all(np.isfinite(perf.fitted_landmarks[perf.valid][:, inner, 0]), axis=0)] \
+        if perf.valid.any() else inner
+    px = np.linalg.norm(perf.residual[:, inner], axis=-1)
+    nme = normalised_error(perf.fitted_landmarks, perf.landmarks, inner)
+    n_valid = int(perf.valid.sum())
+    return {
+        "frames": int(perf.n_frames),
+        "fitted": n_valid,
+        "without_face": int(perf.n_frames - n_valid),
+        "reprojection_px": float(np.nanmean(px)) if n_valid else float("nan"),
+        "reprojection_nme": float(np.nanmean(nme)) if n_valid else float("nan"),
+        "focal_px": float(perf.focal),
+        "tracking_ms_per_frame": 1000 * timings.get("tracking", 0.0) / max(perf.n_frames, 1),
+        "fit_ms_per_frame": timings.get("per_frame_ms", float("nan")),
+        "identity_s": timings.get("identity", float("nan")),
+    }
