@@ -83,6 +83,21 @@ class FrameSource:
         raise InputFileError(self.path, f"has no frame {index} (it has {self.frame_count})")
 
 
+def _declared_size(path: Path) -> tuple | None:
+    """(width, height) a PNG or YUV4MPEG2 header declares, or None (OpenCV reports neither when 0)."""
+    with open(path, "rb") as fh:
+        head = fh.read(64)
+    if head.startswith(b"\x89PNG\r\n\x1a\n") and head[12:16] == b"IHDR":
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if head.startswith(b"YUV4MPEG2"):
+        fields = dict((f[:1], f[1:]) for f in head.split(b"\n")[0].split()[1:])
+        try:
+            return int(fields.get(b"W", b"-1")), int(fields.get(b"H", b"-1"))
+        except ValueError:
+            return None
+    return None
+
+
 def open_frames(path: str | os.PathLike) -> FrameSource:
     """Open a video or image file for reading.
 
@@ -99,6 +114,9 @@ def open_frames(path: str | os.PathLike) -> FrameSource:
         raise InputFileError(path, "is a directory, expected a video or image file")
     if path.stat().st_size == 0:
         raise InputFileError(path, "file is empty (0 bytes)")
+    declared = _declared_size(path)
+    if declared is not None and min(declared) == 0:
+        raise InputFileError(path, f"frame size of zero ({declared[0]}x{declared[1]})")
     if path.suffix.lower() in IMAGE_SUFFIXES:
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if img is None:

@@ -1,0 +1,131 @@
+"""Bad input: each case gets a clear message naming the file, a non-zero exit, and no partial output."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+import zlib
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import D18, DATA
+from workbench.cli import main
+
+
+def _run(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err
+    return rc, err
+
+
+def _png_with_size(path, w, h):
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+                     + chunk(b"IEND", b""))
+
+
+def _bad_inputs(tmp_path):
+    text = tmp_path / "notes.mp4"
+    text.write_text("this is not a video\n" * 50)
+    empty = tmp_path / "empty.mp4"
+    empty.write_bytes(b"")
+    truncated = tmp_path / "truncated.mp4"
+    truncated.write_bytes(D18.read_bytes()[:100_000])
+    zero = tmp_path / "zero.png"
+    _png_with_size(zero, 0, 10)
+    wall = tmp_path / "wall.avi"  # a video without any face: smooth noise
+    rng = np.random.default_rng(1)
+    w = cv2.VideoWriter(str(wall), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
+    for _ in range(5):
+        w.write(cv2.GaussianBlur(rng.integers(0, 255, (120, 160, 3), dtype=np.uint8), (9, 9), 3))
+    w.release()
+    return {
+        "not a video": (text, "not a video or image"),
+        "empty": (empty, "empty"),
+        "truncated": (truncated, "not a video or image"),
+        "zero size": (zero, "frame size of zero"),
+        "no face": (wall, "no face found in any of its 5 frames"),
+        "dog": (DATA / "faces" / "dlib_examples" / "dogs.jpg", "no face found"),
+    }
+
+
+@pytest.mark.parametrize("case", ["not a video", "empty", "truncated", "zero size", "no face", "dog"])
+def test_fit_rejects_bad_input(tmp_path, capsys, case):
+    path, message = _bad_inputs(tmp_path)[case]
+    out = tmp_path / "out.perf.npz"
+    rc, err = _run(capsys, ["fit", str(path), "-o", str(out)])
+    assert rc != 0
+    assert str(path) in err and message in err
+    assert not out.exists()
+    assert not list(tmp_path.glob(".out*"))  # no temporary file left behind
+
+
+def test_failed_fit_keeps_an_existing_output(tmp_path, capsys):
+    out = tmp_path / "keep.perf.npz"
+    out.write_bytes(b"precious")
+    bad = tmp_path / "bad.mp4"
+    bad.write_text("garbage")
+    rc, _ = _run(capsys, ["fit", str(bad), "-o", str(out)])
+    assert rc != 0 and out.read_bytes() == b"precious"
+
+
+def test_corrupt_model_file(tmp_path, capsys, monkeypatch, model):
+    d = tmp_path / "model"
+    shutil.copytree(model.directory, d)
+    data = (d / "sfm_shape_3448.bin").read_bytes()
+    (d / "sfm_shape_3448.bin").write_bytes(data[:-5000])
+    monkeypatch.setenv("WORKBENCH_MODEL_DIR", str(d))
+    rc, err = _run(capsys, ["models", "info"])
+    assert rc != 0 and "sfm_shape_3448.bin" in err and "truncated" in err
+    out = tmp_path / "x.perf.npz"
+    rc, err = _run(capsys, ["fit", str(DATA / "faces" / "eos_300w" / "image_0010.png"), "-o", str(out)])
+    assert rc != 0 and "sfm_shape_3448.bin" in err and not out.exists()
+
+
+def _small_perf(tmp_path, model):
+    from workbench.fitting.pipeline import fit_file
+
+    result, _ = fit_file(DATA / "faces" / "eos_300w" / "image_0010.png", model=model)
+    path = tmp_path / "photo.perf.npz"
+    result.performance.save(path)
+    return path
+
+
+def test_performance_of_another_version(tmp_path, capsys, model):
+    path = _small_perf(tmp_path, model)
+    with np.load(path) as z:
+        data = {k: z[k] for k in z.files}
+    meta = json.loads(str(data["meta"]))
+    meta["version"] = 99
+    data["meta"] = np.array(json.dumps(meta))
+    old = tmp_path / "future.perf.npz"
+    np.savez(old, **data)
+    out = tmp_path / "o.png"
+    rc, err = _run(capsys, ["show", str(old), "-o", str(out)])
+    assert rc != 0 and str(old) in err and "version 99" in err and not out.exists()
+
+
+def test_performance_file_that_is_not_one(tmp_path, capsys):
+    bad = tmp_path / "bad.perf.npz"
+    bad.write_text("nope")
+    rc, err = _run(capsys, ["show", str(bad), "-o", str(tmp_path / "o.png")])
+    assert rc != 0 and str(bad) in err and "not a workbench Performance file" in err
+
+
+def test_performance_round_trip_and_model_check(tmp_path, model):
+    from workbench.core.errors import FormatVersionError
+    from workbench.fitting.performance import ARRAYS, load_performance
+
+    path = _small_perf(tmp_path, model)
+    perf = load_performance(path, model_checksum=model.checksum)
+    with np.load(path) as z:
+        assert set(ARRAYS) | {"meta"} == set(z.files)
+        assert z["landmarks"].shape == (1, 68, 2) and z["expression_basis"].shape == (18, 3448, 3)
+    assert perf.meta["model_checksum"] == model.checksum and perf.meta["version"] == 1
+    with pytest.raises(FormatVersionError, match="checksum"):
+        load_performance(path, model_checksum="0" * 16)
