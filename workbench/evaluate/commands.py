@@ -3,5 +3,20 @@
 from __future__ import annotations
 
 
+def _bench_fit(args) -> int:
+    from workbench.evaluate.bench_fit import run
+
+    return run(args)
+
+
 def add_commands(sub) -> None:
     """Register ``synth`` and ``bench`` on the ``workbench`` sub-parser ``sub``."""
+    from workbench.evaluate import synth
+
+    synth.add_synth_command(sub)
+    b = sub.add_parser("bench", help="benchmarks that print tables (slow; not tests)")
+    bsub = b.add_subparsers(dest="bench_command", required=True)
+    f = bsub.add_parser("fit", help="fitting accuracy and speed against eos-py and the paper")
+    f.add_argument("--no-eos", action="store_true", help="leave the eos-py peer out")
+    f.add_argument("--frames", type=int, default=120, help="frames per resolution in the speed table")
+    f.set_defaults(func=_bench_fit)

@@ -1,0 +1,184 @@
+"""``workbench bench fit``: fitting accuracy and speed, beside eos-py and the paper's table.
+
+Every figure is measured in this process on the same landmarks for both
+methods: eos's ``fit_shape_and_pose`` (5 iterations, contour fitting on) per
+frame, and ours (one identity for the video, per-frame expression and pose).
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from workbench.core.camera import rotation_angle
+from workbench.core.paths import shared_dir
+from workbench.fitting.fit import fit_landmarks
+from workbench.fitting.landmarks import track_frames
+from workbench.fitting.pipeline import default_detector
+from workbench.model.expressions import expression_basis
+from workbench.model.landmarks import normalised_error
+from workbench.model.sfm import FaceModel
+from workbench.video.io import open_frames
+
+#: The paper's Table 2, "Model Fitting" row (ms per frame, i7-6700K, 4 cores).
+PAPER_FIT_MS = {360: 11.9, 480: 12.1, 720: 13.6, 1080: 14.3}
+
+
+def _eos(model):
+    try:
+        from workbench.evaluate.eos_peer import EosPeer
+    except ImportError:  # pragma: no cover - eos is an optional peer
+        return None
+    try:
+        return EosPeer(model)
+    except ImportError:
+        return None
+
+
+def real_accuracy(model: FaceModel, peer=None) -> dict:
+    """Inner-landmark NME on d18 with each basis (and eos), and on image_0010 against its ground truth."""
+    data = shared_dir() / "data"
+    src = open_frames(data / "videos" / "liveportrait_d18.mp4")
+    track = track_frames(src.frames(), src.frame_count, default_detector(), model)
+    out = {"d18_frames": int(src.frame_count), "d18_valid": int(track.valid.sum())}
+    for name in ("sfm", "extended"):
+        perf = fit_landmarks(model, expression_basis(model, name), track.landmarks, track.valid,
+                             (src.width, src.height)).performance
+        out[f"d18_nme_{name}"] = float(np.nanmean(
+            normalised_error(perf.fitted_landmarks, perf.landmarks, model.inner_landmarks)))
+    if peer is not None:
+        errs = [normalised_error(peer.fit(l, (src.width, src.height)).fitted_landmarks, l, model.inner_landmarks)
+                for l in track.landmarks[track.valid]]
+        out["d18_nme_eos"] = float(np.mean(errs))
+    from workbench.fitting.pipeline import fit_file
+
+    img = data / "faces" / "eos_300w" / "image_0010.png"
+    gt = _read_pts(img.with_suffix(".pts"))
+    result, tr = fit_file(img, model=model)
+    out["image_0010_nme"] = float(normalised_error(result.performance.fitted_landmarks[0], gt,
+                                                   model.inner_landmarks))
+    if peer is not None:
+        e = peer.fit(tr.landmarks[0], (result.performance.image_size))
+        out["image_0010_nme_eos"] = float(normalised_error(e.fitted_landmarks, gt, model.inner_landmarks))
+    return out
+
+
+def _read_pts(path) -> np.ndarray:
+    body = open(path).read().split("{")[1].split("}")[0].split()
+    return np.array(body, dtype=float).reshape(-1, 2) - 0.5  # iBUG corner origin -> pixel centres
+
+
+def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still_frames: int = 30,
+                       noise_px: float = 1.0, seed: int = 0) -> dict:
+    """Identity error, rotation error and still-head jitter on a synthetic video with known truth.
+
+    The fit sees the ground-truth landmark projections plus ``noise_px`` Gaussian noise.
+    """
+    from workbench.evaluate.synth import make_synthetic
+
+    basis = expression_basis(model, "extended")
+    syn = make_synthetic(model, basis, n_frames=n_frames, still_frames=still_frames, noise_px=noise_px,
+                         seed=seed, render=False)
+    T = syn.landmarks.shape[0]
+    L = syn.noisy_landmarks
+    size = syn.image_size
+    gt_I = model.identity_mesh(syn.identity)
+    perf = fit_landmarks(model, basis, L, np.ones(T, bool), size).performance
+    out = {
+        "identity_error_mm": float(np.linalg.norm(perf.identity_vertices - gt_I, axis=1).mean()),
+        "rotation_error_deg_median": float(np.median(rotation_angle(perf.rotation, syn.rotation))),
+        "focal_error_rel": float(abs(perf.focal - syn.focal) / syn.focal),
+    }
+    still = slice(0, still_frames)
+    out["jitter_px"] = _jitter(perf.fitted_landmarks[still], model)
+    out["jitter_input_px"] = _jitter(L[still], model)
+    if peer is not None:
+        fits = [peer.fit(l, size) for l in L]
+        out["identity_error_mm_eos"] = float(np.mean(
+            [np.linalg.norm(f.identity_vertices - gt_I, axis=1).mean() for f in fits]))
+        out["rotation_error_deg_median_eos"] = float(np.median(
+            [rotation_angle(f.rotation, R) for f, R in zip(fits, syn.rotation)]))
+        out["jitter_px_eos"] = _jitter(np.array([f.fitted_landmarks for f in fits[still]]), model)
+    return out
+
+
+def _jitter(lms: np.ndarray, model: FaceModel) -> float:
+    """Mean frame-to-frame motion (px) of the inner landmarks of (T, 68, 2) points."""
+    d = np.linalg.norm(np.diff(lms[:, model.inner_landmarks], axis=0), axis=-1)
+    return float(np.nanmean(d))
+
+
+def _frames_at(height: int, n: int):
+    """The first ``n`` d18 frames scaled to ``height`` and padded (edge colour) to 16:9."""
+    src = open_frames(shared_dir() / "data" / "videos" / "liveportrait_d18.mp4")
+    width = int(round(height * 16 / 9))
+    for i, frame in src.frames(0, n):
+        f = cv2.resize(frame, (height, height), interpolation=cv2.INTER_LINEAR)
+        pad = (width - height) // 2
+        yield i, cv2.copyMakeBorder(f, 0, 0, pad, width - height - pad, cv2.BORDER_REPLICATE)
+
+
+def speed(model: FaceModel, peer=None, *, heights=(360, 480, 720, 1080), n_frames: int = 120) -> list:
+    """Per-frame tracking and fitting time (ms) at each resolution, beside eos and the paper."""
+    basis = expression_basis(model, "extended")
+    detector = default_detector()
+    rows = []
+    for h in heights:
+        frames = list(_frames_at(h, n_frames))
+        w = frames[0][1].shape[1]
+        track = track_frames(iter(frames), len(frames), detector, model)
+        res = fit_landmarks(model, basis, track.landmarks, track.valid, (w, h))
+        row = {"height": h, "width": w, "tracking_ms": 1000 * track.seconds / len(frames),
+               "fit_ms": res.timings["per_frame_ms"], "identity_s": res.timings["identity"],
+               "paper_ms": PAPER_FIT_MS[h]}
+        row["total_ms"] = row["tracking_ms"] + row["fit_ms"]
+        if peer is not None:
+            sub = track.landmarks[track.valid][:: max(1, n_frames // 30)]
+            row["eos_ms"] = 1000 * float(np.mean([peer.fit(l, (w, h)).seconds for l in sub]))
+        rows.append(row)
+    return rows
+
+
+def run(args) -> int:
+    """Print the fitting benchmark tables."""
+    from workbench.model.sfm import load_model
+
+    model = load_model()
+    peer = None if args.no_eos else _eos(model)
+    if peer is None:
+        print("eos-py not installed (pip install -e .[bench]): peer columns are left out")
+    t0 = time.perf_counter()
+    acc = real_accuracy(model, peer)
+    print("\n== accuracy on real footage (inner 49 landmarks, error / outer-eye-corner distance) ==")
+    print(f"d18 ({acc['d18_valid']}/{acc['d18_frames']} frames valid)")
+    print(f"  ours, SFM 6 blendshapes      {acc['d18_nme_sfm']:.4f}")
+    print(f"  ours, extended basis (18)    {acc['d18_nme_extended']:.4f}   target <= 0.030")
+    if "d18_nme_eos" in acc:
+        print(f"  eos fit_shape_and_pose       {acc['d18_nme_eos']:.4f}   ratio ours/eos "
+              f"{acc['d18_nme_extended'] / acc['d18_nme_eos']:.2f}")
+    print(f"image_0010 vs human ground truth: ours {acc['image_0010_nme']:.4f} (target <= 0.05)"
+          + (f", eos {acc['image_0010_nme_eos']:.4f}" if "image_0010_nme_eos" in acc else ""))
+
+    syn = synthetic_accuracy(model, peer)
+    print("\n== synthetic video, ground-truth landmarks + 1 px noise ==")
+    print(f"  identity error (mean per-vertex, mm): ours {syn['identity_error_mm']:.2f}"
+          + (f", eos per-frame average {syn['identity_error_mm_eos']:.2f}, ratio "
+             f"{syn['identity_error_mm'] / syn['identity_error_mm_eos']:.2f} (target <= 0.5)"
+             if "identity_error_mm_eos" in syn else ""))
+    print(f"  median rotation error (deg): ours {syn['rotation_error_deg_median']:.2f} (target < 2)"
+          + (f", eos {syn['rotation_error_deg_median_eos']:.2f}" if "rotation_error_deg_median_eos" in syn else ""))
+    print(f"  focal length error: {100 * syn['focal_error_rel']:.1f} %")
+    print(f"  still-head jitter (px/frame): input {syn['jitter_input_px']:.3f}, ours {syn['jitter_px']:.3f}"
+          + (f", eos {syn['jitter_px_eos']:.3f}" if "jitter_px_eos" in syn else ""))
+
+    print("\n== speed, ms per frame (d18 rescaled and padded to 16:9; identity known) ==")
+    print(f"{'size':>10s} {'tracking':>9s} {'fit':>7s} {'total':>7s} {'paper':>7s} {'ratio':>6s} {'eos':>7s}")
+    for r in speed(model, peer, n_frames=args.frames):
+        eos_ms = f"{r['eos_ms']:7.2f}" if "eos_ms" in r else "      -"
+        print(f"{r['width']:>5d}x{r['height']:<4d} {r['tracking_ms']:9.2f} {r['fit_ms']:7.2f} {r['total_ms']:7.2f} "
+              f"{r['paper_ms']:7.1f} {r['total_ms'] / r['paper_ms']:6.2f} {eos_ms}")
+    print("target: <= 8 ms total at 720p")
+    print(f"\n(bench took {time.perf_counter() - t0:.0f} s)")
+    return 0

@@ -1,0 +1,226 @@
+"""Isomaps (the model's texture in its UV layout): extraction from a frame, and textured rendering.
+
+Texture convention: texcoord ``(s, v)`` in [0, 1] with v measured from the top
+(:attr:`workbench.model.sfm.FaceModel.texcoords`); in an isomap of ``size``
+texels the texel in column ``j`` and row ``i`` covers ``[j, j+1) / size`` x
+``[i, i+1) / size``, so its centre is at texture pixel coordinate
+``(s * size - 0.5, v * size - 0.5)`` (pixel centres at integers, as
+everywhere in the workbench and in ``cv2.remap``).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from workbench.render.raster import Raster, rasterize
+
+
+def texture_pixels(texcoords: np.ndarray, size: int) -> np.ndarray:
+    """(N, 2) texture pixel coordinates of (N, 2) texcoords in an isomap of ``size`` texels."""
+    return np.asarray(texcoords, dtype=np.float64) * size - 0.5
+
+
+def _screen_bary(b: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Screen-space barycentrics of a surface point with 3D barycentrics ``b`` (..., 3), vertex depths ``z``.
+
+    Inverse of the perspective correction: ``l_i = b_i z_i / sum_j b_j z_j``.
+    """
+    q = b * z
+    return q / q.sum(-1, keepdims=True)
+
+
+def extract_isomap(
+    frame: np.ndarray,
+    X_cam: np.ndarray,
+    uv: np.ndarray,
+    F: np.ndarray,
+    texcoords: np.ndarray,
+    size: int = 256,
+    *,
+    facing_threshold: float = 0.0,
+    depth_tolerance: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sample a frame into the model's texture layout.
+
+    Each texel's surface point is found by rasterizing the mesh in texture
+    space; its image position comes from the projected vertices ``uv``
+    (barycentrics made perspective-correct with the vertex depths, so this is
+    the exact inverse of :func:`render_textured`), and the frame is sampled
+    there bilinearly. A texel is visible when its point is inside the frame,
+    the triangle faces the camera and the point is not behind the image-space
+    z-buffer.
+
+    Parameters
+    ----------
+    frame : (h, w, 3) uint8 or float
+        BGR image.
+    X_cam : (N, 3) float
+        Camera-space vertices (mm).
+    uv : (N, 2) float
+        Their pixel coordinates (the projection of ``X_cam``).
+    F : (F, 3) int
+        Triangles, counter-clockwise seen from outside.
+    texcoords : (N, 2) float
+        Texture coordinates in [0, 1], v from the top.
+    size : int
+        Isomap size in texels.
+    facing_threshold : float
+        A texel is visible only where ``n . d < -facing_threshold`` (``n`` the
+        triangle's unit normal, ``d`` the unit view ray); raise it to drop
+        grazing, stretched samples near the silhouette.
+    depth_tolerance : float
+        Relative depth slack of the z-buffer test.
+
+    Returns
+    -------
+    isomap : (size, size, 3) float32
+        BGR in [0, 255]; 0 where not visible.
+    mask : (size, size) bool
+        Visible texels.
+    """
+    X_cam = np.asarray(X_cam, dtype=np.float64)
+    uv = np.asarray(uv, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    h, w = frame.shape[:2]
+    tex = rasterize(texture_pixels(texcoords, size), np.ones(len(texcoords)), F, size, size)
+    cov = tex.mask
+    tri = tex.triangle[cov]
+    b = tex.bary[cov].astype(np.float64)  # affine in texture space = affine on the 3D triangle
+    P = np.einsum("nk,nkc->nc", b, X_cam[F[tri]])  # (n, 3) surface points
+    l = _screen_bary(b, X_cam[F[tri], 2])
+    p = np.einsum("nk,nkc->nc", l, uv[F[tri]])  # (n, 2) their pixel positions
+    inside = (p[:, 0] > -0.5) & (p[:, 0] < w - 0.5) & (p[:, 1] > -0.5) & (p[:, 1] < h - 0.5)
+
+    A, B, C = (X_cam[F[tri, k]] for k in range(3))
+    n = np.cross(B - A, C - A)
+    facing = np.einsum("ij,ij->i", n, P) / np.maximum(np.linalg.norm(n, axis=1) * np.linalg.norm(P, axis=1),
+                                                      1e-12)
+    visible = inside & (facing < -facing_threshold)
+
+    img = rasterize(uv, X_cam[:, 2], F, w, h, bbox="mesh")
+    if visible.any():
+        zb = _zbuffer_at(img, p[visible])
+        ok = P[visible, 2] <= zb * (1.0 + depth_tolerance)
+        visible[np.flatnonzero(visible)[~ok]] = False
+
+    mapx = np.full((size, size), -1.0, np.float32)
+    mapy = np.full((size, size), -1.0, np.float32)
+    mapx[cov], mapy[cov] = p[:, 0], p[:, 1]
+    iso = cv2.remap(np.asarray(frame, dtype=np.float32), mapx, mapy, cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE)
+    mask = np.zeros((size, size), bool)
+    mask[cov] = visible
+    iso[~mask] = 0
+    return iso, mask
+
+
+def _zbuffer_at(r: Raster, p: np.ndarray) -> np.ndarray:
+    """Z-buffer depth of raster ``r`` at the pixel nearest each point (n, 2); inf outside the box or empty."""
+    h, w = r.depth.shape
+    j = np.rint(p[:, 0]).astype(np.int64) - r.x0
+    i = np.rint(p[:, 1]).astype(np.int64) - r.y0
+    out = np.full(len(p), np.inf)
+    ok = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+    out[ok] = r.depth[i[ok], j[ok]]
+    return out
+
+
+def render_textured(
+    isomap: np.ndarray,
+    X_cam: np.ndarray,
+    uv: np.ndarray,
+    F: np.ndarray,
+    texcoords: np.ndarray,
+    width: int,
+    height: int,
+    background: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Render the mesh textured with an isomap (z-buffered, perspective-correct, bilinear).
+
+    Parameters
+    ----------
+    isomap : (S, S, 3) float or uint8
+        BGR texture in [0, 255]; holes should be filled first (:func:`fill_holes`).
+    X_cam : (N, 3) float
+        Camera-space vertices; only Z is used (depth test, perspective correction).
+    uv : (N, 2) float
+        Projected vertices (pixels).
+    F : (F, 3) int
+    texcoords : (N, 2) float
+    width, height : int
+    background : (height, width, 3) uint8, optional
+        Image under the mesh; black when None.
+
+    Returns
+    -------
+    image : (height, width, 3) uint8
+    mask : (height, width) bool
+        Pixels the mesh covers.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    size = isomap.shape[0]
+    image = np.zeros((height, width, 3), np.uint8) if background is None else background.copy()
+    if image.shape != (height, width, 3):
+        raise ValueError(f"background is {image.shape}, expected {(height, width, 3)}")
+    r = rasterize(uv, np.asarray(X_cam)[:, 2], F, width, height, bbox="mesh")
+    mask = np.zeros((height, width), bool)
+    if r.triangle.size == 0:
+        return image, mask
+    t = r.interpolate(texture_pixels(texcoords, size), F).astype(np.float32)
+    tex = cv2.remap(np.asarray(isomap, dtype=np.float32), t[..., 0], t[..., 1], cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE)
+    box = image[r.slices]
+    box[r.mask] = np.clip(np.rint(tex[r.mask]), 0, 255).astype(np.uint8)
+    mask[r.slices] = r.mask
+    return image, mask
+
+
+def fill_holes(isomap: np.ndarray, mask: np.ndarray, *, erode: int = 0, mirror: bool = False,
+               smooth: float = 0.0) -> np.ndarray:
+    """Fill the texels outside ``mask`` with the colour of the nearest texel inside.
+
+    Parameters
+    ----------
+    isomap : (S, S, 3) float
+    mask : (S, S) bool
+        Valid texels.
+    erode : int
+        First shrink ``mask`` by this many texels (drops the unreliable rim of
+        samples next to the silhouette, where background bleeds in).
+    mirror : bool
+        Before the nearest-colour fill, copy the left-right mirrored texel
+        where that one is valid: the SFM's UV layout is symmetric about
+        ``s = 0.5``, so a face side hidden by a head turn takes the other
+        side's skin instead of streaks.
+    smooth : float
+        Gaussian sigma (texels) applied to the filled texels only, which hides
+        the streaks of nearest-colour filling.
+
+    Returns
+    -------
+    (S, S, 3) float32
+    """
+    valid = mask.astype(np.uint8)
+    if erode > 0:
+        valid = cv2.erode(valid, np.ones((2 * erode + 1, 2 * erode + 1), np.uint8))
+    if not valid.any():
+        raise ValueError("the isomap has no valid texel to fill from")
+    isomap = np.asarray(isomap, dtype=np.float32)
+    if mirror:
+        take = (valid == 0) & (valid[:, ::-1] == 1)
+        isomap = isomap.copy()
+        isomap[take] = isomap[:, ::-1][take]
+        valid = valid | take.astype(np.uint8)
+    # distanceTransform measures distance to the nearest zero: make valid texels the zeros.
+    _, labels = cv2.distanceTransformWithLabels(1 - valid, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
+    iy, ix = np.nonzero(valid)  # each valid texel has its own label; map labels back to texels
+    source = np.zeros((labels.max() + 1, 2), np.int64)
+    source[labels[iy, ix]] = np.stack([iy, ix], -1)
+    sy, sx = source[labels, 0], source[labels, 1]
+    out = isomap[sy, sx]
+    if smooth > 0:
+        blurred = cv2.GaussianBlur(out, (0, 0), smooth)
+        holes = valid == 0
+        out[holes] = blurred[holes]
+    return out
