@@ -23,7 +23,7 @@ def test_d18_tracking_rarely_detects(d18_fit):
     # The HOG detector runs at the first frame and for periodic crop checks only.
     _, track = d18_fit
     assert track.valid.all()
-    assert track.n_detections <= 216 // 30 + 3
+    assert track.n_detections <= 216 // 10 + 3
 
 
 def test_extended_basis_beats_the_sfm_blendshapes_on_d18(model, d18_fit, d18_fit_sfm):

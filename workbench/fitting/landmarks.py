@@ -79,17 +79,24 @@ class LandmarkTracker:
     max_residual : float
         :func:`shape_residual` above which the track is considered lost.
     verify_every : int
-        Every this many tracked frames the detector confirms, on a crop around
-        the tracked face only (cheap), that a face is still there.
+        Every this many tracked frames the detector confirms, on a small crop
+        around the tracked face only (about 2 ms), that a face is still there.
+    min_contrast : float
+        The track is lost when the grey-level standard deviation inside the
+        landmarks' box falls below this fraction of its value at the last
+        detection (a covered lens, a blank or faded frame).
     """
 
     def __init__(self, detector: LandmarkDetector, reference: np.ndarray, *, detect_size: int = 640,
-                 max_residual: float = 0.25, verify_every: int = 30):
+                 max_residual: float = 0.25, verify_every: int = 10,
+                 min_contrast: float = 0.4):
         self.detector = detector
         self.reference = np.asarray(reference, dtype=np.float64)
         self.detect_size = detect_size
         self.max_residual = max_residual
         self.verify_every = verify_every
+        self.min_contrast = min_contrast
+        self._contrast = 0.0
         self._since_check = 0
         self.previous: np.ndarray | None = None
         self.box_from_points: np.ndarray | None = None  # (4,) relation learnt at a detection
@@ -122,12 +129,23 @@ class LandmarkTracker:
             return None
         return np.asarray(boxes[0], dtype=np.float64) / scale
 
-    def _plausible(self, p: np.ndarray, shape: tuple) -> bool:
-        h, w = shape
+    @staticmethod
+    def _box_contrast(gray: np.ndarray, p: np.ndarray) -> float:
+        """Grey-level standard deviation inside the landmarks' box (every 4th pixel)."""
+        h, w = gray.shape
+        x0, y0 = np.clip(np.floor(p.min(0)).astype(int), 0, [w - 1, h - 1])
+        x1, y1 = np.clip(np.ceil(p.max(0)).astype(int) + 1, 1, [w, h])
+        patch = gray[y0:y1:4, x0:x1:4]
+        return float(patch.std()) if patch.size else 0.0
+
+    def _plausible(self, p: np.ndarray, gray: np.ndarray, *, tracked: bool) -> bool:
+        h, w = gray.shape
         if not np.all(np.isfinite(p)):
             return False
         inside = (p[:, 0] > -0.1 * w) & (p[:, 0] < 1.1 * w) & (p[:, 1] > -0.1 * h) & (p[:, 1] < 1.1 * h)
-        return inside.mean() > 0.8 and shape_residual(p, self.reference) < self.max_residual
+        if inside.mean() <= 0.8 or shape_residual(p, self.reference) >= self.max_residual:
+            return False
+        return not tracked or self._box_contrast(gray, p) >= self.min_contrast * self._contrast
 
     def update(self, gray: np.ndarray) -> TrackResult:
         """Landmarks of the next frame (grey ``(h, w) uint8``)."""
@@ -135,7 +153,7 @@ class LandmarkTracker:
             box = self._box_from_previous()
             p = self.detector.landmarks(gray, box)
             self._since_check += 1
-            if self._plausible(p, gray.shape) and (self._since_check < self.verify_every
+            if self._plausible(p, gray, tracked=True) and (self._since_check < self.verify_every
                                                    or self._face_in_crop(gray, box)):
                 self.previous = p
                 return TrackResult(p, detected=False)
@@ -144,7 +162,7 @@ class LandmarkTracker:
             self.previous = None
             return TrackResult(None, False, "no face detected")
         p = self.detector.landmarks(gray, box)
-        if not self._plausible(p, gray.shape):
+        if not self._plausible(p, gray, tracked=False):
             self.previous = None
             return TrackResult(None, True, "detected face has an implausible landmark shape")
         pb = self._points_box(p)
@@ -153,14 +171,15 @@ class LandmarkTracker:
                                          (box[2] - pb[2]) / w, (box[3] - pb[3]) / h])
         self.previous = p
         self._since_check = 0
+        self._contrast = self._box_contrast(gray, p)
         return TrackResult(p, detected=True)
 
     def _face_in_crop(self, gray: np.ndarray, box: np.ndarray) -> bool:
-        """Run the detector on a crop of 2x the box, scaled so the face is about 120 px."""
+        """Run the detector on a crop of 1.5x the box, scaled so the face is about 107 px."""
         import cv2
 
         self._since_check = 0
-        size = max(box[2] - box[0], box[3] - box[1])
+        size = 0.75 * max(box[2] - box[0], box[3] - box[1])
         cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
         h, w = gray.shape
         x0, y0 = int(max(cx - size, 0)), int(max(cy - size, 0))
@@ -168,7 +187,7 @@ class LandmarkTracker:
         crop = gray[y0:y1, x0:x1]
         if crop.size == 0:
             return False
-        scale = min(1.0, 240.0 / max(crop.shape))
+        scale = min(1.0, 160.0 / max(crop.shape))
         if scale < 1.0:
             crop = cv2.resize(crop, (round(crop.shape[1] * scale), round(crop.shape[0] * scale)),
                               interpolation=cv2.INTER_AREA)
