@@ -81,8 +81,10 @@ def test_fill_holes():
     np.testing.assert_array_equal(out[mask], iso[mask])
     np.testing.assert_array_equal(out[0, 0], iso[8, 4])  # nearest valid texel
     np.testing.assert_array_equal(out[30, 11], iso[19, 11])
-    mirrored = fill_holes(iso, mask, mirror=True)
-    np.testing.assert_array_equal(mirrored[8:20, 20:28], iso[8:20, 4:12][:, ::-1])
+    smoothed = fill_holes(iso, mask, smooth=2.0)
+    np.testing.assert_array_equal(smoothed[mask], iso[mask])
+    # Smoothing evens out the row-to-row streaks of the nearest-colour fill.
+    assert np.abs(np.diff(smoothed[:, 20:], axis=0)).mean() < 0.5 * np.abs(np.diff(out[:, 20:], axis=0)).mean()
     eroded = fill_holes(iso, mask, erode=1)
     np.testing.assert_array_equal(eroded[8, 4], iso[9, 5])
 

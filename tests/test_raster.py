@@ -22,7 +22,8 @@ def brute_force(uv, depth, F, width, height):
     a, b, c = uv[F[:, 0]], uv[F[:, 1]], uv[F[:, 2]]  # (F, 2)
 
     def edge(p0, p1, q):
-        return (p1[..., 0] - p0[..., 0]) * (q[..., 1] - p0[..., 1]) - (p1[..., 1] - p0[..., 1]) * (q[..., 0] - p0[..., 0])
+        d, e = p1 - p0, q - p0
+        return d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
 
     area = edge(a, b, c)
     l = np.stack([edge(b, c, p), edge(c, a, p), edge(a, b, p)], -1) / area[:, None]  # (P, F, 3)
@@ -68,6 +69,12 @@ def test_bbox_region_equals_crop_of_full_image():
     part = rasterize(uv, depth, F, 80, 50, bbox=(30, 20, 200, 35))
     assert part.triangle.shape == (15, 50) and (part.x0, part.y0) == (30, 20)
     np.testing.assert_array_equal(part.triangle, full.triangle[20:35, 30:80])
+    # depth_at takes image coordinates; outside the box it reports nothing (inf).
+    pts = np.array([[41.2, 22.7], [79.0, 49.0], [5.0, 5.0], [30.4, 34.6]])
+    ref = full.depth[np.rint(pts[:, 1]).astype(int), np.rint(pts[:, 0]).astype(int)]
+    np.testing.assert_array_equal(box.depth_at(pts), ref)
+    np.testing.assert_array_equal(part.depth_at(pts)[[0, 3]], ref[[0, 3]])
+    assert part.depth_at(pts)[2] == np.inf
 
 
 def test_square_coverage_is_exact():

@@ -80,7 +80,7 @@ def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still
 
     basis = expression_basis(model, "extended")
     syn = make_synthetic(model, basis, n_frames=n_frames, still_frames=still_frames, noise_px=noise_px,
-                         seed=seed, render=False)
+                         seed=seed)
     T = syn.landmarks.shape[0]
     L = syn.noisy_landmarks
     size = syn.image_size

@@ -37,16 +37,13 @@ class FitOptions:
         Keyframes for the identity fit.
     focal : float or None
         Known focal length in pixels; None estimates it.
-    focal_grid : tuple of float
-        Focal lengths tried, as multiples of the image's longer side.
     frame_iterations : int
         Gauss-Newton iterations per frame.
     """
 
     weights: FitWeights = field(default_factory=FitWeights)
-    n_keyframes: int = 12
+    n_keyframes: int = 120
     focal: float | None = None
-    focal_grid: tuple = (0.6, 0.85, 1.2, 1.7, 2.4, 3.4, 4.8)
     frame_iterations: int = 6
     identity_iterations: int = 12
 
@@ -162,34 +159,18 @@ def fit_landmarks(
     K = W.n_identity
     key_lms = [landmarks[i] for i in keys]
 
-    def joint(f, iterations, states=None, u=None):
-        states = states or [_pnp_state(model, landmarks[i], f, c, E) for i in keys]
-        u = np.zeros(K) if u is None else u
-        return gauss_newton(lmodel, key_lms, states, u, f, c, W, fit_identity=True, iterations=iterations)
-
+    states = [_pnp_state(model, landmarks[i], f_init, c, E) for i in keys]
     if options.focal is None:
-        grid = np.asarray(options.focal_grid) * max(w, h)
-        costs = [joint(f, 6)[2] for f in grid]
-        k = int(np.argmin(costs))
-        # Golden-section refinement in log f between the grid neighbours.
-        a, b = np.log(grid[max(k - 1, 0)]), np.log(grid[min(k + 1, len(grid) - 1)])
-        g = (np.sqrt(5) - 1) / 2
-        x1, x2 = b - g * (b - a), a + g * (b - a)
-        c1, c2 = joint(np.exp(x1), 6)[2], joint(np.exp(x2), 6)[2]
-        for _ in range(5):
-            if c1 < c2:
-                b, x2, c2 = x2, x1, c1
-                x1 = b - g * (b - a)
-                c1 = joint(np.exp(x1), 6)[2]
-            else:
-                a, x1, c1 = x1, x2, c2
-                x2 = a + g * (b - a)
-                c2 = joint(np.exp(x2), 6)[2]
-        focal = float(np.exp((a + b) / 2))
-        focal_costs = dict(zip([float(x) for x in grid], [float(x) for x in costs]))
+        # Identity and log focal length jointly, with a weak prior towards a typical field of view.
+        f0 = W.focal_prior_factor * max(w, h)
+        key_states, u, key_cost, focal = gauss_newton(
+            lmodel, key_lms, states, np.zeros(K), f_init, c, W, fit_identity=True, fit_focal=True,
+            focal_prior=f0, iterations=options.identity_iterations)
     else:
-        focal, focal_costs = float(options.focal), {}
-    key_states, u, key_cost = joint(focal, options.identity_iterations)
+        key_states, u, key_cost, focal = gauss_newton(
+            lmodel, key_lms, states, np.zeros(K), float(options.focal), c, W, fit_identity=True,
+            iterations=options.identity_iterations)
+    focal = float(focal)
     timings["identity"] = time.perf_counter() - t1
 
     # 4. every frame, identity fixed, temporal prior towards the previous frame
@@ -206,7 +187,7 @@ def fit_landmarks(
             prev = None
         else:
             start = prev.copy() if prev is not None else _pnp_state(model, landmarks[i], focal, c, E)
-            (s,), _, _ = gauss_newton(lmodel, [landmarks[i]], [start], u, focal, c, W, fit_identity=False,
+            (s,), _, _, _ = gauss_newton(lmodel, [landmarks[i]], [start], u, focal, c, W, fit_identity=False,
                                       prev=prev,
                                       # a cold start (no previous frame) needs more iterations
                                       iterations=options.frame_iterations * (1 if prev is not None else 4))
@@ -225,7 +206,7 @@ def fit_landmarks(
     info = dict(meta or {})
     info.update(
         model=model.name, model_checksum=model.checksum, expression_basis=basis.name,
-        expression_names=list(basis.names), keyframes=[int(k) for k in keys], focal_costs=focal_costs,
+        expression_names=list(basis.names), keyframes=[int(k) for k in keys],
         weights=W.__dict__, identity_cost=float(key_cost),
     )
     perf = Performance(

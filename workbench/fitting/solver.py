@@ -36,13 +36,16 @@ from workbench.model.sfm import FaceModel
 class FitWeights:
     """Weights of the fitting energy (see module docstring). Units: mm^-2 per coefficient^2."""
 
-    identity: float = 2.0
+    identity: float = 1.0
     expression: float = 1.0
     jaw: float = 0.5
     temporal_expression: float = 6.0
     temporal_translation: float = 0.05
     temporal_rotation: float = 10000.0
     n_identity: int = 63
+    #: Prior on log focal length (mm^2 per log-unit^2) towards ``focal_prior_factor`` x the image's longer side.
+    focal: float = 20.0
+    focal_prior_factor: float = 1.0
 
 
 def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -74,9 +77,9 @@ class LandmarkModel:
         self.vertices = np.union1d(fixed, band)  # (C,) candidate vertex ids
         pos = {int(v): i for i, v in enumerate(self.vertices)}
         self.fixed_index = np.array([pos[int(v)] if v >= 0 else -1 for v in L])  # (68,)
-        self.band_right = np.array([pos[int(v)] for v in band if V[v, 0] < 0])
-        self.band_left = np.array([pos[int(v)] for v in band if V[v, 0] > 0])
-        self.in_chain = np.isin(self.vertices, chain)
+        in_band = np.isin(self.vertices, band)
+        self.is_right = in_band & (V[self.vertices, 0] < 0)  # (C,) jaw candidates of the subject's right
+        self.is_left = in_band & (V[self.vertices, 0] > 0)
         self.mean = V[self.vertices]
         self.id_basis = np.ascontiguousarray(model.identity_basis[:, self.vertices])
         self.exp_basis = np.ascontiguousarray(basis.shapes[:, self.vertices])
@@ -101,29 +104,48 @@ class LandmarkModel:
             return I + (e @ self.exp_basis.reshape(E, 3 * C)).reshape(C, 3)
         return I[index] + np.einsum("e,eij->ij", e, self.exp_basis[:, index])
 
-    def jaw_vertices(self, P, R, t, f, c, landmarks) -> np.ndarray:
-        """Candidate index (into :attr:`vertices`) of every landmark for this pose.
+    def jaw_vertices(self, P, R, t, f, c, landmarks) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate vertex of every landmark for this pose, and the outline normal of the jaw points.
 
-        Fixed landmarks use the SFM mapping. Each sliding jaw point takes the
-        nearest projected candidate of its side among the visible model-contour
-        vertices and the vertices on the occluding contour (``|n . d| < 0.15``).
+        Fixed landmarks use the SFM mapping. The sliding jaw points are matched
+        to the face's projected *outline*, which is what a detector marks: the
+        convex hull of the projected candidate vertices (the jaw side of a face
+        is convex in the image). Each jaw point takes the nearest hull vertex of
+        its side; frontal, these are the mask edge (the SFM's jaw line); turned
+        away, the cheek's occluding contour. Only the distance across the
+        outline is penalised (residual projected on the outline normal), since
+        where along the jaw a detector puts its points is not well defined.
 
         Returns
         -------
-        (68,) int
-            -1 where the landmark has no vertex (60, 64 in the SFM).
+        index : (68,) int
+            Index into :attr:`vertices`; -1 where the landmark has no vertex
+            (60, 64 in the SFM).
+        normal : (68, 2) float
+            Unit outline normal in the image for jaw points 0-7, 9-16; zero
+            for the others (their full 2D residual counts).
         """
+        import cv2
+
         idx = self.fixed_index.copy()
-        X = P @ R.T + t
-        d = X / np.linalg.norm(X, axis=1, keepdims=True)
-        nd = np.einsum("ij,ij->i", self.normals @ R.T, d)
-        uv = project(X, f, c)
-        for side, lms in ((self.band_right, JAW_RIGHT), (self.band_left, JAW_LEFT)):
-            ok = (np.abs(nd[side]) < 0.15) | (self.in_chain[side] & (nd[side] < 0.0))
-            cand = side[ok] if ok.any() else side
+        normal = np.zeros((68, 2))
+        uv = project(P @ R.T + t, f, c)
+        hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel()
+        hp = uv[hull]
+        tangent = np.roll(hp, -1, axis=0) - np.roll(hp, 1, axis=0)
+        nrm = np.column_stack([tangent[:, 1], -tangent[:, 0]])
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+        # Orient outwards, away from the outline's centroid.
+        nrm *= np.sign(np.einsum("ij,ij->i", nrm, hp - hp.mean(0)))[:, None]
+        for side_mask, lms in ((self.is_right, JAW_RIGHT), (self.is_left, JAW_LEFT)):
+            on = side_mask[hull]
+            if not on.any():
+                continue
+            cand, cn = hull[on], nrm[on]
             dist = np.linalg.norm(uv[cand][None, :, :] - landmarks[lms][:, None, :], axis=2)
-            idx[lms] = cand[np.argmin(dist, axis=1)]
-        return idx
+            k = np.argmin(dist, axis=1)
+            idx[lms], normal[lms] = cand[k], cn[k]
+        return idx, normal
 
 
 @dataclass
@@ -134,9 +156,10 @@ class FrameState:
     t: np.ndarray
     e: np.ndarray
     lm_index: np.ndarray = field(default_factory=lambda: np.full(68, -1))
+    lm_normal: np.ndarray = field(default_factory=lambda: np.zeros((68, 2)))
 
     def copy(self) -> "FrameState":
-        return FrameState(self.R.copy(), self.t.copy(), self.e.copy(), self.lm_index.copy())
+        return FrameState(self.R.copy(), self.t.copy(), self.e.copy(), self.lm_index.copy(), self.lm_normal.copy())
 
 
 def gauss_newton(
@@ -149,6 +172,8 @@ def gauss_newton(
     weights: FitWeights,
     *,
     fit_identity: bool,
+    fit_focal: bool = False,
+    focal_prior: float | None = None,
     prev: FrameState | None = None,
     iterations: int = 8,
     correspondence_every: int = 2,
@@ -176,10 +201,15 @@ def gauss_newton(
     u : (K,) float
     cost : float
         Final energy.
+    f : float
+        Focal length (estimated when ``fit_focal``, with the prior
+        ``weights.focal * log(f / focal_prior)^2``).
     """
     E = lmodel.basis.size
     lo, hi = lmodel.basis.lower, lmodel.basis.upper
     K = len(u) if fit_identity else 0
+    Ks = K + int(fit_focal)  # shared unknowns: identity, then log focal
+    log_f0 = np.log(focal_prior) if focal_prior else np.log(f)
     n = len(states)
     npf = 6 + E
     states = [s.copy() for s in states]
@@ -189,7 +219,7 @@ def gauss_newton(
     mu = 1e-3
     cost = np.inf
 
-    def residuals(sts, uu, linearise):
+    def residuals(sts, uu, f, linearise):
         """Stacked residual vector; and Jacobian blocks if ``linearise``."""
         rs, blocks = [], []
         total = 0.0
@@ -199,7 +229,11 @@ def gauss_newton(
             X = lmodel.positions(uu, s.e, ci) @ s.R.T + s.t
             scale = f / np.median(X[:, 2])  # px per mm at the face
             w = np.sqrt(lm_w[sel])[:, None] / scale
-            r = ((project(X, f, c) - l[sel]) * w).ravel()
+            # Jaw points count only across the outline: residual and Jacobian projected on n n^T.
+            n_ = s.lm_normal[sel]
+            across = np.any(n_ != 0, axis=1)
+            Pm = np.where(across[:, None, None], n_[:, :, None] * n_[:, None, :], np.eye(2))
+            r = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - l[sel]) * w).ravel()
             total += r @ r + weights.expression * (s.e @ s.e)
             if prev is not None:
                 dr = _rotvec(s.R @ prev.R.T)
@@ -208,78 +242,98 @@ def gauss_newton(
                           + weights.temporal_rotation * (dr @ dr))
             rs.append(r)
             if linearise:
-                Jp = project_jacobian(X, f) * w[:, :, None]  # (m, 2, 3)
+                Jp = Pm @ (project_jacobian(X, f) * w[:, :, None])  # (m, 2, 3)
                 m = sel.size
-                J = np.empty((m, 2, npf + K))
+                J = np.empty((m, 2, npf + Ks))
                 J[:, :, 0:3] = -np.einsum("mij,mjk->mik", Jp, skew(X - s.t))
                 J[:, :, 3:6] = Jp
                 JR = Jp @ s.R  # (m, 2, 3)
                 J[:, :, 6:npf] = np.einsum("mij,emj->mie", JR, lmodel.exp_basis[:, ci])
                 if K:
-                    J[:, :, npf:] = np.einsum("mij,kmj->mik", JR, lmodel.id_basis[:K, ci])
-                blocks.append(J.reshape(2 * m, npf + K))
+                    J[:, :, npf:npf + K] = np.einsum("mij,kmj->mik", JR, lmodel.id_basis[:K, ci])
+                if fit_focal:  # d pi / d log f = pi - c
+                    J[:, :, npf + K] = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - c) * w)
+                blocks.append(J.reshape(2 * m, npf + Ks))
         if fit_identity:
             total += weights.identity * (uu @ uu)
+        if fit_focal:
+            total += weights.focal * (np.log(f) - log_f0) ** 2
         return total, rs, blocks
 
     for it in range(iterations):
         if it % correspondence_every == 0:
             for s, l in zip(states, landmarks):
-                s.lm_index = lmodel.jaw_vertices(lmodel.positions(u, s.e), s.R, s.t, f, c, l)
-        cost, rs, blocks = residuals(states, u, True)
-        N = n * npf + K
-        H = np.zeros((N, N))
-        g = np.zeros(N)
+                s.lm_index, s.lm_normal = lmodel.jaw_vertices(lmodel.positions(u, s.e), s.R, s.t, f, c, l)
+        cost, rs, blocks = residuals(states, u, f, True)
+        # Normal equations in blocks: A_i (per frame), B_i (frame-identity), C (identity).
+        A, B, g_f = [], [], []
+        C = np.diag(np.r_[np.full(K, weights.identity), [weights.focal] * fit_focal]) if Ks else None
+        g_u = np.r_[weights.identity * u, [weights.focal * (np.log(f) - log_f0)] * fit_focal] if Ks else None
         for i, (r, J) in enumerate(zip(rs, blocks)):
-            a = slice(i * npf, (i + 1) * npf)
-            Jf, Ju = J[:, :npf], J[:, npf:]
-            H[a, a] += Jf.T @ Jf
-            g[a] += Jf.T @ r
             s = states[i]
-            ee = slice(i * npf + 6, (i + 1) * npf)
-            H[ee, ee] += weights.expression * np.eye(E)
-            g[ee] += weights.expression * s.e
+            Jf, Ju = J[:, :npf], J[:, npf:]
+            Ai = Jf.T @ Jf
+            gi = Jf.T @ r
+            diag = np.zeros(npf)
+            diag[6:] = weights.expression
+            gi[6:] += weights.expression * s.e
             if prev is not None:
-                H[ee, ee] += weights.temporal_expression * np.eye(E)
-                g[ee] += weights.temporal_expression * (s.e - prev.e)
-                tt = slice(i * npf + 3, i * npf + 6)
-                H[tt, tt] += weights.temporal_translation * np.eye(3)
-                g[tt] += weights.temporal_translation * (s.t - prev.t)
-                rr = slice(i * npf, i * npf + 3)
-                H[rr, rr] += weights.temporal_rotation * np.eye(3)
-                g[rr] += weights.temporal_rotation * _rotvec(s.R @ prev.R.T)
-            if K:
-                H[a, n * npf:] += Jf.T @ Ju
-                H[n * npf:, a] += Ju.T @ Jf
-                H[n * npf:, n * npf:] += Ju.T @ Ju
-                g[n * npf:] += Ju.T @ r
-        if K:
-            H[n * npf:, n * npf:] += weights.identity * np.eye(K)
-            g[n * npf:] += weights.identity * u
-        # Expressions at a bound whose gradient pushes them outwards are held there.
-        keep = np.ones(N, bool)
-        for i, s in enumerate(states):
-            ge = g[i * npf + 6:(i + 1) * npf]
-            at_lo, at_hi = s.e <= lo + 1e-9, s.e >= hi - 1e-9
-            keep[i * npf + 6:(i + 1) * npf] = ~((at_lo & (ge > 0)) | (at_hi & (ge < 0)))
-        Hk = H[np.ix_(keep, keep)]
-        step = np.zeros(N)
-        step[keep] = -np.linalg.solve(Hk + mu * np.diag(np.diag(Hk) + 1e-9), g[keep])
+                diag[6:] += weights.temporal_expression
+                gi[6:] += weights.temporal_expression * (s.e - prev.e)
+                diag[3:6] += weights.temporal_translation
+                gi[3:6] += weights.temporal_translation * (s.t - prev.t)
+                diag[0:3] += weights.temporal_rotation
+                gi[0:3] += weights.temporal_rotation * _rotvec(s.R @ prev.R.T)
+            Ai[np.diag_indices(npf)] += diag
+            # Expressions at a bound whose gradient pushes them outwards are held there.
+            ge = gi[6:]
+            held = np.r_[np.zeros(6, bool), ((s.e <= lo + 1e-9) & (ge > 0)) | ((s.e >= hi - 1e-9) & (ge < 0))]
+            Ai[held, :] = 0.0
+            Ai[:, held] = 0.0
+            Ai[held, held] = 1.0
+            gi[held] = 0.0
+            Ai[np.diag_indices(npf)] += mu * (np.diag(Ai) + 1e-9)
+            A.append(Ai)
+            g_f.append(gi)
+            if Ks:
+                Bi = Jf.T @ Ju
+                Bi[held] = 0.0
+                B.append(Bi)
+                C += Ju.T @ Ju
+                g_u += Ju.T @ r
+        steps_f = []
+        du = None
+        if Ks:
+            # Schur complement: eliminate the per-frame blocks, solve for the identity, back-substitute.
+            C[np.diag_indices(Ks)] += mu * np.diag(C)
+            S, rhs = C.copy(), g_u.copy()
+            AiB, Aig = [], []
+            for Ai, Bi, gi in zip(A, B, g_f):
+                X = np.linalg.solve(Ai, np.column_stack([Bi, gi]))
+                AiB.append(X[:, :Ks])
+                Aig.append(X[:, Ks])
+                S -= Bi.T @ X[:, :Ks]
+                rhs -= Bi.T @ X[:, Ks]
+            du = -np.linalg.solve(S, rhs)
+            steps_f = [-(x + y @ du) for x, y in zip(Aig, AiB)]
+        else:
+            steps_f = [-np.linalg.solve(Ai, gi) for Ai, gi in zip(A, g_f)]
+        step_max = max(np.abs(np.concatenate(steps_f)).max(), np.abs(du).max() if Ks else 0.0)
         trial = []
-        for i, s in enumerate(states):
-            d = step[i * npf:(i + 1) * npf]
+        for s, d in zip(states, steps_f):
             e_new = np.clip(s.e + d[6:], lo, hi)
-            trial.append(FrameState(rodrigues(d[:3]) @ s.R, s.t + d[3:6], e_new, s.lm_index))
-        u_new = u + step[n * npf:] if K else u
-        new_cost = residuals(trial, u_new, False)[0]
+            trial.append(FrameState(rodrigues(d[:3]) @ s.R, s.t + d[3:6], e_new, s.lm_index, s.lm_normal))
+        u_new = u + du[:K] if K else u
+        f_new = f * np.exp(du[K]) if fit_focal else f
+        new_cost = residuals(trial, u_new, f_new, False)[0]
         if new_cost <= cost:
-            states, u, cost = trial, u_new, new_cost
+            states, u, f, cost = trial, u_new, f_new, new_cost
             mu = max(mu * 0.3, 1e-6)
         else:
             mu *= 10.0
-        if np.abs(step).max() < 1e-5:
+        if step_max < 1e-5:
             break
-    return states, u, cost
+    return states, u, cost, f
 
 
 def _rotvec(R: np.ndarray) -> np.ndarray:

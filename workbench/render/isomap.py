@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from workbench.render.raster import Raster, rasterize
+from workbench.render.raster import rasterize
 
 
 def texture_pixels(texcoords: np.ndarray, size: int) -> np.ndarray:
@@ -94,13 +94,13 @@ def extract_isomap(
 
     A, B, C = (X_cam[F[tri, k]] for k in range(3))
     n = np.cross(B - A, C - A)
-    facing = np.einsum("ij,ij->i", n, P) / np.maximum(np.linalg.norm(n, axis=1) * np.linalg.norm(P, axis=1),
-                                                      1e-12)
+    norm = np.linalg.norm(n, axis=1) * np.linalg.norm(P, axis=1)
+    facing = np.einsum("ij,ij->i", n, P) / np.maximum(norm, 1e-12)  # cos(normal, view ray)
     visible = inside & (facing < -facing_threshold)
 
     img = rasterize(uv, X_cam[:, 2], F, w, h, bbox="mesh")
     if visible.any():
-        zb = _zbuffer_at(img, p[visible])
+        zb = img.depth_at(p[visible])
         ok = P[visible, 2] <= zb * (1.0 + depth_tolerance)
         visible[np.flatnonzero(visible)[~ok]] = False
 
@@ -113,17 +113,6 @@ def extract_isomap(
     mask[cov] = visible
     iso[~mask] = 0
     return iso, mask
-
-
-def _zbuffer_at(r: Raster, p: np.ndarray) -> np.ndarray:
-    """Z-buffer depth of raster ``r`` at the pixel nearest each point (n, 2); inf outside the box or empty."""
-    h, w = r.depth.shape
-    j = np.rint(p[:, 0]).astype(np.int64) - r.x0
-    i = np.rint(p[:, 1]).astype(np.int64) - r.y0
-    out = np.full(len(p), np.inf)
-    ok = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-    out[ok] = r.depth[i[ok], j[ok]]
-    return out
 
 
 def render_textured(
@@ -176,8 +165,7 @@ def render_textured(
     return image, mask
 
 
-def fill_holes(isomap: np.ndarray, mask: np.ndarray, *, erode: int = 0, mirror: bool = False,
-               smooth: float = 0.0) -> np.ndarray:
+def fill_holes(isomap: np.ndarray, mask: np.ndarray, *, erode: int = 0, smooth: float = 0.0) -> np.ndarray:
     """Fill the texels outside ``mask`` with the colour of the nearest texel inside.
 
     Parameters
@@ -188,11 +176,6 @@ def fill_holes(isomap: np.ndarray, mask: np.ndarray, *, erode: int = 0, mirror: 
     erode : int
         First shrink ``mask`` by this many texels (drops the unreliable rim of
         samples next to the silhouette, where background bleeds in).
-    mirror : bool
-        Before the nearest-colour fill, copy the left-right mirrored texel
-        where that one is valid: the SFM's UV layout is symmetric about
-        ``s = 0.5``, so a face side hidden by a head turn takes the other
-        side's skin instead of streaks.
     smooth : float
         Gaussian sigma (texels) applied to the filled texels only, which hides
         the streaks of nearest-colour filling.
@@ -206,19 +189,13 @@ def fill_holes(isomap: np.ndarray, mask: np.ndarray, *, erode: int = 0, mirror: 
         valid = cv2.erode(valid, np.ones((2 * erode + 1, 2 * erode + 1), np.uint8))
     if not valid.any():
         raise ValueError("the isomap has no valid texel to fill from")
-    isomap = np.asarray(isomap, dtype=np.float32)
-    if mirror:
-        take = (valid == 0) & (valid[:, ::-1] == 1)
-        isomap = isomap.copy()
-        isomap[take] = isomap[:, ::-1][take]
-        valid = valid | take.astype(np.uint8)
     # distanceTransform measures distance to the nearest zero: make valid texels the zeros.
     _, labels = cv2.distanceTransformWithLabels(1 - valid, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
     iy, ix = np.nonzero(valid)  # each valid texel has its own label; map labels back to texels
     source = np.zeros((labels.max() + 1, 2), np.int64)
     source[labels[iy, ix]] = np.stack([iy, ix], -1)
     sy, sx = source[labels, 0], source[labels, 1]
-    out = isomap[sy, sx]
+    out = np.asarray(isomap, dtype=np.float32)[sy, sx]
     if smooth > 0:
         blurred = cv2.GaussianBlur(out, (0, 0), smooth)
         holes = valid == 0

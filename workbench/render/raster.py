@@ -87,6 +87,19 @@ class Raster:
         out[self.triangle < 0] = 0
         return out
 
+    def depth_at(self, points: np.ndarray) -> np.ndarray:
+        """Z-buffer depth (n,) at the pixel nearest each image point (n, 2); inf where empty or outside the box.
+
+        ``points`` are image pixel coordinates, not box coordinates.
+        """
+        h, w = self.depth.shape
+        j = np.rint(points[:, 0]).astype(np.int64) - self.x0
+        i = np.rint(points[:, 1]).astype(np.int64) - self.y0
+        out = np.full(len(points), np.inf)
+        ok = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        out[ok] = self.depth[i[ok], j[ok]]
+        return out
+
     def full(self, array: np.ndarray, fill) -> np.ndarray:
         """Paste a per-pixel ``(h, w, ...)`` array of the box into a full image filled with ``fill``."""
         out = np.full((self.height, self.width) + array.shape[2:], fill, dtype=array.dtype)

@@ -35,7 +35,7 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
     Returns
     -------
     (h, w, 3) uint8
-        A copy with the wireframe (blue), fitted landmarks (red) and detected
+        A copy with the half-transparent wireframe (blue), fitted landmarks (red) and detected
         landmarks (green); invalid frames get a red note.
     """
     out = frame.copy()
@@ -53,7 +53,9 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
         front = np.einsum("ij,ij->i", n, X[F[:, 0]]) < 0
         e = mesh_edges(F[front]) if edges is None else edges
         pts = np.round(uv[e] * (1 << sub)).astype(np.int32)
-        cv2.polylines(out, list(pts), False, MESH, 1, cv2.LINE_AA, sub)
+        layer = out.copy()
+        cv2.polylines(layer, list(pts), False, MESH, 1, cv2.LINE_AA, sub)
+        out = cv2.addWeighted(layer, 0.5, out, 0.5, 0.0)  # half-transparent, so the face stays visible
     for arr, color, r in ((perf.fitted_landmarks[t], FITTED, 3), (perf.landmarks[t], DETECTED, 2)):
         for p in arr[np.all(np.isfinite(arr), axis=1)]:
             cv2.circle(out, tuple(np.round(p * (1 << sub)).astype(int)), r << sub, color, -1, cv2.LINE_AA, sub)
