@@ -79,8 +79,9 @@ def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still
     from workbench.evaluate.synth import make_synthetic
 
     basis = expression_basis(model, "extended")
+    flat = np.full((64, 64, 3), 128.0, np.float32)  # landmarks only: no frame is rendered
     syn = make_synthetic(model, basis, n_frames=n_frames, still_frames=still_frames, noise_px=noise_px,
-                         seed=seed)
+                         seed=seed, texture=flat)
     T = syn.landmarks.shape[0]
     L = syn.noisy_landmarks
     size = syn.image_size
@@ -161,17 +162,19 @@ def run(args) -> int:
     print(f"image_0010 vs human ground truth: ours {acc['image_0010_nme']:.4f} (target <= 0.05)"
           + (f", eos {acc['image_0010_nme_eos']:.4f}" if "image_0010_nme_eos" in acc else ""))
 
-    syn = synthetic_accuracy(model, peer)
-    print("\n== synthetic video, ground-truth landmarks + 1 px noise ==")
-    print(f"  identity error (mean per-vertex, mm): ours {syn['identity_error_mm']:.2f}"
-          + (f", eos per-frame average {syn['identity_error_mm_eos']:.2f}, ratio "
-             f"{syn['identity_error_mm'] / syn['identity_error_mm_eos']:.2f} (target <= 0.5)"
-             if "identity_error_mm_eos" in syn else ""))
-    print(f"  median rotation error (deg): ours {syn['rotation_error_deg_median']:.2f} (target < 2)"
-          + (f", eos {syn['rotation_error_deg_median_eos']:.2f}" if "rotation_error_deg_median_eos" in syn else ""))
-    print(f"  focal length error: {100 * syn['focal_error_rel']:.1f} %")
-    print(f"  still-head jitter (px/frame): input {syn['jitter_input_px']:.3f}, ours {syn['jitter_px']:.3f}"
-          + (f", eos {syn['jitter_px_eos']:.3f}" if "jitter_px_eos" in syn else ""))
+    print("\n== synthetic videos (90 frames, 30 still), ground-truth landmarks + 1 px noise ==")
+    print(f"{'seed':>4s} {'id err mm':>10s} {'eos':>7s} {'ratio':>6s} {'rot deg':>8s} {'eos':>6s} "
+          f"{'focal err':>9s} {'jitter px':>9s} {'eos':>6s} {'input':>6s}")
+    rows = [synthetic_accuracy(model, peer, seed=seed) for seed in args.seeds]
+    for seed, r in zip(args.seeds, rows):
+        e = lambda k: f"{r[k]:6.2f}" if k in r else "     -"  # noqa: E731
+        ratio = f"{r['identity_error_mm'] / r['identity_error_mm_eos']:6.2f}" if peer else "     -"
+        print(f"{seed:4d} {r['identity_error_mm']:10.2f} {e('identity_error_mm_eos'):>7s} {ratio} "
+              f"{r['rotation_error_deg_median']:8.2f} {e('rotation_error_deg_median_eos')} "
+              f"{100 * r['focal_error_rel']:8.1f}% {r['jitter_px']:9.3f} {e('jitter_px_eos')} {r['jitter_input_px']:6.2f}")
+    if peer is not None:
+        ratio = np.mean([r["identity_error_mm"] / r["identity_error_mm_eos"] for r in rows])
+        print(f"mean identity-error ratio ours/eos {ratio:.2f} (target <= 0.5); rotation target < 2 deg median")
 
     print("\n== speed, ms per frame (d18 rescaled and padded to 16:9; identity known) ==")
     print(f"{'size':>10s} {'tracking':>9s} {'fit':>7s} {'total':>7s} {'paper':>7s} {'ratio':>6s} {'eos':>7s}")

@@ -19,4 +19,5 @@ def add_commands(sub) -> None:
     f = bsub.add_parser("fit", help="fitting accuracy and speed against eos-py and the paper")
     f.add_argument("--no-eos", action="store_true", help="leave the eos-py peer out")
     f.add_argument("--frames", type=int, default=120, help="frames per resolution in the speed table")
+    f.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="synthetic sequences")
     f.set_defaults(func=_bench_fit)
