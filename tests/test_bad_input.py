@@ -129,3 +129,17 @@ def test_performance_round_trip_and_model_check(tmp_path, model):
     assert perf.meta["model_checksum"] == model.checksum and perf.meta["version"] == 1
     with pytest.raises(FormatVersionError, match="checksum"):
         load_performance(path, model_checksum="0" * 16)
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    from workbench.core.io import atomic_path
+
+    out = tmp_path / "x.txt"
+    with atomic_path(out) as tmp:
+        tmp.write_text("ok")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
