@@ -155,3 +155,14 @@ def test_cli(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
     src = open_frames(tmp_path / "s" / "video.mp4")
     assert (src.frame_count, src.width, src.height) == (3, 96, 80)
+
+
+def test_synth_command_writes_video_and_ground_truth(tmp_path):
+    from workbench.cli import main
+
+    out = tmp_path / "syn"
+    assert main(["synth", "-o", str(out), "--frames", "4", "--size", "160x120", "--seed", "3"]) == 0
+    src = open_frames(out / "video.mp4")
+    assert (src.frame_count, src.width, src.height) == (4, 160, 120)
+    with np.load(out / "ground_truth.npz") as z:
+        assert z["landmarks"].shape == (4, 68, 2) and z["rotation"].shape == (4, 3, 3)
