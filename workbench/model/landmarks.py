@@ -5,6 +5,8 @@ Indices are 0-based. "Right" is the subject's right (the image's left).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 N_LANDMARKS = 68
@@ -44,3 +46,68 @@ def normalised_error(pred: np.ndarray, ref: np.ndarray, points: np.ndarray) -> n
     """
     d = np.linalg.norm(pred[..., points, :] - ref[..., points, :], axis=-1).mean(axis=-1)
     return d / interocular(ref)
+
+
+GROUPS_FILE = "landmark_groups.json"
+
+
+@dataclass(frozen=True)
+class LandmarkGroups:
+    """Named landmark groups and the related pairs (data: ``model/data/landmark_groups.json``).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Group names in file order (the HMM's hidden states).
+    indices : tuple of (n_g,) int arrays
+        Landmarks of each group, in drawing order.
+    related : frozenset of frozenset
+        Unordered pairs of related group names.
+    """
+
+    names: tuple
+    indices: tuple
+    related: frozenset
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def is_related(self, a: str, b: str) -> bool:
+        return frozenset((a, b)) in self.related
+
+
+def load_groups(path=None) -> LandmarkGroups:
+    """Read a landmark-group file (default: the package's iBUG-68 groups).
+
+    Raises
+    ------
+    InputFileError
+        Not valid JSON, wrong version, unknown group in ``related``, index out of 0..67.
+    """
+    import json
+    from pathlib import Path
+
+    from workbench.core.errors import InputFileError
+
+    path = Path(path) if path is not None else Path(__file__).with_name("data") / GROUPS_FILE
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputFileError(path, f"cannot read landmark groups ({exc})") from None
+    if doc.get("version") != 1:
+        raise InputFileError(path, f"landmark-group file version {doc.get('version')!r} is not supported (1)")
+    groups = doc.get("groups", {})
+    names = tuple(groups)
+    indices = tuple(np.asarray(groups[n], dtype=np.int64) for n in names)
+    for n, idx in zip(names, indices):
+        if idx.size < 2 or idx.min() < 0 or idx.max() >= N_LANDMARKS:
+            raise InputFileError(path, f"group {n!r} needs >= 2 landmark indices in 0..67")
+    related = []
+    for pair in doc.get("related", []):
+        if len(pair) != 2 or not set(pair) <= set(names):
+            raise InputFileError(path, f"related pair {pair!r} names an unknown group")
+        related.append(frozenset(pair))
+    return LandmarkGroups(names, indices, frozenset(related))
