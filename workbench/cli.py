@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from workbench.core.errors import WorkbenchError
 
 
@@ -53,6 +55,48 @@ def cmd_fit(args) -> int:
     return 0
 
 
+def cmd_sketch(args) -> int:
+    from workbench.core.errors import InputFileError
+    from workbench.fitting.performance import load_performance
+    from workbench.model.landmarks import load_groups
+    from workbench.sketch.edit import file_checksum, map_sketch
+    from workbench.sketch.mapping import SIGMA, load_matcher
+    from workbench.sketch.strokes import load_sketch
+
+    perf = load_performance(args.performance)
+    sketch = load_sketch(args.strokes)
+    t0 = sketch.frame if args.frame is None else args.frame
+    if args.frame is not None and args.frame != sketch.frame:
+        raise InputFileError(args.strokes, f"strokes were drawn on frame {sketch.frame}, not on --frame {args.frame}")
+    if not 0 <= t0 < perf.n_frames:
+        raise InputFileError(args.performance, f"has no frame {t0} (it has {perf.n_frames})")
+    if tuple(sketch.image_size) != tuple(int(v) for v in perf.image_size):
+        raise InputFileError(args.strokes, f"image_size {list(sketch.image_size)} differs from the video's "
+                                           f"{perf.image_size.tolist()}")
+    if not perf.valid[t0]:
+        raise InputFileError(args.performance, f"frame {t0} has no face "
+                                               f"({perf.meta.get('reasons', {}).get(str(t0), 'not fitted')})")
+    groups = load_groups()
+    sigma = args.sigma or SIGMA
+    matcher = load_matcher(args.matcher, groups, sigma)
+    kw = {} if args.weight is None else {"weight": args.weight}
+    edit = map_sketch(perf.landmarks[t0], sketch, matcher=matcher, groups=groups, sigma=sigma,
+                      performance_checksum=file_checksum(args.performance), **kw)
+    names = groups.names
+    for k, m in enumerate(edit.matches):
+        if m.group is None:
+            dist = "" if not np.isfinite(m.distance) else f" d={m.distance:.3f}"
+            print(f"stroke {k}: rejected ({m.reason}){dist}")
+        else:
+            ru = names[m.runner_up] if m.runner_up is not None else "-"
+            print(f"stroke {k}: {names[m.group]:20s} d={m.distance:.3f}  P={m.probability:.3f}  runner-up {ru}")
+    edit.save(args.output)
+    moved = np.linalg.norm(edit.edited_landmarks - edit.landmarks, axis=1)
+    print(f"wrote {args.output}: {int(edit.edited.sum())} landmarks edited, largest move {moved.max():.1f} px "
+          f"(matcher {matcher.name}, sigma {sigma}, shape weight {edit.weight})")
+    return 0
+
+
 def cmd_show(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.video.io import VideoWriter, open_frames
@@ -68,8 +112,17 @@ def cmd_show(args) -> int:
 
         from workbench.core.io import atomic_path
 
-        t = args.frame or 0
-        img = draw_overlay(src.read(first + t), perf, t)
+        if args.edit:
+            from workbench.model.landmarks import load_groups
+            from workbench.sketch.edit import load_edit
+            from workbench.viz.sketch_view import draw_sketch
+
+            edit = load_edit(args.edit)
+            t = edit["frame"] if args.frame is None else args.frame
+            img = draw_sketch(src.read(first + t), edit, load_groups().names)
+        else:
+            t = args.frame or 0
+            img = draw_overlay(src.read(first + t), perf, t)
         with atomic_path(out) as tmp:
             if not cv2.imwrite(str(tmp), img):
                 raise WorkbenchError(f"{out}: cannot write an image of this type")
@@ -154,7 +207,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--video", help="video file (default: the one named in the Performance file)")
     s.add_argument("--frame", type=int, help="one frame (PNG output)")
     s.add_argument("--frames", type=_range, help="frame range start:stop (video output)")
+    s.add_argument("--edit", help="a sketch-edit file (.json): draw the strokes and the landmark edit")
     s.set_defaults(func=cmd_show)
+
+    k = sub.add_parser("sketch", help="map strokes drawn on a frame to landmark groups and deform them")
+    k.add_argument("performance", help="Performance file (.npz)")
+    k.add_argument("--strokes", required=True, help="stroke file (.json, docs/formats.md)")
+    k.add_argument("--frame", type=int, help="frame the strokes were drawn on (default: the stroke file's)")
+    k.add_argument("-o", "--output", required=True, help="edit file to write (.json)")
+    k.add_argument("--matcher", default="hmm", help="sketch matcher plugin: hmm (default), geometry, learned")
+    k.add_argument("--sigma", type=float, help="emission width in outer-eye-corner distances (default 0.1)")
+    k.add_argument("--weight", type=float, help="weight of the shape prior of eq. 7 (default 0.05)")
+    k.set_defaults(func=cmd_sketch)
 
     d = sub.add_parser("demo", help="run the pipeline on the shared demo video")
     d.add_argument("-o", "--output", default="out/demo", help="output directory (default out/demo)")

@@ -4,6 +4,8 @@ Groups (declared in ``setup.cfg`` under ``[options.entry_points]``):
 
 ``workbench.landmark_detectors``
     factories returning a :class:`workbench.fitting.landmarks.LandmarkDetector`.
+``workbench.sketch_matchers``
+    factories ``(groups, sigma)`` returning a :class:`workbench.sketch.mapping.StrokeMatcher`.
 
 A third party adds a plugin the same way, in its own package's metadata.
 """
@@ -15,7 +17,7 @@ from typing import Any
 
 from workbench.core.errors import WorkbenchError
 
-GROUPS = ("workbench.landmark_detectors",)
+GROUPS = ("workbench.landmark_detectors", "workbench.sketch_matchers")
 
 
 def available(group: str) -> dict:

@@ -9,6 +9,12 @@ def _bench_fit(args) -> int:
     return run(args)
 
 
+def _bench_sketch(args) -> int:
+    from workbench.evaluate.bench_sketch import run
+
+    return run(args)
+
+
 def add_commands(sub) -> None:
     """Register ``synth`` and ``bench`` on the ``workbench`` sub-parser ``sub``."""
     from workbench.evaluate import synth
@@ -21,3 +27,8 @@ def add_commands(sub) -> None:
     f.add_argument("--frames", type=int, default=120, help="frames per resolution in the speed table")
     f.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="synthetic sequences")
     f.set_defaults(func=_bench_fit)
+    s = bsub.add_parser("sketch", help="stroke benchmark: HMM against the two baselines")
+    s.add_argument("--every", type=int, default=12, help="use every N-th frame of d18 and d13")
+    s.add_argument("--sketches", type=int, default=10, help="sketches per frame and set")
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=_bench_sketch)

@@ -28,20 +28,37 @@ def denormalise(points: np.ndarray, origin: np.ndarray, scale: float) -> np.ndar
     return np.asarray(points) * scale + origin
 
 
-def resample(points: np.ndarray, n: int) -> np.ndarray:
-    """``n`` points equally spaced by arc length along a polyline (m, 2) -> (n, 2).
+def resample_sizes(points: np.ndarray, sizes) -> dict:
+    """Resample a polyline (m, 2) by arc length to each of ``sizes`` points at once.
 
     Repeated points are dropped first; the first and last points are kept.
+
+    Returns
+    -------
+    dict
+        n -> (n, 2) float.
     """
     p = np.asarray(points, dtype=np.float64)
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    keep = np.r_[True, seg > 0]
-    p, seg = p[keep], seg[seg > 0]
-    if len(p) == 1:
-        return np.repeat(p, n, axis=0)
-    arc = np.r_[0.0, np.cumsum(seg)]
-    at = np.linspace(0.0, arc[-1], n)
-    return np.column_stack([np.interp(at, arc, p[:, 0]), np.interp(at, arc, p[:, 1])])
+    seg = np.sqrt(np.sum(np.diff(p, axis=0) ** 2, axis=1))
+    moving = seg > 0
+    if not moving.any():
+        return {n: np.repeat(p[:1], n, axis=0) for n in sizes}
+    keep = np.concatenate(([True], moving))
+    p = p[keep]
+    arc = np.concatenate(([0.0], np.cumsum(seg[moving])))
+    sizes = list(sizes)
+    at = np.concatenate([np.linspace(0.0, arc[-1], n) for n in sizes])
+    x, y = np.interp(at, arc, p[:, 0]), np.interp(at, arc, p[:, 1])
+    out, start = {}, 0
+    for n in sizes:
+        out[n] = np.stack([x[start:start + n], y[start:start + n]], axis=1)
+        start += n
+    return out
+
+
+def resample(points: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points equally spaced by arc length along a polyline (m, 2) -> (n, 2)."""
+    return resample_sizes(points, (n,))[n]
 
 
 def stroke_distance(stroke: np.ndarray, group: np.ndarray) -> tuple[float, bool, np.ndarray]:

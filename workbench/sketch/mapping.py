@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from workbench.model.landmarks import LandmarkGroups
-from workbench.sketch.keypoints import stroke_distance
+from workbench.sketch.keypoints import resample_sizes
 
 #: Default emission width in face units (outer-eye-corner distance). See docs/sketch.md.
 SIGMA = 0.1
@@ -80,14 +80,38 @@ class StrokeMatcher(Protocol):
 
 
 def distance_matrix(strokes: list, groups: list, usable: np.ndarray) -> tuple[np.ndarray, list]:
-    """d(S_k, G_j) for every usable stroke and group; (K, G) float (inf where unusable) and key points."""
+    """d(S_k, G_j) for every usable stroke and group.
+
+    Each stroke is resampled once to every distinct group size, and compared
+    with all groups at once, in both directions.
+
+    Returns
+    -------
+    D : (K, G) float
+        inf where the stroke is unusable.
+    keys : list of list of (n_j, 2) float or None
+        ``keys[k][j]``: stroke k's key points in group j's order.
+    """
     D = np.full((len(strokes), len(groups)), np.inf)
     keys = [[None] * len(groups) for _ in strokes]
+    sizes = sorted({len(g) for g in groups})
+    offset = dict(zip(sizes, np.concatenate(([0], np.cumsum(sizes)[:-1]))))
+    # Gather indices into the concatenated resampled stroke, forwards and reversed, group by group.
+    fwd = np.concatenate([offset[len(g)] + np.arange(len(g)) for g in groups])
+    rev = np.concatenate([offset[len(g)] + np.arange(len(g))[::-1] for g in groups])
+    starts = np.concatenate(([0], np.cumsum([len(g) for g in groups])[:-1]))
+    counts = np.array([len(g) for g in groups], dtype=np.float64)
+    Gcat = np.concatenate(groups)
     for k, s in enumerate(strokes):
         if not usable[k]:
             continue
+        kps = resample_sizes(s, sizes)
+        cat = np.concatenate([kps[n] for n in sizes])
+        d_f = np.add.reduceat(np.sqrt(np.sum((cat[fwd] - Gcat) ** 2, axis=1)), starts) / counts
+        d_r = np.add.reduceat(np.sqrt(np.sum((cat[rev] - Gcat) ** 2, axis=1)), starts) / counts
+        D[k] = np.minimum(d_f, d_r)
         for j, g in enumerate(groups):
-            D[k, j], _, keys[k][j] = stroke_distance(s, g)
+            keys[k][j] = kps[len(g)][::-1] if d_r[j] < d_f[j] else kps[len(g)]
     return D, keys
 
 
@@ -191,3 +215,15 @@ class HMMMatcher:
                 out.append(StrokeMatch(j, "", float(D[k, j]), float(P[k, j]), _runner_up(P[k], D[k], j),
                                        keys[k][j]))
         return out
+
+
+def hmm_factory(groups: LandmarkGroups, sigma: float = SIGMA) -> HMMMatcher:
+    """Entry point of the ``hmm`` sketch matcher (the paper's)."""
+    return HMMMatcher(groups, sigma)
+
+
+def load_matcher(name: str, groups: LandmarkGroups, sigma: float = SIGMA) -> StrokeMatcher:
+    """Sketch-matcher plugin ``name`` (entry-point group ``workbench.sketch_matchers``)."""
+    from workbench.plugins import load
+
+    return load("workbench.sketch_matchers", name, StrokeMatcher, groups=groups, sigma=sigma)
