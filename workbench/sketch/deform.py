@@ -13,8 +13,10 @@ segment d^ = g^_{i+1} - g^_i is
 
     d/d(d^) [1 - cos] = -(e - cos * e^) / |d^|,   e = d/|d|, e^ = d^/|d^|,
 
-and, as the paper does, |d^| in the denominator is replaced by the original
-|d| (this keeps the step bounded when a stroke collapses a segment).
+The paper replaces |d^| in the denominator by the original |d|. That moves
+the stationary point away from the minimum of E when a stroke rescales the
+group, so we keep the exact |d^| and only floor it at a quarter of |d| (a
+stroke that collapses a segment cannot blow the step up).
 Gradient descent with backtracking, from g^ = s, stops when the energy
 changes by less than ``tol`` relatively.
 """
@@ -59,8 +61,9 @@ def _gradient(gh, s, d0, w, grad):
         ex, ey = d0[i, 0] / m, d0[i, 1] / m
         hx, hy = dx / n, dy / n
         c = ex * hx + ey * hy
-        gx = -w * (ex - c * hx) / m  # the paper's approximation |d^| ~ |d|
-        gy = -w * (ey - c * hy) / m
+        den = max(n, 0.25 * m)  # exact |d^|, floored (see the module docstring)
+        gx = -w * (ex - c * hx) / den
+        gy = -w * (ey - c * hy) / den
         grad[i + 1, 0] += gx
         grad[i + 1, 1] += gy
         grad[i, 0] -= gx
