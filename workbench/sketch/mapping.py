@@ -5,7 +5,9 @@ order. Initial probabilities are uniform (1 / N_G). The emission is
 
     P(S | G) = exp(-d(S, G)^2 / (2 sigma^2))  if d(S, G) <= 3 sigma, else 0,
 
-with d the mean key-point distance in face units (:mod:`keypoints`). The
+with d the mean key-point distance in face units (:mod:`keypoints`), divided
+by the square root of the group's length where it exceeds one unit
+(:func:`group_scale`). The
 transition matrix has 1 everywhere and ``related_factor`` (2) for related
 pairs, rows normalised. The most probable state sequence is found by Viterbi
 in log space. A stroke whose emission is zero for every group is rejected
@@ -79,11 +81,23 @@ class StrokeMatcher(Protocol):
         """
 
 
+def group_scale(groups: list) -> np.ndarray:
+    """(G,) divisor of each group's key-point distance: sqrt(max(1, polyline length)) in face units.
+
+    A long group (the jaw is about 3 eye-corner distances long) is edited by
+    larger absolute amounts and drawn more partially than a short one; without
+    this, half of the noisy jaw strokes fell beyond 3 sigma (docs/sketch.md).
+    """
+    length = np.array([np.sqrt(np.sum(np.diff(g, axis=0) ** 2, axis=1)).sum() for g in groups])
+    return np.sqrt(np.maximum(length, 1.0))
+
+
 def distance_matrix(strokes: list, groups: list, usable: np.ndarray) -> tuple[np.ndarray, list]:
     """d(S_k, G_j) for every usable stroke and group.
 
-    Each stroke is resampled once to every distinct group size, and compared
-    with all groups at once, in both directions.
+    d is the mean distance of corresponding key points (the better stroke
+    direction), divided by :func:`group_scale`. Each stroke is resampled once
+    to every distinct group size and compared with all groups at once.
 
     Returns
     -------
@@ -100,7 +114,7 @@ def distance_matrix(strokes: list, groups: list, usable: np.ndarray) -> tuple[np
     fwd = np.concatenate([offset[len(g)] + np.arange(len(g)) for g in groups])
     rev = np.concatenate([offset[len(g)] + np.arange(len(g))[::-1] for g in groups])
     starts = np.concatenate(([0], np.cumsum([len(g) for g in groups])[:-1]))
-    counts = np.array([len(g) for g in groups], dtype=np.float64)
+    counts = np.array([len(g) for g in groups], dtype=np.float64) * group_scale(groups)
     Gcat = np.concatenate(groups)
     for k, s in enumerate(strokes):
         if not usable[k]:
