@@ -296,3 +296,19 @@ def test_sketch_command_refuses_a_mismatch(tmp_path, d18_fit, capsys):
     assert "image_size [640, 480] differs" in capsys.readouterr().err and not out.exists()
     assert main(["sketch", str(perf_path), "--frame", "5", "--strokes", str(sp), "-o", str(out)]) != 0
     assert "drawn on frame 3" in capsys.readouterr().err
+
+
+def test_builtin_demo_sketch_maps_as_documented(frame40):
+    from workbench.core.paths import demo_strokes
+    from workbench.sketch.mapping import load_matcher
+
+    sketch = load_sketch(demo_strokes())
+    edit = map_sketch(frame40, sketch)
+    got = [None if m.group is None else NAMES[m.group] for m in edit.matches]
+    assert got == ["upper_outer_lip", "lower_outer_lip", "right_eyebrow", "left_lower_eyelid",
+                   "left_upper_eyelid", None]
+    geo = map_sketch(frame40, sketch, matcher=load_matcher("geometry", GROUPS))
+    assert NAMES[geo.matches[4].group] == "left_eyebrow"  # docs/sketch.md: the order decides
+    # Bigger mouth: the deformed outer lips span wider and taller than the originals.
+    lips = np.r_[48:60]
+    assert np.ptp(edit.edited_landmarks[lips], axis=0).min() > 1.15 * np.ptp(frame40[lips], axis=0).min()

@@ -169,8 +169,8 @@ def cmd_models_info(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """Fit the shared demo video and draw the fit on it."""
-    from workbench.core.paths import demo_video
+    """Fit the shared demo video, draw the fit, map the built-in sketch."""
+    from workbench.core.paths import demo_strokes, demo_video
 
     out = Path(args.output)
     video = demo_video()
@@ -181,6 +181,11 @@ def cmd_demo(args) -> int:
         rc = main(["show", str(perf), "-o", str(out / "d18.overlay.mp4")])
     if rc == 0:
         rc = main(["show", str(perf), "--frame", "40", "-o", str(out / "d18.overlay_40.png")])
+    if rc == 0:
+        edit = out / "d18.edit.json"
+        rc = main(["sketch", str(perf), "--strokes", str(demo_strokes()), "-o", str(edit)])
+        if rc == 0:
+            rc = main(["show", str(perf), "--edit", str(edit), "-o", str(out / "d18.sketch_40.png")])
     return rc
 
 

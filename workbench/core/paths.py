@@ -16,3 +16,8 @@ def shared_dir() -> Path:
 def demo_video() -> Path:
     """The shared video the demo runs on."""
     return shared_dir() / "data" / "videos" / "liveportrait_d18.mp4"
+
+
+def demo_strokes() -> Path:
+    """The demo's built-in sketch on frame 40 of the demo video (bigger mouth, raised brow, ...)."""
+    return Path(__file__).resolve().parents[1] / "sketch" / "data" / "demo_strokes_d18.json"
