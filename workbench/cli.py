@@ -97,6 +97,85 @@ def cmd_sketch(args) -> int:
     return 0
 
 
+def cmd_edit(args) -> int:
+    import time
+
+    from workbench.core.errors import InputFileError
+    from workbench.fitting.performance import load_performance
+    from workbench.model.sfm import load_model
+    from workbench.sketch.edit import load_edit
+    from workbench.transfer.edit import checksum, reprojection_residual, transfer_edit
+    from workbench.transfer.solvers import TransferWeights
+
+    perf = load_performance(args.performance)
+    perf_sum = checksum(args.performance)
+    if (args.sketch is None) == (args.strokes is None):
+        raise WorkbenchError("give exactly one of --sketch EDIT.json or --strokes STROKES.json")
+    if args.strokes:
+        sketch_path = Path(args.output).with_suffix(".sketch.json")
+        rc = main(["sketch", args.performance, "--strokes", args.strokes, "-o", str(sketch_path)]
+                  + (["--frame", str(args.frame)] if args.frame is not None else []))
+        if rc:
+            return rc
+    else:
+        sketch_path = Path(args.sketch)
+    doc = load_edit(sketch_path)
+    if doc.get("performance_checksum") != perf_sum:
+        raise InputFileError(sketch_path, f"was made for another Performance file (checksum "
+                                          f"{doc.get('performance_checksum')}; {args.performance} has {perf_sum})")
+    t0 = int(doc["frame"])
+    L = np.asarray(doc["landmarks"], dtype=float)
+    Lh = np.asarray(doc["edited_landmarks"], dtype=float)
+    edited = np.zeros(68, bool)
+    edited[np.asarray(doc.get("edited", []), dtype=int)] = True
+    if L.shape != (68, 2) or Lh.shape != (68, 2):
+        raise InputFileError(sketch_path, "landmarks and edited_landmarks must be 68 x 2")
+    if not np.all(np.isfinite(Lh)):
+        raise InputFileError(sketch_path, "edited_landmarks contain NaN or infinite values")
+    model = load_model()
+    w = TransferWeights(smooth=args.ws, identity=args.wr, landmark=args.wl)
+    t_start = time.perf_counter()
+    edit = transfer_edit(perf, t0, L, Lh, edited, model.boundary_loop, method=args.method, weights=w,
+                         jaw_release_mm=args.jaw_release,
+                         meta={"performance_checksum": perf_sum, "performance": str(Path(args.performance).resolve()),
+                               "sketch": str(Path(sketch_path).resolve())})
+    total = time.perf_counter() - t_start
+    res, ids = reprojection_residual(perf, edit, t0)
+    on_boundary = np.isin(perf.landmark_vertices[t0, ids], model.boundary_loop)
+    sel = edited[ids] & ~on_boundary
+    edit.meta["residual_px_edited"] = float(res[sel].mean()) if sel.any() else 0.0
+    edit.save(args.output)
+    tm = edit.meta["timings"]
+    print(f"constraints: {edit.meta['n_constraints']} ({edit.meta['n_edited_constraints']} edited), "
+          f"fixed vertices {len(edit.fixed_vertices)}, released boundary vertices "
+          f"{len(edit.meta['released_boundary'])}")
+    extra = f", precomputed response {1000 * tm['response_s']:.1f} ms" if "response_s" in tm else ""
+    print(f"solver: {args.method}  assembly {1000 * tm['assemble_s']:.1f} ms, factorisation "
+          f"{1000 * tm['factorise_s']:.1f} ms{extra}, solve {1000 * tm['solve_s']:.2f} ms (total {total:.2f} s)")
+    print(f"landmark residual at frame {t0}: {edit.meta['residual_px_edited']:.3f} px (edited, off the boundary), "
+          f"{res[~edited[ids]].mean():.3f} px (unedited)")
+    print(f"largest vertex displacement: {edit.displacement.max():.2f} mm")
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_export_mesh(args) -> int:
+    from workbench.core.meshio import write_mesh
+    from workbench.transfer.edit import load_identity_edit
+
+    edit = load_identity_edit(args.edit)
+    V = edit.edited_identity_vertices if args.which == "edited" else edit.identity_vertices
+    if args.frame is not None:
+        from workbench.fitting.performance import load_performance
+
+        perf = load_performance(args.performance or edit.meta.get("performance"))
+        V = perf.vertices(args.frame, V)
+    write_mesh(args.output, V, edit.triangles)
+    print(f"wrote {args.output} ({args.which} identity" + (f", frame {args.frame})" if args.frame is not None
+                                                           else ")"))
+    return 0
+
+
 def cmd_show(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.video.io import VideoWriter, open_frames
@@ -107,12 +186,18 @@ def cmd_show(args) -> int:
     src = open_frames(video)
     first = int(perf.meta.get("first_frame", 0))
     out = Path(args.output)
+    identity = None
+    if args.edit and Path(args.edit).suffix.lower() == ".npz":
+        from workbench.transfer.edit import checksum, load_identity_edit
+
+        identity = load_identity_edit(args.edit, performance_checksum=checksum(args.performance)
+                                      ).edited_identity_vertices
     if args.frame is not None or out.suffix.lower() in (".png", ".jpg"):
         import cv2
 
         from workbench.core.io import atomic_path
 
-        if args.edit:
+        if args.edit and identity is None:
             from workbench.model.landmarks import load_groups
             from workbench.sketch.edit import load_edit
             from workbench.viz.sketch_view import draw_sketch
@@ -122,7 +207,7 @@ def cmd_show(args) -> int:
             img = draw_sketch(src.read(first + t), edit, load_groups().names)
         else:
             t = args.frame or 0
-            img = draw_overlay(src.read(first + t), perf, t)
+            img = draw_overlay(src.read(first + t), perf, t, identity_vertices=identity)
         with atomic_path(out) as tmp:
             if not cv2.imwrite(str(tmp), img):
                 raise WorkbenchError(f"{out}: cannot write an image of this type")
@@ -132,7 +217,7 @@ def cmd_show(args) -> int:
     bar = _progress(stop - start, "drawing")
     with VideoWriter(out, src.fps, (src.width, src.height)) as w:
         for i, frame in src.frames(first + start, first + stop):
-            w.write(draw_overlay(frame, perf, i - first))
+            w.write(draw_overlay(frame, perf, i - first, identity_vertices=identity))
             bar.update()
     bar.close()
     print(f"wrote {out} ({stop - start} frames)")
@@ -212,7 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--video", help="video file (default: the one named in the Performance file)")
     s.add_argument("--frame", type=int, help="one frame (PNG output)")
     s.add_argument("--frames", type=_range, help="frame range start:stop (video output)")
-    s.add_argument("--edit", help="a sketch-edit file (.json): draw the strokes and the landmark edit")
+    s.add_argument("--edit", help="a sketch-edit file (.json): draw the strokes and the landmark edit; "
+                                  "an identity-edit file (.npz): draw the edited mesh")
     s.set_defaults(func=cmd_show)
 
     k = sub.add_parser("sketch", help="map strokes drawn on a frame to landmark groups and deform them")
@@ -224,6 +310,29 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--sigma", type=float, help="emission width in outer-eye-corner distances (default 0.1)")
     k.add_argument("--weight", type=float, help="weight of the shape prior of eq. 7 (default 0.05)")
     k.set_defaults(func=cmd_sketch)
+
+    e = sub.add_parser("edit", help="transfer a sketch's landmark edit to the identity mesh (deformation transfer)")
+    e.add_argument("performance", help="Performance file (.npz)")
+    e.add_argument("--sketch", help="sketch-edit file from `workbench sketch` (.json)")
+    e.add_argument("--strokes", help="stroke file (.json): runs the sketch step first")
+    e.add_argument("--frame", type=int, help="with --strokes: the frame they were drawn on")
+    e.add_argument("-o", "--output", required=True, help="identity-edit file to write (.npz)")
+    e.add_argument("--method", default="dt", choices=("dt", "biharmonic", "arap"),
+                   help="dt: the paper's deformation transfer (default); biharmonic, arap: libigl")
+    e.add_argument("--ws", type=float, default=1.0, help="smoothness weight w_s (default 1)")
+    e.add_argument("--wr", type=float, default=0.1, help="identity weight w_r (default 0.1)")
+    e.add_argument("--wl", type=float, default=1.0, help="landmark weight w_l (default 1)")
+    e.add_argument("--jaw-release", type=float, default=25.0,
+                   help="mm around an edited jaw point within which the mask boundary may move (default 25)")
+    e.set_defaults(func=cmd_edit)
+
+    x = sub.add_parser("export-mesh", help="write the original or edited identity (or one frame's mesh)")
+    x.add_argument("edit", help="identity-edit file (.npz)")
+    x.add_argument("-o", "--output", required=True, help=".obj or .ply")
+    x.add_argument("--which", default="edited", choices=("edited", "original"))
+    x.add_argument("--frame", type=int, help="the mesh of this frame (I + E_t, model space)")
+    x.add_argument("--performance", help="Performance file for --frame (default: the one the edit names)")
+    x.set_defaults(func=cmd_export_mesh)
 
     d = sub.add_parser("demo", help="run the pipeline on the shared demo video")
     d.add_argument("-o", "--output", default="out/demo", help="output directory (default out/demo)")

@@ -19,7 +19,7 @@ def mesh_edges(F: np.ndarray) -> np.ndarray:
 
 
 def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndarray | None = None,
-                 mesh: bool = True) -> np.ndarray:
+                 mesh: bool = True, identity_vertices: np.ndarray | None = None) -> np.ndarray:
     """Frame ``t`` with the fit drawn on it.
 
     Parameters
@@ -31,6 +31,9 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
         Precomputed :func:`mesh_edges` of ``perf.triangles``.
     mesh : bool
         Draw the projected mesh wireframe (front-facing triangles' edges).
+    identity_vertices : (N, 3) float, optional
+        An edited identity I^: draw ``I^ + E_t`` posed with the frame's
+        camera, and its landmark vertices instead of the fitted landmarks.
 
     Returns
     -------
@@ -45,9 +48,13 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
                     cv2.LINE_AA)
         return out
     sub = 4  # fixed-point subpixel bits for cv2 drawing
+    X = perf.camera_vertices(t, identity_vertices)
+    uv = perf.project(X)
+    fitted = perf.fitted_landmarks[t]
+    if identity_vertices is not None:
+        lv = perf.landmark_vertices[t]
+        fitted = np.where((lv >= 0)[:, None], uv[np.maximum(lv, 0)], np.nan)
     if mesh:
-        X = perf.camera_vertices(t)
-        uv = perf.project(X)
         F = perf.triangles
         n = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
         front = np.einsum("ij,ij->i", n, X[F[:, 0]]) < 0
@@ -56,7 +63,7 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
         layer = out.copy()
         cv2.polylines(layer, list(pts), False, MESH, 1, cv2.LINE_AA, sub)
         out = cv2.addWeighted(layer, 0.5, out, 0.5, 0.0)  # half-transparent, so the face stays visible
-    for arr, color, r in ((perf.fitted_landmarks[t], FITTED, 3), (perf.landmarks[t], DETECTED, 2)):
+    for arr, color, r in ((fitted, FITTED, 3), (perf.landmarks[t], DETECTED, 2)):
         for p in arr[np.all(np.isfinite(arr), axis=1)]:
             cv2.circle(out, tuple(np.round(p * (1 << sub)).astype(int)), r << sub, color, -1, cv2.LINE_AA, sub)
     return out

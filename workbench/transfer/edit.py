@@ -1,0 +1,214 @@
+"""From a sketch edit to an edited identity I^, and the edit result file (docs/formats.md).
+
+Constraints: every landmark vertex of frame t0 (from the Performance's
+``landmark_vertices``). Edited landmarks get their lifted targets
+(:mod:`workbench.transfer.lift`); the others keep their identity position,
+so unedited features stay where they are.
+
+Fixed set (eq. 9's F(V)): the face-mask boundary, except near an edited jaw
+point. The SFM's boundary loop *is* the jaw line (all 34 model-contour
+vertices lie on it), so fixing all of it would forbid a wider or rounder
+jaw. Boundary vertices within ``jaw_release_mm`` (default 25 mm) of the
+vertex of an edited jaw landmark (0-16) are released and follow the
+smoothness term; the rest of the boundary stays fixed exactly.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from workbench import __version__
+from workbench.core.errors import FormatVersionError, InputFileError, WorkbenchError
+from workbench.core.io import atomic_path
+from workbench.fitting.performance import Performance
+from workbench.transfer.lift import LandmarkTargets, lift_edit
+from workbench.transfer.solvers import Constraints, TransferWeights, make_solver
+
+FORMAT = "workbench.identity_edit"
+FORMAT_VERSION = 1
+JAW_RELEASE_MM = 25.0
+
+ARRAYS = ("identity_vertices", "edited_identity_vertices", "triangles", "constraint_vertices", "constraint_faces",
+          "constraint_bary", "targets", "targets_2d", "fixed_vertices", "edited_landmarks", "landmarks")
+
+
+@dataclass(eq=False)
+class IdentityEdit:
+    """An edited identity and how it was made.
+
+    Attributes
+    ----------
+    identity_vertices, edited_identity_vertices : (N, 3) float
+        I and I^ (mm).
+    triangles : (F, 3) int
+    constraint_vertices : (m,) int
+        Vertex of each constraint (the largest-weight corner for barycentric ones).
+    constraint_faces : (m,) int
+    constraint_bary : (m, 3) float
+        The constraint points as barycentric points of faces.
+    targets : (m, 3) float
+        Identity-space targets (mm).
+    targets_2d : (68, 2) float
+        2D targets at t0 (pixels), NaN for landmarks without a vertex.
+    fixed_vertices : (k,) int
+        Vertices held exactly.
+    landmarks, edited_landmarks : (68, 2) float
+        The sketch's landmarks at t0 before and after the edit.
+    meta : dict
+        format, version, method, weights, frame, performance_checksum,
+        sketch (path or null), released boundary vertices, timings, residuals.
+    """
+
+    identity_vertices: np.ndarray
+    edited_identity_vertices: np.ndarray
+    triangles: np.ndarray
+    constraint_vertices: np.ndarray
+    constraint_faces: np.ndarray
+    constraint_bary: np.ndarray
+    targets: np.ndarray
+    targets_2d: np.ndarray
+    fixed_vertices: np.ndarray
+    landmarks: np.ndarray
+    edited_landmarks: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def displacement(self) -> np.ndarray:
+        """(N,) vertex displacement magnitude, mm."""
+        return np.linalg.norm(self.edited_identity_vertices - self.identity_vertices, axis=1)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the ``.npz`` atomically."""
+        meta = dict(self.meta, format=FORMAT, version=FORMAT_VERSION, software=__version__)
+        with atomic_path(path, suffix=".npz") as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, meta=np.array(json.dumps(meta)),
+                                    **{k: np.asarray(getattr(self, k)) for k in ARRAYS})
+
+
+def load_identity_edit(path: str | os.PathLike, *, performance_checksum: str | None = None) -> IdentityEdit:
+    """Read an edit result file; with ``performance_checksum``, check it was made for that Performance."""
+    import zipfile
+
+    path = Path(path)
+    if not path.exists():
+        raise InputFileError(path, "file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+        meta = json.loads(str(data.pop("meta")))
+    except (zipfile.BadZipFile, ValueError, OSError, KeyError, json.JSONDecodeError) as exc:
+        raise InputFileError(path, f"not a workbench identity-edit file (.npz): {exc}") from None
+    if meta.get("format") != FORMAT:
+        raise InputFileError(path, f"not an identity-edit file (format is {meta.get('format')!r})")
+    if meta.get("version") != FORMAT_VERSION:
+        raise FormatVersionError(path, f"identity-edit format version {meta.get('version')} is not supported "
+                                       f"(this workbench reads version {FORMAT_VERSION})")
+    if performance_checksum is not None and meta.get("performance_checksum") != performance_checksum:
+        raise FormatVersionError(path, f"was made for another Performance file (checksum "
+                                       f"{meta.get('performance_checksum')}, this one is {performance_checksum})")
+    missing = [k for k in ARRAYS if k not in data]
+    if missing:
+        raise InputFileError(path, f"identity-edit file lacks arrays: {', '.join(missing)}")
+    return IdentityEdit(meta=meta, **data)
+
+
+def released_boundary(V: np.ndarray, boundary: np.ndarray, jaw_vertices: np.ndarray,
+                      radius: float = JAW_RELEASE_MM) -> np.ndarray:
+    """Boundary vertices within ``radius`` mm of any of ``jaw_vertices`` (edited jaw points), (k,) int."""
+    if len(jaw_vertices) == 0:
+        return np.zeros(0, dtype=np.int64)
+    d = np.linalg.norm(V[boundary][:, None, :] - V[np.asarray(jaw_vertices)][None, :, :], axis=2).min(axis=1)
+    return boundary[d <= radius]
+
+
+def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_landmarks: np.ndarray,
+                  edited: np.ndarray, boundary: np.ndarray, *, method: str = "dt",
+                  weights: TransferWeights = TransferWeights(), jaw_release_mm: float = JAW_RELEASE_MM,
+                  extra: tuple | None = None, identity_vertices: np.ndarray | None = None,
+                  meta: dict | None = None) -> IdentityEdit:
+    """Lift a 2D landmark edit at t0 and deform the identity.
+
+    Parameters
+    ----------
+    perf : Performance
+    t0 : int
+    landmarks, edited_landmarks : (68, 2) float
+        Pixels at t0.
+    edited : (68,) bool
+    boundary : (B,) int
+        The face-mask boundary loop (the fixed set, less released jaw parts).
+    method : {"dt", "biharmonic", "arap"}
+    weights : TransferWeights
+    extra : (Constraints, (k, 3) targets), optional
+        More constraint points (refinement of contour lines).
+    identity_vertices : (N, 3) float, optional
+        The identity to deform (default the Performance's I).
+
+    Raises
+    ------
+    WorkbenchError
+        NaN in the edit, an invalid frame, or a singular system.
+    """
+    I = perf.identity_vertices if identity_vertices is None else np.asarray(identity_vertices, float)
+    F = perf.triangles
+    try:
+        lt: LandmarkTargets = lift_edit(perf, t0, landmarks, edited_landmarks, edited, I)
+    except ValueError as exc:
+        raise WorkbenchError(str(exc)) from None
+    cons = Constraints.at_vertices(lt.vertices, F)
+    targets = lt.targets
+    if extra is not None:
+        ec, et = extra
+        cons = Constraints(np.r_[cons.faces, ec.faces], np.r_[cons.bary, ec.bary])
+        targets = np.r_[targets, np.asarray(et, float)]
+    if not np.all(np.isfinite(targets)):
+        raise WorkbenchError("constraint targets contain NaN or infinite values")
+    jaw = np.zeros(len(lt.landmarks), bool)
+    jaw[lt.landmarks < 17] = True
+    released = released_boundary(I, boundary, lt.vertices[jaw & lt.edited], jaw_release_mm)
+    fixed = np.setdiff1d(boundary, released)
+    # A constrained vertex that is also fixed keeps its fixed position.
+    solver = make_solver(method, weights)
+    solver.prepare(I, F, cons, fixed)
+    I_hat = solver.solve(targets)
+    if not np.all(np.isfinite(I_hat)):
+        raise WorkbenchError(f"the {method} solve produced non-finite vertices")
+    tm = solver.timings
+    achieved = cons.points(I_hat, F)
+    info = dict(meta or {})
+    info.update(method=method, weights=weights.__dict__, frame=int(t0), jaw_release_mm=jaw_release_mm,
+                released_boundary=[int(v) for v in released], n_constraints=int(len(targets)),
+                n_edited_constraints=int(lt.edited.sum()),
+                timings={"assemble_s": tm.assemble, "factorise_s": tm.factorise, "solve_s": tm.solve,
+                         **({"response_s": tm.extra["response"]} if "response" in tm.extra else {}),
+                         **{k: v for k, v in tm.extra.items() if k != "response"}},
+                constraint_residual_mm=float(np.linalg.norm(achieved - targets, axis=1).mean()))
+    return IdentityEdit(
+        identity_vertices=I, edited_identity_vertices=I_hat, triangles=F,
+        constraint_vertices=cons.nearest_vertices(F), constraint_faces=cons.faces, constraint_bary=cons.bary,
+        targets=targets, targets_2d=lt.targets_2d, fixed_vertices=fixed,
+        landmarks=np.asarray(landmarks, float), edited_landmarks=np.asarray(edited_landmarks, float), meta=info)
+
+
+def reprojection_residual(perf: Performance, edit: IdentityEdit, t0: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel distance at t0 between each landmark vertex of V^_t0 and its 2D target; and the landmark ids."""
+    lv = perf.landmark_vertices[t0]
+    has = np.flatnonzero(lv >= 0)
+    X = perf.camera_vertices(t0, edit.edited_identity_vertices)[lv[has]]
+    return np.linalg.norm(perf.project(X) - edit.targets_2d[has], axis=1), has
+
+
+def checksum(path: str | os.PathLike) -> str:
+    """First 16 hex digits of a file's SHA-256 (links edits to their Performance file)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
