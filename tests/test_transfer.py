@@ -32,17 +32,10 @@ def d18(d18_fit):
 
 @pytest.fixture(scope="module")
 def real_edit(d18, model):
-    """Enlarged mouth, raised right eyebrow and a wider jaw, drawn on d18 frame 40 and mapped."""
-    L = d18.landmarks[40]
-    c = L[48:68].mean(0)
-    face_c = L[[0, 16]].mean(0)
-    strokes = [
-        (L[48:55] - c) * 1.2 + c,
-        (np.r_[L[54:60], L[48:49]] - c) * 1.2 + c,
-        L[17:22] + [0.0, -8.0],
-        (L[0:17] - face_c) * [1.08, 1.0] + face_c,
-    ]
-    sk = map_sketch(L, Sketch(40, (480, 480), tuple(Stroke(s) for s in strokes)))
+    """Enlarged mouth, raised right eyebrow and a wider jaw, drawn on d18 frame 40 and mapped (the bench's sketch)."""
+    from workbench.evaluate.bench_transfer import demo_edit
+
+    sk = demo_edit(d18, 40)
     assert [GROUPS.names[m.group] for m in sk.matches] == ["upper_outer_lip", "lower_outer_lip", "right_eyebrow",
                                                           "jaw"]
     edit = transfer_edit(d18, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)

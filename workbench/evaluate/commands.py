@@ -15,6 +15,12 @@ def _bench_sketch(args) -> int:
     return run(args)
 
 
+def _bench_transfer(args) -> int:
+    from workbench.evaluate.bench_transfer import run
+
+    return run(args)
+
+
 def add_commands(sub) -> None:
     """Register ``synth`` and ``bench`` on the ``workbench`` sub-parser ``sub``."""
     from workbench.evaluate import synth
@@ -32,3 +38,6 @@ def add_commands(sub) -> None:
     s.add_argument("--sketches", type=int, default=10, help="sketches per frame and set")
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=_bench_sketch)
+    t = bsub.add_parser("transfer", help="transfer methods (dt, biharmonic, arap): residuals, smoothness, times")
+    t.add_argument("--repeats", type=int, default=50, help="solves timed per method")
+    t.set_defaults(func=_bench_transfer)
