@@ -273,3 +273,26 @@ def test_edit_command_and_bad_input(tmp_path, d18, real_edit, capsys, d18_fit):
     bad.write_text(json.dumps(doc))
     assert main(["edit", str(perf_path), "--sketch", str(bad), "-o", str(out2)]) != 0
     assert "NaN" in capsys.readouterr().err and not out2.exists()
+
+
+def test_optional_expression_transfer(d18, model, real_edit):
+    from workbench.transfer.expressions import transfer_expressions
+
+    sk, edit = real_edit
+    I, Ih, F, B = edit.identity_vertices, edit.edited_identity_vertices, edit.triangles, d18.expression_basis
+    # Without an edit the shapes come back unchanged.
+    np.testing.assert_allclose(transfer_expressions(I, I, F, B), B, atol=1e-6)
+    Bh = transfer_expressions(I, Ih, F, B)
+    names = list(d18.meta["expression_names"])
+    L = model.landmark_to_vertex
+    k = names.index("lip_stretch")
+    before = np.linalg.norm(B[k][L[[48, 54]]], axis=1).mean()
+    after = np.linalg.norm(Bh[k][L[[48, 54]]], axis=1).mean()
+    width = np.linalg.norm(Ih[L[54]] - Ih[L[48]]) / np.linalg.norm(I[L[54]] - I[L[48]])
+    print(f"lip_stretch corner offset {before:.2f} -> {after:.2f} mm; mouth {100 * (width - 1):.0f} % wider")
+    assert after > before * (1 + 0.5 * (width - 1))  # the stretch grows with the mouth
+    # Expressions that do not touch the edited parts stay as they were.
+    kb = names.index("blink_left")
+    np.testing.assert_allclose(Bh[kb][L[42:48]], B[kb][L[42:48]], atol=0.3)
+    # Off by default: E_t is untouched in the edit result.
+    assert edit.edited_expression_basis is None and edit.meta["transfer_expression"] is False

@@ -136,7 +136,7 @@ def cmd_edit(args) -> int:
     w = TransferWeights(smooth=args.ws, identity=args.wr, landmark=args.wl)
     t_start = time.perf_counter()
     edit = transfer_edit(perf, t0, L, Lh, edited, model.boundary_loop, method=args.method, weights=w,
-                         jaw_release_mm=args.jaw_release,
+                         jaw_release_mm=args.jaw_release, transfer_expression=args.transfer_expressions,
                          meta={"performance_checksum": perf_sum, "performance": str(Path(args.performance).resolve()),
                                "sketch": str(Path(sketch_path).resolve())})
     total = time.perf_counter() - t_start
@@ -169,7 +169,7 @@ def cmd_export_mesh(args) -> int:
         from workbench.fitting.performance import load_performance
 
         perf = load_performance(args.performance or edit.meta.get("performance"))
-        V = perf.vertices(args.frame, V)
+        V = perf.vertices(args.frame, V, edit.edited_expression_basis if args.which == "edited" else None)
     write_mesh(args.output, V, edit.triangles)
     print(f"wrote {args.output} ({args.which} identity" + (f", frame {args.frame})" if args.frame is not None
                                                            else ")"))
@@ -186,12 +186,12 @@ def cmd_show(args) -> int:
     src = open_frames(video)
     first = int(perf.meta.get("first_frame", 0))
     out = Path(args.output)
-    identity = None
+    identity = basis = None
     if args.edit and Path(args.edit).suffix.lower() == ".npz":
         from workbench.transfer.edit import checksum, load_identity_edit
 
-        identity = load_identity_edit(args.edit, performance_checksum=checksum(args.performance)
-                                      ).edited_identity_vertices
+        ie = load_identity_edit(args.edit, performance_checksum=checksum(args.performance))
+        identity, basis = ie.edited_identity_vertices, ie.edited_expression_basis
     if args.frame is not None or out.suffix.lower() in (".png", ".jpg"):
         import cv2
 
@@ -207,7 +207,7 @@ def cmd_show(args) -> int:
             img = draw_sketch(src.read(first + t), edit, load_groups().names)
         else:
             t = args.frame or 0
-            img = draw_overlay(src.read(first + t), perf, t, identity_vertices=identity)
+            img = draw_overlay(src.read(first + t), perf, t, identity_vertices=identity, expression_basis=basis)
         with atomic_path(out) as tmp:
             if not cv2.imwrite(str(tmp), img):
                 raise WorkbenchError(f"{out}: cannot write an image of this type")
@@ -217,7 +217,7 @@ def cmd_show(args) -> int:
     bar = _progress(stop - start, "drawing")
     with VideoWriter(out, src.fps, (src.width, src.height)) as w:
         for i, frame in src.frames(first + start, first + stop):
-            w.write(draw_overlay(frame, perf, i - first, identity_vertices=identity))
+            w.write(draw_overlay(frame, perf, i - first, identity_vertices=identity, expression_basis=basis))
             bar.update()
     bar.close()
     print(f"wrote {out} ({stop - start} frames)")
@@ -324,6 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--wl", type=float, default=1.0, help="landmark weight w_l (default 1)")
     e.add_argument("--jaw-release", type=float, default=25.0,
                    help="mm around an edited jaw point within which the mask boundary may move (default 25)")
+    e.add_argument("--transfer-expressions", action="store_true",
+                   help="also carry the expression shapes over to the edited identity (off by default)")
     e.set_defaults(func=cmd_edit)
 
     x = sub.add_parser("export-mesh", help="write the original or edited identity (or one frame's mesh)")

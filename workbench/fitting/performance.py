@@ -86,14 +86,22 @@ class Performance:
     def n_frames(self) -> int:
         return self.valid.shape[0]
 
-    def vertices(self, t: int, identity_vertices: np.ndarray | None = None) -> np.ndarray:
-        """Model-space mesh ``V_t = I + E_t`` of frame ``t``, (N, 3); ``identity_vertices`` replaces I."""
-        I = self.identity_vertices if identity_vertices is None else identity_vertices
-        return I + np.tensordot(self.expression[t], self.expression_basis, axes=1)
+    def vertices(self, t: int, identity_vertices: np.ndarray | None = None,
+                 expression_basis: np.ndarray | None = None) -> np.ndarray:
+        """Model-space mesh ``V_t = I + E_t`` of frame ``t``, (N, 3).
 
-    def camera_vertices(self, t: int, identity_vertices: np.ndarray | None = None) -> np.ndarray:
-        """Camera-space mesh ``R_t V_t + t_t`` (N, 3) in mm."""
-        return transform(self.vertices(t, identity_vertices), self.rotation[t], self.translation[t])
+        ``identity_vertices`` replaces I (an edited I^); ``expression_basis``
+        (E, N, 3) replaces the expression shapes (expressions transferred onto I^).
+        """
+        I = self.identity_vertices if identity_vertices is None else identity_vertices
+        B = self.expression_basis if expression_basis is None else expression_basis
+        return I + np.tensordot(self.expression[t], B, axes=1)
+
+    def camera_vertices(self, t: int, identity_vertices: np.ndarray | None = None,
+                        expression_basis: np.ndarray | None = None) -> np.ndarray:
+        """Camera-space mesh ``R_t V_t + t_t`` (N, 3) in mm (arguments as :meth:`vertices`)."""
+        return transform(self.vertices(t, identity_vertices, expression_basis), self.rotation[t],
+                         self.translation[t])
 
     def project(self, X: np.ndarray) -> np.ndarray:
         """Pixels of camera-space points (..., 3)."""

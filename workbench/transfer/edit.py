@@ -60,6 +60,10 @@ class IdentityEdit:
         Vertices held exactly.
     landmarks, edited_landmarks : (68, 2) float
         The sketch's landmarks at t0 before and after the edit.
+    edited_expression_basis : (E, N, 3) float or None
+        The expression shapes carried over to I^ (only with expression
+        transfer, :mod:`workbench.transfer.expressions`); None: frames use
+        the original E_t.
     meta : dict
         format, version, method, weights, frame, performance_checksum,
         sketch (path or null), released boundary vertices, timings, residuals.
@@ -76,7 +80,12 @@ class IdentityEdit:
     fixed_vertices: np.ndarray
     landmarks: np.ndarray
     edited_landmarks: np.ndarray
+    edited_expression_basis: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+
+    def frame_vertices(self, perf: Performance, t: int) -> np.ndarray:
+        """Camera-space edited mesh of frame t: ``R_t (I^ + E^_t) + t_t``, (N, 3)."""
+        return perf.camera_vertices(t, self.edited_identity_vertices, self.edited_expression_basis)
 
     @property
     def displacement(self) -> np.ndarray:
@@ -88,7 +97,9 @@ class IdentityEdit:
         meta = dict(self.meta, format=FORMAT, version=FORMAT_VERSION, software=__version__)
         with atomic_path(path, suffix=".npz") as tmp:
             with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, meta=np.array(json.dumps(meta)),
+                optional = {} if self.edited_expression_basis is None else {
+                    "edited_expression_basis": np.asarray(self.edited_expression_basis)}
+                np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **optional,
                                     **{k: np.asarray(getattr(self, k)) for k in ARRAYS})
 
 
@@ -116,7 +127,8 @@ def load_identity_edit(path: str | os.PathLike, *, performance_checksum: str | N
     missing = [k for k in ARRAYS if k not in data]
     if missing:
         raise InputFileError(path, f"identity-edit file lacks arrays: {', '.join(missing)}")
-    return IdentityEdit(meta=meta, **data)
+    return IdentityEdit(meta=meta, edited_expression_basis=data.pop("edited_expression_basis", None),
+                        **{k: data[k] for k in ARRAYS})
 
 
 def released_boundary(V: np.ndarray, boundary: np.ndarray, jaw_vertices: np.ndarray,
@@ -132,7 +144,7 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
                   edited: np.ndarray, boundary: np.ndarray, *, method: str = "dt",
                   weights: TransferWeights = TransferWeights(), jaw_release_mm: float = JAW_RELEASE_MM,
                   extra: tuple | None = None, identity_vertices: np.ndarray | None = None,
-                  meta: dict | None = None) -> IdentityEdit:
+                  transfer_expression: bool = False, meta: dict | None = None) -> IdentityEdit:
     """Lift a 2D landmark edit at t0 and deform the identity.
 
     Parameters
@@ -150,6 +162,8 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
         More constraint points (refinement of contour lines).
     identity_vertices : (N, 3) float, optional
         The identity to deform (default the Performance's I).
+    transfer_expression : bool
+        Also carry the expression shapes over to I^ (off by default).
 
     Raises
     ------
@@ -182,8 +196,14 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
         raise WorkbenchError(f"the {method} solve produced non-finite vertices")
     tm = solver.timings
     achieved = cons.points(I_hat, F)
+    B_hat = None
+    if transfer_expression:
+        from workbench.transfer.expressions import transfer_expressions
+
+        B_hat = transfer_expressions(I, I_hat, F, perf.expression_basis)
     info = dict(meta or {})
     info.update(method=method, weights=weights.__dict__, frame=int(t0), jaw_release_mm=jaw_release_mm,
+                transfer_expression=bool(transfer_expression),
                 released_boundary=[int(v) for v in released], n_constraints=int(len(targets)),
                 n_edited_constraints=int(lt.edited.sum()),
                 timings={"assemble_s": tm.assemble, "factorise_s": tm.factorise, "solve_s": tm.solve,
@@ -194,14 +214,15 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
         identity_vertices=I, edited_identity_vertices=I_hat, triangles=F,
         constraint_vertices=cons.nearest_vertices(F), constraint_faces=cons.faces, constraint_bary=cons.bary,
         targets=targets, targets_2d=lt.targets_2d, fixed_vertices=fixed,
-        landmarks=np.asarray(landmarks, float), edited_landmarks=np.asarray(edited_landmarks, float), meta=info)
+        landmarks=np.asarray(landmarks, float), edited_landmarks=np.asarray(edited_landmarks, float),
+        edited_expression_basis=B_hat, meta=info)
 
 
 def reprojection_residual(perf: Performance, edit: IdentityEdit, t0: int) -> tuple[np.ndarray, np.ndarray]:
     """Pixel distance at t0 between each landmark vertex of V^_t0 and its 2D target; and the landmark ids."""
     lv = perf.landmark_vertices[t0]
     has = np.flatnonzero(lv >= 0)
-    X = perf.camera_vertices(t0, edit.edited_identity_vertices)[lv[has]]
+    X = edit.frame_vertices(perf, t0)[lv[has]]
     return np.linalg.norm(perf.project(X) - edit.targets_2d[has], axis=1), has
 
 

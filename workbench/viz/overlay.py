@@ -19,7 +19,8 @@ def mesh_edges(F: np.ndarray) -> np.ndarray:
 
 
 def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndarray | None = None,
-                 mesh: bool = True, identity_vertices: np.ndarray | None = None) -> np.ndarray:
+                 mesh: bool = True, identity_vertices: np.ndarray | None = None,
+                 expression_basis: np.ndarray | None = None) -> np.ndarray:
     """Frame ``t`` with the fit drawn on it.
 
     Parameters
@@ -34,6 +35,8 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
     identity_vertices : (N, 3) float, optional
         An edited identity I^: draw ``I^ + E_t`` posed with the frame's
         camera, and its landmark vertices instead of the fitted landmarks.
+    expression_basis : (E, N, 3) float, optional
+        Expression shapes carried over to I^ (replaces the Performance's).
 
     Returns
     -------
@@ -48,7 +51,7 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
                     cv2.LINE_AA)
         return out
     sub = 4  # fixed-point subpixel bits for cv2 drawing
-    X = perf.camera_vertices(t, identity_vertices)
+    X = perf.camera_vertices(t, identity_vertices, expression_basis)
     uv = perf.project(X)
     fitted = perf.fitted_landmarks[t]
     if identity_vertices is not None:
