@@ -200,7 +200,14 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
     if transfer_expression:
         from workbench.transfer.expressions import transfer_expressions
 
-        B_hat = transfer_expressions(I, I_hat, F, perf.expression_basis)
+        # The carried-over shapes depend on I^ and the lift removes their offset at t0: two fixed-point
+        # rounds (each a cheap re-solve for the same constraints) bring the t0 residual back down.
+        for _ in range(2):
+            B_hat = transfer_expressions(I, I_hat, F, perf.expression_basis)
+            lt2 = lift_edit(perf, t0, landmarks, edited_landmarks, edited, I, B_hat)
+            targets = np.r_[lt2.targets, targets[len(lt2.targets):]]
+            I_hat = solver.solve(targets)
+        achieved = cons.points(I_hat, F)
     info = dict(meta or {})
     info.update(method=method, weights=weights.__dict__, frame=int(t0), jaw_release_mm=jaw_release_mm,
                 transfer_expression=bool(transfer_expression),

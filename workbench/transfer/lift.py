@@ -59,7 +59,8 @@ class LandmarkTargets:
 
 
 def lift_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_landmarks: np.ndarray,
-              edited: np.ndarray, identity_vertices: np.ndarray | None = None) -> LandmarkTargets:
+              edited: np.ndarray, identity_vertices: np.ndarray | None = None,
+              expression_basis: np.ndarray | None = None) -> LandmarkTargets:
     """Lift a 2D landmark edit at frame ``t0`` to identity-space vertex targets.
 
     Parameters
@@ -71,6 +72,9 @@ def lift_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_landmark
     edited : (68,) bool
     identity_vertices : (N, 3) float, optional
         Identity to edit (default the Performance's; a refinement passes the current I^).
+    expression_basis : (E, N, 3) float, optional
+        Expression shapes whose offset is removed from the target (default the
+        Performance's; expression transfer passes the shapes carried over to I^).
 
     Returns
     -------
@@ -88,11 +92,12 @@ def lift_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_landmark
     if not np.all(np.isfinite(delta[edited])):
         raise ValueError("edited landmarks contain NaN or infinite coordinates")
     I = perf.identity_vertices if identity_vertices is None else identity_vertices
-    E = np.tensordot(perf.expression[t0], perf.expression_basis, axes=1)
+    E0 = np.tensordot(perf.expression[t0], perf.expression_basis, axes=1)  # the fitted frame's offset
+    E = E0 if expression_basis is None else np.tensordot(perf.expression[t0], expression_basis, axes=1)
     R, t, f, c = perf.rotation[t0], perf.translation[t0], perf.focal, perf.principal_point
     lv = perf.landmark_vertices[t0]
     has = lv >= 0
-    X = (I[lv[has]] + E[lv[has]]) @ R.T + t
+    X = (I[lv[has]] + E0[lv[has]]) @ R.T + t
     u = perf.project(X)
     targets_2d = np.full((68, 2), np.nan)
     targets_2d[has] = u + np.where(edited[has, None], delta[has], 0.0)
