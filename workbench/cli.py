@@ -254,7 +254,7 @@ def cmd_models_info(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """Fit the shared demo video, draw the fit, map the built-in sketch."""
+    """Fit the shared demo video, draw the fit, map the built-in sketch, transfer it to the identity."""
     from workbench.core.paths import demo_strokes, demo_video
 
     out = Path(args.output)
@@ -271,6 +271,14 @@ def cmd_demo(args) -> int:
         rc = main(["sketch", str(perf), "--strokes", str(demo_strokes()), "-o", str(edit)])
         if rc == 0:
             rc = main(["show", str(perf), "--edit", str(edit), "-o", str(out / "d18.sketch_40.png")])
+    if rc == 0:
+        ident = out / "d18.identity_edit.npz"
+        rc = main(["edit", str(perf), "--sketch", str(out / "d18.edit.json"), "-o", str(ident)])
+        if rc == 0:
+            rc = main(["show", str(perf), "--edit", str(ident), "-o", str(out / "d18.edited_mesh.mp4")])
+        if rc == 0:
+            rc = main(["show", str(perf), "--edit", str(ident), "--frame", "140",
+                       "-o", str(out / "d18.edited_mesh_140.png")])
     return rc
 
 
