@@ -1,0 +1,225 @@
+"""Re-rendering the edited face into a frame (paper sec. 8).
+
+For frame t the edited mesh ``V^_t = I^ + E_t`` (posed with R_t, t_t) is
+rasterised; every pixel it covers shows a surface point (triangle, 3D
+barycentrics). Two ways to colour it:
+
+``direct`` (default)
+    the same surface point on the *original* mesh ``V_t`` projects somewhere
+    in the original frame: sample the frame there (bilinear). This is
+    exact when nothing is edited and keeps the frame's full sharpness. Where
+    that point was hidden in the original frame (z-buffer test), the refined
+    isomap supplies the colour; for such texels the frame's own isomap has a
+    hole by definition, so the refined value is the mean isomap's.
+``isomap`` (the paper's)
+    render V^_t textured with the frame's refined isomap M^_t: its own
+    visible texels, holes filled from the mean isomap, blended across hole
+    borders with a Gaussian.
+
+Then a median filter on a thin band along the edited face's outline blends
+face and background.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from workbench.render.isomap import extract_isomap, texture_pixels
+from workbench.render.raster import rasterize
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """Settings of the re-rendering.
+
+    Attributes
+    ----------
+    mode : {"direct", "isomap"}
+    isomap_size : int or None
+        Texels per side; None: 256 below 720 lines, 512 from 720 lines (the paper's choice).
+    band_px : int
+        Half-width of the outline band that is median filtered.
+    median_ksize : int
+        Median filter size in that band (odd).
+    hole_sigma : float
+        Gaussian sigma (texels) of the blend across hole borders in the refined isomap.
+    depth_tolerance : float
+        Relative slack of the visibility test in direct mode.
+    """
+
+    mode: str = "direct"
+    isomap_size: int | None = None
+    band_px: int = 2
+    median_ksize: int = 5
+    hole_sigma: float = 3.0
+    depth_tolerance: float = 0.01
+
+    def size_for(self, height: int) -> int:
+        return self.isomap_size or (512 if height >= 720 else 256)
+
+
+class MeanIsomap:
+    """Visibility-weighted mean of per-frame isomaps, accumulated in CIELAB.
+
+    Each visible texel weighs by how frontally it was seen (cosine between
+    the surface normal and the view ray), so grazing, stretched samples count
+    less. Averaging happens in CIELAB (OpenCV's float conversion, D65), where
+    a mean of colours is a perceptual mid-point rather than a mix of gamma
+    encoded values.
+    """
+
+    def __init__(self, size: int):
+        self.size = size
+        self.sum = np.zeros((size, size, 3), np.float64)
+        self.weight = np.zeros((size, size), np.float64)
+
+    def add(self, isomap: np.ndarray, mask: np.ndarray, weight: np.ndarray | None = None) -> None:
+        """Add one frame's (S, S, 3) BGR isomap with its visibility ``mask`` (and per-texel ``weight``)."""
+        lab = cv2.cvtColor(np.clip(isomap, 0, 255).astype(np.float32) / 255.0, cv2.COLOR_BGR2LAB)
+        w = mask.astype(np.float64) if weight is None else mask * weight
+        self.sum += lab * w[..., None]
+        self.weight += w
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mean isomap (S, S, 3) float32 BGR in [0, 255] and the texels seen at least once."""
+        seen = self.weight > 0
+        lab = np.zeros((self.size, self.size, 3), np.float32)
+        lab[seen] = (self.sum[seen] / self.weight[seen, None]).astype(np.float32)
+        bgr = cv2.cvtColor(lab, cv2.COLOR_LAB2BGR) * 255.0
+        bgr[~seen] = 0
+        return bgr.astype(np.float32), seen
+
+
+def facing_weight(X: np.ndarray, F: np.ndarray, texcoords: np.ndarray, size: int) -> np.ndarray:
+    """(S, S) per-texel frontality max(0, -cos(normal, view ray)) of camera-space mesh X, in texture space."""
+    A, B, C = X[F[:, 0]], X[F[:, 1]], X[F[:, 2]]
+    n = np.cross(B - A, C - A)
+    c = (A + B + C) / 3
+    cos = -np.einsum("ij,ij->i", n, c) / np.maximum(np.linalg.norm(n, axis=1) * np.linalg.norm(c, axis=1), 1e-12)
+    tex = rasterize(texture_pixels(texcoords, size), np.ones(len(texcoords)), F, size, size)
+    w = np.zeros((size, size))
+    w[tex.mask] = np.maximum(cos[tex.triangle[tex.mask]], 0.0)
+    return w
+
+
+def refine_isomap(isomap: np.ndarray, mask: np.ndarray, mean: np.ndarray, sigma: float) -> np.ndarray:
+    """The refined isomap M^_t: the frame's visible texels, holes from the mean, Gaussian-blended borders.
+
+    The weight of the frame's own texel is its mask blurred by ``sigma`` and
+    cut to the mask, so it falls smoothly to 0 towards a hole and the mean
+    takes over without a seam.
+    """
+    w = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), sigma) * mask
+    return (w[..., None] * isomap + (1 - w[..., None]) * mean).astype(np.float32)
+
+
+@dataclass
+class FrameRender:
+    """Result of :meth:`FaceRenderer.render`: the frame, the face mask and how many pixels fell back."""
+
+    image: np.ndarray
+    face_mask: np.ndarray
+    hidden_pixels: int
+
+
+class FaceRenderer:
+    """Renders an edited identity into frames of one Performance.
+
+    Parameters
+    ----------
+    F : (F, 3) int
+    texcoords : (N, 2) float
+    mean_isomap : (S, S, 3) float32
+        Hole-free mean isomap (BGR).
+    settings : RenderSettings
+    """
+
+    def __init__(self, F: np.ndarray, texcoords: np.ndarray, mean_isomap: np.ndarray,
+                 settings: RenderSettings = RenderSettings()):
+        self.F = np.asarray(F, dtype=np.int64)
+        self.texcoords = np.asarray(texcoords, dtype=np.float64)
+        self.mean = np.asarray(mean_isomap, dtype=np.float32)
+        self.settings = settings
+        self.tex_px = texture_pixels(self.texcoords, self.mean.shape[0])
+
+    def render(self, frame: np.ndarray, X: np.ndarray, X_hat: np.ndarray, project) -> FrameRender:
+        """Re-render one frame.
+
+        Parameters
+        ----------
+        frame : (h, w, 3) uint8
+            The original frame (already background-warped, if that is on).
+        X, X_hat : (N, 3) float
+            Camera-space original and edited meshes of this frame.
+        project : callable
+            Camera projection (M, 3) -> (M, 2).
+        """
+        h, w = frame.shape[:2]
+        F = self.F
+        uv_hat = project(X_hat)
+        r = rasterize(uv_hat, X_hat[:, 2], F, w, h, bbox="mesh")
+        out = frame.copy()
+        mask = np.zeros((h, w), bool)
+        if not r.mask.any():
+            return FrameRender(out, mask, 0)
+        cov = r.mask
+        tri = r.triangle[cov]
+        b = r.bary[cov].astype(np.float64)
+        box = out[r.slices]
+        hidden = 0
+        if self.settings.mode == "direct":
+            P = np.einsum("nk,nkc->nc", b, X[F[tri]])  # the same surface point on the original mesh
+            q = project(P)
+            orig = rasterize(project(X), X[:, 2], F, w, h, bbox="mesh")
+            visible = P[:, 2] <= orig.depth_at(q) * (1.0 + self.settings.depth_tolerance)
+            inside = (q[:, 0] >= -0.5) & (q[:, 0] <= w - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= h - 0.5)
+            visible &= inside
+            colours = np.empty((len(q), 3), np.float32)
+            if visible.any():
+                colours[visible] = _sample(frame, q[visible])
+            if (~visible).any():
+                t = np.einsum("nk,nkc->nc", b[~visible], self.tex_px[F[tri[~visible]]])
+                colours[~visible] = _sample(self.mean, t)
+            hidden = int((~visible).sum())
+        else:
+            t = np.einsum("nk,nkc->nc", b, self.tex_px[F[tri]])
+            colours = _sample(self._frame_isomap, t)
+        box[cov] = np.clip(np.rint(colours), 0, 255).astype(np.uint8)
+        mask[r.slices] = cov
+        _blend_outline(out, frame, mask, self.settings.band_px, self.settings.median_ksize)
+        return FrameRender(out, mask, hidden)
+
+    def set_frame_isomap(self, frame: np.ndarray, X: np.ndarray, uv: np.ndarray) -> None:
+        """Isomap mode: extract this frame's isomap and refine it with the mean (call before render)."""
+        iso, m = extract_isomap(frame, X, uv, self.F, self.texcoords, self.mean.shape[0])
+        self._frame_isomap = refine_isomap(iso, m, self.mean, self.settings.hole_sigma)
+
+
+def _sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Bilinear samples (n, 3) float32 of an (h, w, 3) image at (n, 2) pixel positions."""
+    n = len(points)
+    cols = 1024  # cv2.remap maps must be under 32767 per side: lay the points out in rows
+    rows = -(-n // cols)
+    m = np.full((rows * cols, 2), -1.0, np.float32)
+    m[:n] = points
+    m = m.reshape(rows, cols, 2)
+    out = cv2.remap(np.asarray(image), m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1, 3)[:n].astype(np.float32)
+
+
+def _blend_outline(out: np.ndarray, original: np.ndarray, mask: np.ndarray, band: int, ksize: int) -> None:
+    """Median-filter a band of ``band`` px on both sides of the mask's outline, in place (sec. 8)."""
+    if band <= 0 or not mask.any():
+        return
+    k = np.ones((2 * band + 1, 2 * band + 1), np.uint8)
+    m8 = mask.astype(np.uint8)
+    ring = (cv2.dilate(m8, k) - cv2.erode(m8, k)).astype(bool)
+    ys, xs = np.nonzero(ring)
+    y0, y1 = max(ys.min() - ksize, 0), min(ys.max() + ksize + 1, out.shape[0])
+    x0, x1 = max(xs.min() - ksize, 0), min(xs.max() + ksize + 1, out.shape[1])
+    filtered = cv2.medianBlur(np.ascontiguousarray(out[y0:y1, x0:x1]), ksize)
+    sub = ring[y0:y1, x0:x1]
+    out[y0:y1, x0:x1][sub] = filtered[sub]
