@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from workbench.render.isomap import extract_isomap, texture_pixels
@@ -145,7 +146,7 @@ class FaceRenderer:
         self.settings = settings
         self.tex_px = texture_pixels(self.texcoords, self.mean.shape[0])
 
-    def render(self, frame: np.ndarray, X: np.ndarray, X_hat: np.ndarray, project) -> FrameRender:
+    def render(self, frame: np.ndarray, X: np.ndarray, X_hat: np.ndarray, f: float, c: np.ndarray) -> FrameRender:
         """Re-render one frame.
 
         Parameters
@@ -154,48 +155,97 @@ class FaceRenderer:
             The original frame (already background-warped, if that is on).
         X, X_hat : (N, 3) float
             Camera-space original and edited meshes of this frame.
-        project : callable
-            Camera projection (M, 3) -> (M, 2).
+        f : float
+            Focal length (px). ``c`` (2,) principal point.
         """
         h, w = frame.shape[:2]
         F = self.F
-        uv_hat = project(X_hat)
+        c = np.asarray(c, dtype=np.float64)
+        uv_hat = f * X_hat[:, :2] / X_hat[:, 2:3] + c
         r = rasterize(uv_hat, X_hat[:, 2], F, w, h, bbox="mesh")
         out = frame.copy()
         mask = np.zeros((h, w), bool)
         if not r.mask.any():
             return FrameRender(out, mask, 0)
-        cov = r.mask
-        tri = r.triangle[cov]
-        b = r.bary[cov].astype(np.float64)
         box = out[r.slices]
-        hidden = 0
         if self.settings.mode == "direct":
-            P = np.einsum("nk,nkc->nc", b, X[F[tri]])  # the same surface point on the original mesh
-            q = project(P)
-            orig = rasterize(project(X), X[:, 2], F, w, h, bbox="mesh")
-            visible = P[:, 2] <= orig.depth_at(q) * (1.0 + self.settings.depth_tolerance)
-            inside = (q[:, 0] >= -0.5) & (q[:, 0] <= w - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= h - 0.5)
-            visible &= inside
-            colours = np.empty((len(q), 3), np.float32)
-            if visible.any():
-                colours[visible] = _sample(frame, q[visible])
-            if (~visible).any():
-                t = np.einsum("nk,nkc->nc", b[~visible], self.tex_px[F[tri[~visible]]])
-                colours[~visible] = _sample(self.mean, t)
-            hidden = int((~visible).sum())
+            orig = rasterize(f * X[:, :2] / X[:, 2:3] + c, X[:, 2], F, w, h, bbox="mesh")
+            hidden = _direct_kernel(r.triangle, r.bary, r.x0, r.y0, X, F, float(f), c[0], c[1], orig.depth,
+                                    orig.x0, orig.y0, frame, self.mean, self.tex_px,
+                                    float(self.settings.depth_tolerance), box)
         else:
-            t = np.einsum("nk,nkc->nc", b, self.tex_px[F[tri]])
-            colours = _sample(self._frame_isomap, t)
-        box[cov] = np.clip(np.rint(colours), 0, 255).astype(np.uint8)
-        mask[r.slices] = cov
+            hidden = 0
+            cov = r.mask
+            t = np.einsum("nk,nkc->nc", r.bary[cov].astype(np.float64), self.tex_px[F[r.triangle[cov]]])
+            box[cov] = np.clip(np.rint(_sample(self._frame_isomap, t)), 0, 255).astype(np.uint8)
+        mask[r.slices] = r.mask
         _blend_outline(out, frame, mask, self.settings.band_px, self.settings.median_ksize)
-        return FrameRender(out, mask, hidden)
+        return FrameRender(out, mask, int(hidden))
 
     def set_frame_isomap(self, frame: np.ndarray, X: np.ndarray, uv: np.ndarray) -> None:
         """Isomap mode: extract this frame's isomap and refine it with the mean (call before render)."""
         iso, m = extract_isomap(frame, X, uv, self.F, self.texcoords, self.mean.shape[0])
         self._frame_isomap = refine_isomap(iso, m, self.mean, self.settings.hole_sigma)
+
+
+@numba.njit(cache=True)
+def _bilinear(img, x, y, out):
+    """Bilinear sample of an (h, w, 3) image at (x, y), edges replicated, into out (3,)."""
+    h, w = img.shape[0], img.shape[1]
+    x = min(max(x, 0.0), w - 1.0)
+    y = min(max(y, 0.0), h - 1.0)
+    x0, y0 = int(x), int(y)
+    x1, y1 = min(x0 + 1, w - 1), min(y0 + 1, h - 1)
+    ax, ay = x - x0, y - y0
+    for k in range(3):
+        top = (1 - ax) * img[y0, x0, k] + ax * img[y0, x1, k]
+        bottom = (1 - ax) * img[y1, x0, k] + ax * img[y1, x1, k]
+        out[k] = (1 - ay) * top + ay * bottom
+
+
+@numba.njit(cache=True)
+def _direct_kernel(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy0, frame, mean, tex_px, tol, box):
+    """Direct mode, per covered pixel: the surface point on the original mesh, its pixel, a visibility
+    test against the original z-buffer, then a bilinear sample of the frame (or of the mean isomap)."""
+    h, w = tri_map.shape
+    oh, ow = orig_depth.shape
+    fh, fw = frame.shape[0], frame.shape[1]
+    col = np.empty(3)
+    hidden = 0
+    for i in range(h):
+        for j in range(w):
+            t = tri_map[i, j]
+            if t < 0:
+                continue
+            px = py = pz = 0.0
+            for k in range(3):
+                v = F[t, k]
+                b = bary_map[i, j, k]
+                px += b * X[v, 0]
+                py += b * X[v, 1]
+                pz += b * X[v, 2]
+            qx, qy = f * px / pz + cx, f * py / pz + cy
+            qi, qj = int(np.floor(qy + 0.5)) - oy0, int(np.floor(qx + 0.5)) - ox0
+            visible = -0.5 <= qx <= fw - 0.5 and -0.5 <= qy <= fh - 0.5
+            if visible:
+                if 0 <= qi < oh and 0 <= qj < ow:
+                    visible = pz <= orig_depth[qi, qj] * (1.0 + tol)
+                else:
+                    visible = False
+            if visible:
+                _bilinear(frame, qx, qy, col)
+            else:
+                hidden += 1
+                tx = ty = 0.0
+                for k in range(3):
+                    v = F[t, k]
+                    b = bary_map[i, j, k]
+                    tx += b * tex_px[v, 0]
+                    ty += b * tex_px[v, 1]
+                _bilinear(mean, tx, ty, col)
+            for k in range(3):
+                box[i, j, k] = min(max(int(col[k] + 0.5), 0), 255)
+    return hidden
 
 
 def _sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -214,12 +264,13 @@ def _blend_outline(out: np.ndarray, original: np.ndarray, mask: np.ndarray, band
     """Median-filter a band of ``band`` px on both sides of the mask's outline, in place (sec. 8)."""
     if band <= 0 or not mask.any():
         return
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    pad = band + ksize
+    y0, y1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, out.shape[0])
+    x0, x1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, out.shape[1])
     k = np.ones((2 * band + 1, 2 * band + 1), np.uint8)
-    m8 = mask.astype(np.uint8)
+    m8 = mask[y0:y1, x0:x1].astype(np.uint8)
     ring = (cv2.dilate(m8, k) - cv2.erode(m8, k)).astype(bool)
-    ys, xs = np.nonzero(ring)
-    y0, y1 = max(ys.min() - ksize, 0), min(ys.max() + ksize + 1, out.shape[0])
-    x0, x1 = max(xs.min() - ksize, 0), min(xs.max() + ksize + 1, out.shape[1])
-    filtered = cv2.medianBlur(np.ascontiguousarray(out[y0:y1, x0:x1]), ksize)
-    sub = ring[y0:y1, x0:x1]
-    out[y0:y1, x0:x1][sub] = filtered[sub]
+    region = out[y0:y1, x0:x1]
+    filtered = cv2.medianBlur(np.ascontiguousarray(region), ksize)
+    region[ring] = filtered[ring]

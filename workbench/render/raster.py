@@ -250,7 +250,9 @@ def rasterize(
     elif isinstance(bbox, str):
         if bbox != "mesh":
             raise ValueError(f"bbox must be None, 'mesh' or (x0, y0, x1, y1), got {bbox!r}")
-        x0, y0, x1, y1 = mesh_bbox(uv, width, height, F)
+        # All vertices of the meshes rendered here belong to triangles, so the box of all of them is
+        # the mesh's box (np.unique over F would cost about a millisecond per call).
+        x0, y0, x1, y1 = mesh_bbox(uv, width, height)
     else:
         bx0, by0, bx1, by1 = (int(v) for v in bbox)
         x0, y0 = min(max(bx0, 0), width), min(max(by0, 0), height)
