@@ -24,8 +24,10 @@ def _bench_transfer(args) -> int:
 def add_commands(sub) -> None:
     """Register ``synth`` and ``bench`` on the ``workbench`` sub-parser ``sub``."""
     from workbench.evaluate import synth
+    from workbench.evaluate.content import add_evaluate_command
 
     synth.add_synth_command(sub)
+    add_evaluate_command(sub)
     b = sub.add_parser("bench", help="benchmarks that print tables (slow; not tests)")
     bsub = b.add_subparsers(dest="bench_command", required=True)
     f = bsub.add_parser("fit", help="fitting accuracy and speed against eos-py and the paper")

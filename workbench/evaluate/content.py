@@ -270,7 +270,6 @@ def plot_curves(curves: Mapping[str, np.ndarray], *, size=(960, 540), title="Con
         y = int(round(Y(threshold)))
         for xs in range(x0, x1, 12):
             cv2.line(img, (xs, y), (min(xs + 6, x1), y), (110, 110, 110), 1, cv2.LINE_AA)
-        _text(img, f"same-person threshold {threshold:g}", (x1 - 4, y - 9), 0.4, (90, 90, 90), anchor="r")
 
     # Curves: one polyline per run of finite values, a dot for an isolated value.
     for (lab, color), c in zip(entries, curves.values()):
@@ -286,6 +285,13 @@ def plot_curves(curves: Mapping[str, np.ndarray], *, size=(960, 540), title="Con
                 cv2.circle(img, tuple(int(round(v)) for v in pts[0]), 3, color, -1, cv2.LINE_AA)
             else:
                 cv2.polylines(img, [np.round(pts * 16).astype(np.int32)], False, color, 2, cv2.LINE_AA, shift=4)
+
+    if threshold is not None and 0 < threshold <= ymax:  # its label on top of the curves
+        label = f"same-person threshold {threshold:g}"
+        (tw, th), _ = cv2.getTextSize(label, _FONT, 0.4, 1)
+        y = int(round(Y(threshold))) - 10
+        cv2.rectangle(img, (x1 - tw - 8, y - th // 2 - 3), (x1 - 1, y + th // 2 + 3), (255, 255, 255), -1)
+        _text(img, label, (x1 - 4, y), 0.4, (90, 90, 90), anchor="r")
 
     # Axes box, title, axis labels.
     cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 0), 1)
