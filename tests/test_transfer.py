@@ -58,8 +58,12 @@ def test_real_sketch_reaches_its_targets(d18, model, real_edit):
     print(f"t0 residual: edited {res[edited].mean():.3f} px, unedited {res[~sk.edited[ids]].mean():.3f} px; "
           f"max displacement {edit.displacement.max():.2f} mm")
     assert edited.sum() >= 15 and res[edited].mean() < 0.5
-    # Landmarks of unedited groups stay put (< 0.5 mm).
-    unedited = np.unique(lv[~sk.edited[ids]])
+    # Landmarks of unedited groups stay put (< 0.5 mm); those of groups related to an edited one (the
+    # inner lips of the edited outer lips, the other brow) are free to follow and are left out here.
+    from workbench.transfer.edit import related_unedited
+
+    pinned = ~sk.edited & ~related_unedited(sk.edited)
+    unedited = np.unique(lv[pinned[ids]])
     move = np.linalg.norm(edit.edited_identity_vertices[unedited] - edit.identity_vertices[unedited], axis=1)
     assert move.max() < 0.5
     # The mouth is bigger in 3D: the lip corners moved apart by > 4 mm.
@@ -246,7 +250,7 @@ def test_edit_command_and_bad_input(tmp_path, d18, real_edit, capsys, d18_fit):
     out = tmp_path / "edit.npz"
     assert main(["edit", str(perf_path), "--sketch", str(sketch_path), "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "constraints: 66" in text and "factorisation" in text and "largest vertex displacement" in text
+    assert "constraints: 55 (34 edited)" in text and "factorisation" in text and "largest vertex displacement" in text
     with np.load(out) as z:
         meta = json.loads(str(z["meta"]))
         assert z["edited_identity_vertices"].shape == (3448, 3) and meta["method"] == "dt"

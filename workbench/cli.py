@@ -176,6 +176,36 @@ def cmd_export_mesh(args) -> int:
     return 0
 
 
+def cmd_render(args) -> int:
+    from workbench.fitting.performance import load_performance
+    from workbench.model.sfm import load_model
+    from workbench.render.compose import RenderSettings
+    from workbench.render.pipeline import render_video
+    from workbench.transfer.edit import checksum, load_identity_edit
+    from workbench.video.io import open_frames
+
+    src = open_frames(args.video)
+    perf = load_performance(args.performance)
+    edit = None
+    if args.edit:
+        edit = load_identity_edit(args.edit, performance_checksum=checksum(args.performance))
+    model = load_model()
+    bar = _progress(perf.n_frames, "rendering")
+    summary = render_video(src, perf, args.output, texcoords=model.texcoords, boundary=model.boundary_loop,
+                           edit=edit, settings=RenderSettings(mode=args.mode), background=args.background,
+                           method=args.method, lossless=args.lossless, progress=bar.update)
+    bar.close()
+    print(f"wrote {args.output}: {summary.frames} frames, {summary.edited} re-rendered, "
+          f"{len(summary.passed_through)} passed through unedited")
+    for t, why in sorted(summary.passed_through.items())[:10]:
+        print(f"  frame {t}: {why}")
+    ms = summary.ms
+    print(f"per frame: decode {ms['decode']:.1f} ms, background {ms['background']:.1f} ms, render "
+          f"{ms['render']:.1f} ms, encode {ms['encode']:.1f} ms; hidden face pixels "
+          f"{100 * summary.hidden_fraction:.2f} %")
+    return 0
+
+
 def cmd_show(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.video.io import VideoWriter, open_frames
@@ -335,6 +365,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--transfer-expressions", action="store_true",
                    help="also carry the expression shapes over to the edited identity (off by default)")
     e.set_defaults(func=cmd_edit)
+
+    r = sub.add_parser("render", help="render the edited face into every frame and write the edited video")
+    r.add_argument("video", help="the video the Performance was fitted on")
+    r.add_argument("performance", help="Performance file (.npz)")
+    r.add_argument("edit", nargs="?", help="identity-edit file (.npz); without it the fit is re-rendered as is")
+    r.add_argument("-o", "--output", required=True, help=".mp4 (H.264) or a folder (PNG sequence)")
+    r.add_argument("--mode", default="direct", choices=("direct", "isomap"))
+    r.add_argument("--background", default="warp", choices=("warp", "none"))
+    r.add_argument("--method", default="3d", choices=("3d", "2d-mls"), help="3d (ours) or the 2D MLS baseline")
+    r.add_argument("--lossless", action="store_true", help="bit-exact output (large files)")
+    r.set_defaults(func=cmd_render)
 
     x = sub.add_parser("export-mesh", help="write the original or edited identity (or one frame's mesh)")
     x.add_argument("edit", help="identity-edit file (.npz)")

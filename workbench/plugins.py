@@ -6,6 +6,9 @@ Groups (declared in ``setup.cfg`` under ``[options.entry_points]``):
     factories returning a :class:`workbench.fitting.landmarks.LandmarkDetector`.
 ``workbench.sketch_matchers``
     factories ``(groups, sigma)`` returning a :class:`workbench.sketch.mapping.StrokeMatcher`.
+``workbench.warpers_2d``
+    factories returning a 2D face warper (``warp(frame, src_landmarks, dst_landmarks)``), the
+    paper's 2D baseline.
 
 A third party adds a plugin the same way, in its own package's metadata.
 """
@@ -17,7 +20,7 @@ from typing import Any
 
 from workbench.core.errors import WorkbenchError
 
-GROUPS = ("workbench.landmark_detectors", "workbench.sketch_matchers")
+GROUPS = ("workbench.landmark_detectors", "workbench.sketch_matchers", "workbench.warpers_2d")
 
 
 def available(group: str) -> dict:

@@ -1,9 +1,11 @@
 """From a sketch edit to an edited identity I^, and the edit result file (docs/formats.md).
 
-Constraints: every landmark vertex of frame t0 (from the Performance's
+Constraints: the landmark vertices of frame t0 (from the Performance's
 ``landmark_vertices``). Edited landmarks get their lifted targets
-(:mod:`workbench.transfer.lift`); the others keep their identity position,
-so unedited features stay where they are.
+(:mod:`workbench.transfer.lift`); unedited landmarks keep their identity
+position, so unedited features stay where they are, except those of groups
+related to an edited group (:func:`related_unedited`), which are left free
+to follow the edit.
 
 Fixed set (eq. 9's F(V)): the face-mask boundary, except near an edited jaw
 point. The SFM's boundary loop *is* the jaw line (all 34 model-contour
@@ -131,6 +133,26 @@ def load_identity_edit(path: str | os.PathLike, *, performance_checksum: str | N
                         **{k: data[k] for k in ARRAYS})
 
 
+def related_unedited(edited: np.ndarray, groups=None) -> np.ndarray:
+    """(68,) bool: unedited landmarks of groups related to an edited group (and of no edited group).
+
+    A group counts as edited when more than half of its landmarks are (a shared corner alone does not
+    make the neighbouring group edited).
+    """
+    from workbench.model.landmarks import load_groups
+
+    groups = groups or load_groups()
+    edited_groups = [n for n, idx in zip(groups.names, groups.indices) if edited[idx].mean() > 0.5]
+    free = np.zeros(68, bool)
+    for n, idx in zip(groups.names, groups.indices):
+        if n not in edited_groups and any(groups.is_related(n, e) for e in edited_groups):
+            free[idx] = True
+    for n, idx in zip(groups.names, groups.indices):
+        if n in edited_groups:
+            free[idx] = False
+    return free & ~edited
+
+
 def released_boundary(V: np.ndarray, boundary: np.ndarray, jaw_vertices: np.ndarray,
                       radius: float = JAW_RELEASE_MM) -> np.ndarray:
     """Boundary vertices within ``radius`` mm of any of ``jaw_vertices`` (edited jaw points), (k,) int."""
@@ -176,6 +198,13 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
         lt: LandmarkTargets = lift_edit(perf, t0, landmarks, edited_landmarks, edited, I)
     except ValueError as exc:
         raise WorkbenchError(str(exc)) from None
+    # Unedited landmarks of groups related to an edited group (the inner lips of an edited outer
+    # lip, the other lid of an edited lid) are left free: they follow the edit smoothly, as in the
+    # paper, where only modified landmarks are constrained. All other unedited landmarks are pinned.
+    free = related_unedited(np.asarray(edited, bool))
+    keep = ~free[lt.landmarks] | lt.edited
+    lt = LandmarkTargets(lt.vertices[keep], lt.targets[keep], lt.edited[keep], lt.landmarks[keep],
+                         lt.targets_2d)
     cons = Constraints.at_vertices(lt.vertices, F)
     targets = lt.targets
     if extra is not None:

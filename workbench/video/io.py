@@ -76,6 +76,27 @@ class FrameSource:
         finally:
             cap.release()
 
+    def frames_tolerant(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray | None]]:
+        """Like :meth:`frames`, but a frame that cannot be decoded is yielded as ``None`` and reading goes
+        on with the next one (a corrupt frame in the middle of a video does not end the stream)."""
+        if self.is_image:
+            yield from self.frames(start, stop)
+            return
+        cap = cv2.VideoCapture(str(self.path))
+        if start:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, start)
+        end = self.frame_count if stop is None else min(stop, self.frame_count)
+        try:
+            for i in range(start, end):
+                ok, frame = cap.read()
+                if not ok or frame is None or frame.shape[:2] != (self.height, self.width):
+                    yield i, None
+                    cap.set(cv2.CAP_PROP_POS_FRAMES, i + 1)  # skip past the damaged frame
+                    continue
+                yield i, frame
+        finally:
+            cap.release()
+
     def read(self, index: int) -> np.ndarray:
         """One frame by index."""
         for _, frame in self.frames(index, index + 1):

@@ -1,0 +1,151 @@
+"""Re-rendering into the video (paper sec. 8): round trips, an edit seen again by dlib, stability, faults."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import D18
+from workbench.render.compose import RenderSettings
+from workbench.render.pipeline import render_video
+from workbench.video.io import open_frames
+
+N = 24  # frames rendered in these tests (the bench renders whole videos)
+
+
+def _psnr(a, b, mask=None):
+    d = (a.astype(float) - b.astype(float))
+    d = d[mask] if mask is not None else d
+    return 10 * np.log10(255.0**2 / max(float(np.mean(d**2)), 1e-12))
+
+
+@pytest.fixture(scope="module")
+def d18(d18_fit):
+    return d18_fit[0].performance
+
+
+@pytest.fixture(scope="module")
+def d18_edit(d18, model):
+    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.transfer.edit import transfer_edit
+
+    sk = demo_edit(d18, 40)
+    return transfer_edit(d18, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+
+
+def _render(tmp_path, d18, model, name, **kw):
+    out = tmp_path / name
+    summary = render_video(open_frames(D18), d18, out, texcoords=model.texcoords, boundary=model.boundary_loop,
+                           lossless=True, **kw)
+    return summary, [f for _, f in open_frames(out).frames()] if out.suffix else None
+
+
+def _face_masks(d18, frames, grow: int = 0):
+    """Convex hull of the projected face, grown by ``grow`` px (the outline blend reaches 2 px outside)."""
+    import cv2
+
+    from workbench.render.pipeline import face_hull_mask
+
+    k = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
+    return [cv2.dilate(face_hull_mask(d18.project(d18.camera_vertices(t)), (480, 480)).astype(np.uint8), k)
+            .astype(bool) for t in frames]
+
+
+@pytest.mark.parametrize("mode, bar", [("direct", 40.0), ("isomap", 30.0)])
+def test_round_trip_without_edit(tmp_path, d18, model, mode, bar):
+    import colour
+
+    summary, frames = _render(tmp_path, d18, model, f"rt_{mode}.mp4", settings=RenderSettings(mode=mode),
+                              background="none", frames=(100, 100 + N))
+    src = open_frames(D18)
+    originals = [src.read(100 + k) for k in range(N)]
+    masks = _face_masks(d18, range(100, 100 + N))
+    psnr = np.mean([_psnr(a, b, m) for a, b, m in zip(frames, originals, masks)])
+    grown = _face_masks(d18, range(100, 100 + N), grow=RenderSettings().band_px + 1)
+    outside = all(np.array_equal(a[~m], b[~m]) for a, b, m in zip(frames, originals, grown))
+    lab = [colour.XYZ_to_Lab(colour.sRGB_to_XYZ(x[..., ::-1] / 255.0)) for x in (frames[0], originals[0])]
+    de = colour.delta_E(lab[0][masks[0]], lab[1][masks[0]], method="CIE 2000").mean()
+    print(f"{mode}: face PSNR {psnr:.1f} dB, mean CIEDE2000 {de:.3f}, outside bit-exact {outside}")
+    assert summary.frames == N and summary.edited == N
+    assert psnr >= bar and outside
+    if mode == "direct":
+        assert de <= 1.0
+
+
+def test_edit_moves_the_image_where_it_was_drawn(tmp_path, d18, model, d18_edit):
+    """Frame t0 rendered with the edit: the image content at each edited landmark moved by the edit.
+
+    Measured two ways. Dense optical flow (OpenCV DIS) from the original to the rendered frame, read at
+    the detected landmarks (end points of the lips, the brow, the jaw, the chin: points whose drawn
+    displacement has no sliding along the contour), must agree with the drawn displacement within 2 px.
+    dlib, re-run on the rendered frame (same detector box), must see the raised brow within 2.5 px; it
+    reports only about a third of the widened mouth (its shape prior), which is printed, not asserted.
+    """
+    import cv2
+
+    from workbench.fitting.pipeline import default_detector
+
+    summary, frames = _render(tmp_path, d18, model, "edit.mp4", edit=d18_edit, background="warp",
+                              frames=(40, 41))
+    original = cv2.cvtColor(open_frames(D18).read(40), cv2.COLOR_BGR2GRAY)
+    rendered = cv2.cvtColor(frames[0], cv2.COLOR_BGR2GRAY)
+    flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(original, rendered, None)
+    L = d18_edit.landmarks
+    want = d18_edit.edited_landmarks - L
+    for name, idx in (("lip corners", [48, 54]), ("brow", list(range(17, 22))), ("jaw", [2, 3, 4, 12, 13, 14]),
+                      ("chin", [8])):
+        got = np.array([flow[int(round(L[k, 1])), int(round(L[k, 0]))] for k in idx])
+        err = np.linalg.norm(got - want[idx], axis=1).mean()
+        print(f"t0 {name}: optical-flow displacement {err:.2f} px from the drawn "
+              f"{np.linalg.norm(want[idx], axis=1).mean():.1f} px")
+        assert np.linalg.norm(want[idx], axis=1).mean() > 4.0 and err < 2.0
+    det = default_detector()
+    box = det.detect(original)[0]
+    before, after = det.landmarks(original, box), det.landmarks(rendered, box)
+    brow = np.r_[17:22]
+    err_brow = np.linalg.norm((after - before)[brow] - want[brow], axis=1).mean()
+    width = lambda P: np.linalg.norm(P[54] - P[48])  # noqa: E731
+    print(f"t0 dlib re-detection: brow {err_brow:.2f} px off; mouth wider by {width(after) - width(before):.1f} px "
+          f"(drawn {width(d18_edit.edited_landmarks) - width(L):.1f} px)")
+    assert err_brow < 2.5
+
+
+def test_invalid_frames_pass_through_and_mismatch_is_refused(tmp_path, d18, model):
+    from workbench.core.errors import InputFileError
+
+    perf = d18
+    valid = perf.valid.copy()
+    perf.valid[105] = False
+    try:
+        summary, frames = _render(tmp_path, perf, model, "pt.mp4", background="none", frames=(100, 110))
+    finally:
+        perf.valid[:] = valid
+    assert 5 in [t - 100 for t in summary.passed_through] or 105 in summary.passed_through
+    assert np.array_equal(frames[5], open_frames(D18).read(105))
+    # A video of another size is refused before anything is written.
+    other = tmp_path / "small.avi"
+    import cv2
+
+    w = cv2.VideoWriter(str(other), cv2.VideoWriter_fourcc(*"MJPG"), 30, (320, 240))
+    for _ in range(3):
+        w.write(np.zeros((240, 320, 3), np.uint8))
+    w.release()
+    out = tmp_path / "x.mp4"
+    with pytest.raises(InputFileError, match="320x240"):
+        render_video(open_frames(other), perf, out, texcoords=model.texcoords, boundary=model.boundary_loop)
+    assert not out.exists()
+
+
+def test_interrupted_render_leaves_nothing(tmp_path, d18, model):
+    out = tmp_path / "int.mp4"
+    count = {"n": 0}
+
+    def stop():
+        count["n"] += 1
+        if count["n"] == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        render_video(open_frames(D18), d18, out, texcoords=model.texcoords, boundary=model.boundary_loop,
+                     frames=(0, 20), progress=stop)
+    assert not out.exists() and not list(tmp_path.glob(".int*"))

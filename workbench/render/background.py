@@ -1,0 +1,362 @@
+"""Background control points and the MLS background warp (paper sec. 8, last paragraph).
+
+When the edited face is larger or smaller than the original, the background
+next to it has to follow the face boundary. The paper detects SIFT key points
+in the first frame, tracks them with optical flow through the video, combines
+the *static* ones (which did not move) and the *dynamic* ones (which did)
+into per-frame control points, and warps the background by moving least
+squares with those points pinned and the face boundary moved. Pinning the
+static points at their first-frame position is what keeps static background
+from shaking; tracking the dynamic ones keeps moving background (hair,
+shoulders, people) consistent.
+
+:class:`BackgroundAnchors` keeps the points; :func:`warp_background` warps
+one frame. Coordinates are pixels with pixel centres at integers
+(:mod:`workbench.core.camera`).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from workbench.render.mls import grid_nodes, mls_displacement, remap, upsample
+
+_LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
+
+
+def _mask_bbox(mask: np.ndarray) -> tuple | None:
+    """(x0, y0, x1, y1) exclusive bounds of a bool mask's True pixels, or None if empty."""
+    rows = np.flatnonzero(mask.any(1))
+    if not len(rows):
+        return None
+    cols = np.flatnonzero(mask[rows[0]:rows[-1] + 1].any(0))
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
+
+def distance_to_mask(points: np.ndarray, mask: np.ndarray, radius: float) -> np.ndarray:
+    """Euclidean distance (n,) from each point's nearest pixel to the mask, capped at ``radius``.
+
+    Only the mask's bounding box grown by ``radius`` is distance-transformed,
+    so the cost follows the face, not the frame.
+    """
+    n = len(points)
+    out = np.full(n, float(radius))
+    box = _mask_bbox(mask)
+    if box is None or not n:
+        return out
+    h, w = mask.shape
+    r = int(np.ceil(radius)) + 1
+    x0, y0, x1, y1 = max(box[0] - r, 0), max(box[1] - r, 0), min(box[2] + r, w), min(box[3] + r, h)
+    ij = np.rint(points).astype(np.int64)
+    inside = (ij[:, 0] >= x0) & (ij[:, 0] < x1) & (ij[:, 1] >= y0) & (ij[:, 1] < y1)
+    if inside.any():
+        free = (~mask[y0:y1, x0:x1]).astype(np.uint8)
+        dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        out[inside] = np.minimum(dist[ij[inside, 1] - y0, ij[inside, 0] - x0], radius)
+    return out
+
+
+class BackgroundAnchors:
+    """SIFT key points of the background, tracked by pyramidal Lucas-Kanade and split static / dynamic.
+
+    A point is detected (SIFT, outside the face mask grown by ``margin_px``)
+    in a *reference* frame, the first frame for the initial points. In each
+    :meth:`update`:
+
+    * every point is tracked from the previous frame (LK);
+    * a *static* point (one that has not moved since its reference frame) is
+      also tracked directly from its reference frame, which cannot drift; it
+      stays static while that position is within ``static_px`` (0.5 px) of
+      where it was detected and both tracks agree within ``fb_max``; its
+      anchor is then its reference position, bit for bit, so static
+      background is pinned exactly where it was;
+    * a *dynamic* point is validated by a forward-backward check
+      (``|LK_back(LK_fwd(x)) - x| < fb_max``) and anchored at its tracked
+      position; it becomes static again only when it is back within
+      ``static_px / 2`` of its reference position (hysteresis, so that a
+      point near the threshold does not flip every frame);
+    * points that LK loses, that leave the frame or that come within
+      ``margin_px / 2`` of the face mask are dropped, and when fewer than
+      ``min_points`` remain, new SIFT points of the current frame (which is
+      their reference frame) are added.
+
+    Parameters
+    ----------
+    first_gray : (h, w) uint8
+        The first frame, gray.
+    face_mask : (h, w) bool
+        Pixels of the face in that frame (no anchors there).
+    max_points : int
+        At most this many anchors (the strongest SIFT responses, spread out).
+    margin_px : float, optional
+        Minimum distance of a new anchor from the face mask. Default: 12 % of
+        the face mask's larger side, at least 8 px (anchors have zero
+        displacement, so one next to a moved face boundary would crush the
+        background between them).
+    min_distance : float, optional
+        Minimum spacing of anchors; default ``max(6, min(h, w) / 60)`` px.
+    static_px : float
+        Movement since the reference frame under which a point is static.
+    fb_max : float
+        Forward-backward (dynamic) or reference-versus-previous (static)
+        tracking disagreement, in px, above which a point is lost.
+    min_points : int, optional
+        Re-detect when fewer remain; default ``max_points // 2``.
+    contrast_threshold : float
+        SIFT's contrast threshold (OpenCV's default is 0.04; lower finds
+        points on plain walls too).
+    win_size, levels : int
+        LK window (px) and pyramid levels.
+
+    Attributes
+    ----------
+    ids : (k,) int
+        Stable identity of each current anchor.
+    static : (k,) bool
+        Whether each current anchor is static.
+    reference : (k,) float
+        Each anchor's position in its reference frame.
+    frame : int
+        Number of :meth:`update` calls so far.
+    redetections : int
+        How often new points were added after the first frame.
+    """
+
+    def __init__(self, first_gray: np.ndarray, face_mask: np.ndarray, *, max_points: int = 200,
+                 margin_px: float | None = None, min_distance: float | None = None, static_px: float = 0.5,
+                 fb_max: float = 0.5, min_points: int | None = None, contrast_threshold: float = 0.02,
+                 win_size: int = 21, levels: int = 3):
+        first_gray = self._check(first_gray, face_mask)
+        h, w = first_gray.shape
+        self.shape = (h, w)
+        self.max_points = int(max_points)
+        if margin_px is None:
+            box = _mask_bbox(face_mask)
+            side = 0 if box is None else max(box[2] - box[0], box[3] - box[1])
+            margin_px = max(8.0, 0.12 * side)
+        self.margin_px = float(margin_px)
+        self.min_distance = float(max(6.0, min(h, w) / 60) if min_distance is None else min_distance)
+        self.static_px, self.fb_max = float(static_px), float(fb_max)
+        self.min_points = self.max_points // 2 if min_points is None else int(min_points)
+        self._lk = dict(winSize=(int(win_size), int(win_size)), maxLevel=int(levels), criteria=_LK_CRITERIA)
+        self._sift = cv2.SIFT_create(contrastThreshold=float(contrast_threshold))
+        self._refs = {}  # generation -> reference gray frame
+        self._next_id = 0
+        self._gen = 0
+        self.frame = 0
+        self.redetections = 0
+        self.ids = np.zeros(0, np.int64)
+        self.static = np.zeros(0, bool)
+        self.reference = np.zeros((0, 2), np.float32)
+        self._pos = np.zeros((0, 2), np.float32)  # tracked position (LK estimate) in the current frame
+        self._generation = np.zeros(0, np.int64)
+        self._prev = first_gray.copy()
+        self._add(first_gray, face_mask)
+
+    @staticmethod
+    def _check(gray, face_mask) -> np.ndarray:
+        gray = np.asarray(gray)
+        if gray.ndim != 2 or gray.dtype != np.uint8:
+            raise ValueError(f"expected a (h, w) uint8 gray frame, got {gray.shape} {gray.dtype}")
+        if np.shape(face_mask) != gray.shape:
+            raise ValueError(f"face mask {np.shape(face_mask)} does not match the frame {gray.shape}")
+        return np.ascontiguousarray(gray)
+
+    @property
+    def anchors(self) -> np.ndarray:
+        """(k, 2) float: the current control points (static ones at their reference position)."""
+        return np.where(self.static[:, None], self.reference, self._pos).astype(np.float64)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    # -- detection -----------------------------------------------------------------------------
+
+    def _detect(self, gray: np.ndarray, face_mask: np.ndarray, existing: np.ndarray, room: int) -> np.ndarray:
+        h, w = gray.shape
+        allowed = np.ones((h, w), np.uint8)
+        if face_mask.any():
+            free = (~face_mask).astype(np.uint8)
+            allowed = (cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+                       > self.margin_px).astype(np.uint8)
+        b = max(4, self._lk["winSize"][0] // 4)
+        allowed[:b], allowed[-b:], allowed[:, :b], allowed[:, -b:] = 0, 0, 0, 0
+        kps = self._sift.detect(gray, allowed * 255)
+        if not kps or room <= 0:
+            return np.zeros((0, 2), np.float32)
+        pts = np.array([k.pt for k in kps], np.float32)
+        resp = np.array([k.response for k in kps])
+        order = np.argsort(-resp, kind="stable")
+        buf = np.empty((len(existing) + room, 2), np.float32)
+        buf[:len(existing)] = existing
+        n0 = n = len(existing)
+        d2min = self.min_distance ** 2
+        for i in order:
+            x = pts[i]
+            if n and (((buf[:n] - x) ** 2).sum(1) < d2min).any():
+                continue
+            buf[n] = x
+            n += 1
+            if n - n0 >= room:
+                break
+        return buf[n0:n].copy()
+
+    def _add(self, gray: np.ndarray, face_mask: np.ndarray) -> None:
+        new = self._detect(gray, face_mask, self._pos, self.max_points - len(self.ids))
+        if not len(new):
+            return
+        g = self._gen
+        self._gen += 1
+        self._refs[g] = gray.copy()
+        k = len(new)
+        self.ids = np.concatenate([self.ids, np.arange(self._next_id, self._next_id + k)])
+        self._next_id += k
+        self.static = np.concatenate([self.static, np.ones(k, bool)])
+        self.reference = np.concatenate([self.reference, new])
+        self._pos = np.concatenate([self._pos, new])
+        self._generation = np.concatenate([self._generation, np.full(k, g)])
+
+    # -- tracking ------------------------------------------------------------------------------
+
+    def _lk_track(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray, guess: np.ndarray) -> tuple:
+        if not len(pts):
+            return pts.copy(), np.zeros(0, bool)
+        out, st, _ = cv2.calcOpticalFlowPyrLK(a, b, pts.reshape(-1, 1, 2), guess.reshape(-1, 1, 2).copy(),
+                                              flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk)
+        return out.reshape(-1, 2), st.reshape(-1).astype(bool)
+
+    def update(self, gray: np.ndarray, face_mask: np.ndarray) -> np.ndarray:
+        """Track the points into the next frame and return its anchors (k, 2) float.
+
+        Parameters
+        ----------
+        gray : (h, w) uint8
+        face_mask : (h, w) bool
+            The face in this frame.
+        """
+        gray = self._check(gray, face_mask)
+        if gray.shape != self.shape:
+            raise ValueError(f"frame {gray.shape} differs from the first frame {self.shape}")
+        h, w = self.shape
+        k = len(self.ids)
+        pos = self._pos
+        keep = np.zeros(k, bool)
+        new_pos = pos.copy()
+        new_static = self.static.copy()
+        if k:
+            fwd, ok_f = self._lk_track(self._prev, gray, pos, pos)
+            # static points: tracked directly from their reference frame, checked against fwd
+            for g in np.unique(self._generation[self.static]):
+                sel = np.flatnonzero(self.static & (self._generation == g))
+                ref = self.reference[sel]
+                r, ok_r = self._lk_track(self._refs[g], gray, ref, ref)
+                agree = ok_r & ok_f[sel] & (np.linalg.norm(r - fwd[sel], axis=1) < self.fb_max)
+                still = agree & (np.linalg.norm(r - ref, axis=1) < self.static_px)
+                keep[sel] = agree
+                new_pos[sel] = r
+                new_static[sel] = still
+            # dynamic points: forward-backward check
+            dyn = np.flatnonzero(~self.static & ok_f)
+            if len(dyn):
+                back, ok_b = self._lk_track(gray, self._prev, fwd[dyn], pos[dyn])
+                good = ok_b & (np.linalg.norm(back - pos[dyn], axis=1) < self.fb_max)
+                keep[dyn] = good
+                new_pos[dyn] = fwd[dyn]
+                moved = np.linalg.norm(fwd[dyn] - self.reference[dyn], axis=1)
+                new_static[dyn] = good & (moved < 0.5 * self.static_px)
+            x, y = new_pos[:, 0], new_pos[:, 1]
+            keep &= np.isfinite(new_pos).all(1) & (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+            if keep.any():
+                near = distance_to_mask(new_pos[keep], face_mask, self.margin_px) < 0.5 * self.margin_px
+                idx = np.flatnonzero(keep)
+                keep[idx[near]] = False
+        self.ids, self.static, self.reference = self.ids[keep], new_static[keep], self.reference[keep]
+        self._pos, self._generation = new_pos[keep], self._generation[keep]
+        for g in list(self._refs):
+            if not (self._generation == g).any():
+                del self._refs[g]
+        self._prev = gray.copy()
+        self.frame += 1
+        if len(self.ids) < self.min_points:
+            n = len(self.ids)
+            self._add(gray, face_mask)
+            self.redetections += len(self.ids) > n
+        return self.anchors
+
+
+def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
+                    keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int = 8,
+                    alpha: float = 1.0) -> tuple:
+    """Warp the background so that the face boundary moves from ``boundary_src`` to ``boundary_dst``.
+
+    The MLS deformation (affine, :mod:`workbench.render.mls`) has the
+    anchors as control points that stay where they are and the boundary
+    points as control points that move. Its backward map (the MLS from the
+    targets to the sources) is first evaluated on a coarse grid over the
+    whole frame, one node every ``grid`` px; the warped rectangle is the
+    box of the nodes displaced by more than ``min_shift`` px, grown by one
+    node (bilinear interpolation between nodes at most ``min_shift`` apart
+    stays at most ``min_shift``, so no pixel outside the box moves by more).
+
+    Parameters
+    ----------
+    frame : (h, w, 3) uint8
+    anchors : (k, 2) float
+        Background control points (:meth:`BackgroundAnchors.update`).
+    boundary_src, boundary_dst : (m, 2) float
+        Face-boundary points in the original frame and where the edited face puts them.
+    keep_mask : (h, w) bool or None
+        Pixels copied from ``frame`` untouched (they belong to the re-rendered face).
+    min_shift : float
+        Displacement (px) below which the background is left as it is.
+    grid : int
+        Node spacing (px) of the coarse evaluation.
+    alpha : float
+        MLS weight falloff.
+
+    Returns
+    -------
+    out : (h, w, 3) uint8
+        A new frame; bit-exact copy of ``frame`` outside ``region`` and inside ``keep_mask``.
+    region : (x0, y0, x1, y1) int or None
+        The warped pixels ``x0 <= x < x1``, ``y0 <= y < y1``; None when nothing moves.
+    """
+    frame = np.asarray(frame)
+    h, w = frame.shape[:2]
+    if keep_mask is not None and np.shape(keep_mask) != (h, w):
+        raise ValueError(f"keep mask {np.shape(keep_mask)} does not match the frame {(h, w)}")
+    anchors = np.asarray(anchors, np.float64).reshape(-1, 2)
+    src = np.asarray(boundary_src, np.float64).reshape(-1, 2)
+    dst = np.asarray(boundary_dst, np.float64).reshape(-1, 2)
+    if src.shape != dst.shape:
+        raise ValueError(f"boundary_src {src.shape} and boundary_dst {dst.shape} differ in shape")
+    out = frame.copy()
+    p = np.concatenate([anchors, src])
+    q = np.concatenate([anchors, dst])
+    grid = max(int(grid), 1)
+    offx, nx = grid_nodes(w, grid)
+    offy, ny = grid_nodes(h, grid)
+    X, Y = np.meshgrid(nx, ny)
+    disp = mls_displacement(np.stack([X.ravel(), Y.ravel()], 1), q, p, alpha)
+    disp = disp.reshape(len(ny), len(nx), 2)
+    moved = np.hypot(disp[..., 0], disp[..., 1]) > min_shift
+    if not moved.any():
+        return out, None
+    rows, cols = np.flatnonzero(moved.any(1)), np.flatnonzero(moved.any(0))
+    jy0, jy1 = max(rows[0] - 1, 0), min(rows[-1] + 1, len(ny) - 1)
+    jx0, jx1 = max(cols[0] - 1, 0), min(cols[-1] + 1, len(nx) - 1)
+    x0, x1 = max(int(np.ceil(nx[jx0])), 0), min(int(np.floor(nx[jx1])), w - 1) + 1
+    y0, y1 = max(int(np.ceil(ny[jy0])), 0), min(int(np.floor(ny[jy1])), h - 1) + 1
+    D = np.ascontiguousarray(disp[jy0:jy1 + 1, jx0:jx1 + 1], dtype=np.float32)
+    d = upsample(D, grid, x0 - jx0 * grid + offx, y0 - jy0 * grid + offy, x1 - x0, y1 - y0)
+    map_x = d[..., 0] + np.arange(x0, x1, dtype=np.float32)[None, :]
+    map_y = d[..., 1] + np.arange(y0, y1, dtype=np.float32)[:, None]
+    warped = remap(frame, map_x, map_y)
+    if keep_mask is not None:
+        free = np.logical_not(np.asarray(keep_mask, bool)[y0:y1, x0:x1]).view(np.uint8)
+        res = np.array(frame[y0:y1, x0:x1], copy=True, order="C")
+        cv2.copyTo(warped, free, res)  # in place: the warped pixels outside keep_mask
+        warped = res
+    out[y0:y1, x0:x1] = warped
+    return out, (x0, y0, x1, y1)

@@ -1,0 +1,203 @@
+"""Rendering an edit into a whole video, streaming (paper sec. 8).
+
+Two passes over the video: the first builds the mean isomap from up to
+``mean_frames`` frames spread over the video; the second reads, re-renders
+and encodes one frame at a time, so memory does not grow with the video's
+length. Frames without a fit (or that cannot be decoded) pass through
+unedited and are reported.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from workbench.core.errors import InputFileError
+from workbench.fitting.performance import Performance
+from workbench.render.compose import FaceRenderer, MeanIsomap, RenderSettings, facing_weight
+from workbench.render.isomap import extract_isomap, fill_holes
+from workbench.video.io import FrameSource
+
+
+@dataclass
+class RenderSummary:
+    """What :func:`render_video` did.
+
+    Attributes
+    ----------
+    frames : int
+    edited : int
+        Frames re-rendered.
+    passed_through : dict
+        Frame index -> why it was written unedited.
+    hidden_fraction : float
+        Share of rendered face pixels that came from the mean isomap (hidden in their frame).
+    ms : dict
+        Mean milliseconds per frame of each step (decode, background, render, encode).
+    """
+
+    frames: int = 0
+    edited: int = 0
+    passed_through: dict = field(default_factory=dict)
+    hidden_fraction: float = 0.0
+    ms: dict = field(default_factory=dict)
+
+
+def check_match(src: FrameSource, perf: Performance) -> int:
+    """First frame of ``src`` that row 0 of ``perf`` describes; refuses a video the Performance does not fit."""
+    w, h = (int(v) for v in perf.image_size)
+    if (src.width, src.height) != (w, h):
+        raise InputFileError(src.path, f"is {src.width}x{src.height} but the Performance was fitted on {w}x{h}")
+    first = int(perf.meta.get("first_frame", 0))
+    if first + perf.n_frames > src.frame_count:
+        raise InputFileError(src.path, f"has {src.frame_count} frames but the Performance covers frames "
+                                       f"{first}-{first + perf.n_frames - 1}")
+    return first
+
+
+def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size: int, *,
+                max_frames: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """The video's visibility-weighted mean isomap (hole-free) and the texels ever seen.
+
+    Uses up to ``max_frames`` valid frames spread evenly over the video.
+    """
+    first = int(perf.meta.get("first_frame", 0))
+    valid = np.flatnonzero(perf.valid)
+    if valid.size == 0:
+        raise InputFileError(src.path, "no frame has a fit: nothing to render")
+    pick = set(valid[np.linspace(0, valid.size - 1, min(max_frames, valid.size)).round().astype(int)].tolist())
+    acc = MeanIsomap(size)
+    for i, frame in src.frames_tolerant(first, first + perf.n_frames):
+        t = i - first
+        if t not in pick or frame is None:
+            continue
+        X = perf.camera_vertices(t)
+        iso, mask = extract_isomap(frame, X, perf.project(X), perf.triangles, texcoords, size)
+        acc.add(iso, mask, facing_weight(X, perf.triangles, texcoords, size))
+    mean, seen = acc.result()
+    return fill_holes(mean, seen, erode=1, smooth=2.0), seen
+
+
+def face_hull_mask(uv: np.ndarray, shape: tuple) -> np.ndarray:
+    """(h, w) bool: the convex hull of projected vertices (a cheap face mask for the background anchors)."""
+    m = np.zeros(shape[:2], np.uint8)
+    hull = cv2.convexHull(np.round(uv).astype(np.int32))
+    cv2.fillConvexPoly(m, hull, 1)
+    return m.astype(bool)
+
+
+def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, boundary: np.ndarray,
+                 edit=None, settings: RenderSettings = RenderSettings(), background: str = "warp",
+                 method: str = "3d", lossless: bool = False, frames: tuple | None = None,
+                 progress=None) -> RenderSummary:
+    """Render the edited face into every frame and encode the result.
+
+    Parameters
+    ----------
+    src : FrameSource
+        The video the Performance was fitted on.
+    perf : Performance
+    output : path-like
+        Video file (.mp4, H.264) or a folder (PNG sequence).
+    texcoords : (N, 2) float
+        The model's texture coordinates.
+    boundary : (B,) int
+        The face-mask boundary loop (background-warp handles).
+    edit : IdentityEdit, optional
+        None renders the fit itself (a round trip).
+    settings : RenderSettings
+    background : {"warp", "none"}
+    method : {"3d", "2d-mls"}
+        "2d-mls": the paper's 2D baseline (MLS warp from the landmarks to the edited landmarks).
+    lossless : bool
+    frames : (start, stop), optional
+        Render only these rows of the Performance (default all).
+    progress : callable, optional
+        Called once per frame.
+    """
+    from workbench.video.encode import VideoEncoder
+
+    first = check_match(src, perf)
+    summary = RenderSummary()
+    f, c = perf.focal, perf.principal_point
+    size = settings.size_for(src.height)
+    ms = {"decode": 0.0, "background": 0.0, "render": 0.0, "encode": 0.0}
+    renderer = warper = anchors = None
+    if method == "3d":
+        mean, _ = mean_isomap(src, perf, texcoords, size)
+        renderer = FaceRenderer(perf.triangles, texcoords, mean, settings)
+    elif method == "2d-mls":
+        from workbench.plugins import load
+
+        warper = load("workbench.warpers_2d", "2d-mls")
+        if edit is None:
+            raise InputFileError(output, "the 2D baseline needs an edit")
+    else:
+        raise ValueError(f"unknown render method {method!r}")
+    I_hat = None if edit is None else edit.edited_identity_vertices
+    B_hat = None if edit is None else edit.edited_expression_basis
+    hidden = covered = 0
+    last = None
+    t_dec = time.perf_counter()
+    with VideoEncoder(output, src.fps, (src.width, src.height), lossless=lossless,
+                      audio_from=None if src.is_image else src.path) as enc:
+        start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
+        for i, frame in src.frames_tolerant(first + start, first + stop):
+            t = i - first
+            ms["decode"] += time.perf_counter() - t_dec
+            summary.frames += 1
+            if frame is None:
+                summary.passed_through[t] = "could not be decoded: the previous frame is repeated"
+                out = last if last is not None else np.zeros((src.height, src.width, 3), np.uint8)
+            elif not perf.valid[t]:
+                summary.passed_through[t] = perf.meta.get("reasons", {}).get(str(t), "no fit")
+                out = frame
+            elif method == "2d-mls":
+                from workbench_plugins.warp2d import propagate_edit
+
+                target = propagate_edit(edit.landmarks, edit.edited_landmarks, perf.landmarks[t])
+                t1 = time.perf_counter()
+                out = warper.warp(frame, perf.landmarks[t], target)
+                ms["render"] += time.perf_counter() - t1
+                summary.edited += 1
+            else:
+                X = perf.camera_vertices(t)
+                X_hat = X if I_hat is None else perf.camera_vertices(t, I_hat, B_hat)
+                t1 = time.perf_counter()
+                base = frame
+                if background == "warp" and I_hat is not None:
+                    from workbench.render.background import BackgroundAnchors, warp_background
+
+                    uv = perf.project(X)
+                    face = face_hull_mask(uv, frame.shape)
+                    gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+                    if anchors is None:
+                        anchors = BackgroundAnchors(gray, face)
+                    pts = anchors.update(gray, face)
+                    keep = face_hull_mask(perf.project(X_hat), frame.shape)
+                    base, _ = warp_background(frame, pts, uv[boundary], perf.project(X_hat[boundary]), keep)
+                t2 = time.perf_counter()
+                ms["background"] += t2 - t1
+                if settings.mode == "isomap":
+                    renderer.set_frame_isomap(frame, X, perf.project(X))
+                res = renderer.render(base, X, X_hat, f, c)
+                ms["render"] += time.perf_counter() - t2
+                out = res.image
+                hidden += res.hidden_pixels
+                covered += int(res.face_mask.sum())
+                summary.edited += 1
+            t3 = time.perf_counter()
+            enc.write(out)
+            ms["encode"] += time.perf_counter() - t3
+            last = out
+            if progress is not None:
+                progress()
+            t_dec = time.perf_counter()
+    n = max(summary.frames, 1)
+    summary.ms = {k: 1000 * v / n for k, v in ms.items()}
+    summary.hidden_fraction = hidden / max(covered, 1)
+    return summary
