@@ -21,6 +21,12 @@ def _bench_transfer(args) -> int:
     return run(args)
 
 
+def _bench_render(args) -> int:
+    from workbench.evaluate.bench_render import run
+
+    return run(args)
+
+
 def add_commands(sub) -> None:
     """Register ``synth`` and ``bench`` on the ``workbench`` sub-parser ``sub``."""
     from workbench.evaluate import synth
@@ -43,3 +49,7 @@ def add_commands(sub) -> None:
     t = bsub.add_parser("transfer", help="transfer methods (dt, biharmonic, arap): residuals, smoothness, times")
     t.add_argument("--repeats", type=int, default=50, help="solves timed per method")
     t.set_defaults(func=_bench_transfer)
+    r = bsub.add_parser("render", help="re-rendering: round-trip quality, speed, content distance against the 2D baseline")
+    r.add_argument("-o", "--output", default="out/bench_render", help="folder for the rendered videos and curves")
+    r.add_argument("--no-content", action="store_true", help="skip the content-distance part (the slowest)")
+    r.set_defaults(func=_bench_render)

@@ -285,14 +285,29 @@ class BackgroundAnchors:
         return self.anchors
 
 
+def frame_border_points(width: int, height: int, per_side: int) -> np.ndarray:
+    """(4 per_side, 2) points evenly spaced along the frame's outermost pixels, corners included."""
+    if per_side <= 0:
+        return np.zeros((0, 2))
+    s = np.arange(per_side) / per_side
+    W, H = width - 1.0, height - 1.0
+    return np.concatenate([np.stack([s * W, 0 * s], 1), np.stack([W + 0 * s, s * H], 1),
+                           np.stack([(1 - s) * W, H + 0 * s], 1), np.stack([0 * s, (1 - s) * H], 1)])
+
+
 def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
                     keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int = 8,
-                    alpha: float = 1.0) -> tuple:
+                    alpha: float = 1.0, border: int = 16) -> tuple:
     """Warp the background so that the face boundary moves from ``boundary_src`` to ``boundary_dst``.
 
     The MLS deformation (affine, :mod:`workbench.render.mls`) has the
     anchors as control points that stay where they are and the boundary
-    points as control points that move. Its backward map (the MLS from the
+    points as control points that move; ``border`` fixed points per side of
+    the frame are added to the anchors. (Affine MLS extrapolates the
+    face's stretch beyond the outermost anchors: on d18, whose plain wall
+    has no SIFT points, a face 4 % wider moves the frame's edge by up to
+    3.2 px without them, 1.3 px with 16 per side; ``border=0`` gives the
+    paper's control points alone.) Its backward map (the MLS from the
     targets to the sources) is first evaluated on a coarse grid over the
     whole frame, one node every ``grid`` px; the warped rectangle is the
     box of the nodes displaced by more than ``min_shift`` px, grown by one
@@ -314,6 +329,8 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         Node spacing (px) of the coarse evaluation.
     alpha : float
         MLS weight falloff.
+    border : int
+        Fixed control points per side of the frame (0: none).
 
     Returns
     -------
@@ -332,8 +349,9 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
     if src.shape != dst.shape:
         raise ValueError(f"boundary_src {src.shape} and boundary_dst {dst.shape} differ in shape")
     out = frame.copy()
-    p = np.concatenate([anchors, src])
-    q = np.concatenate([anchors, dst])
+    fixed = np.concatenate([anchors, frame_border_points(w, h, int(border))])
+    p = np.concatenate([fixed, src])
+    q = np.concatenate([fixed, dst])
     grid = max(int(grid), 1)
     offx, nx = grid_nodes(w, grid)
     offy, ny = grid_nodes(h, grid)
