@@ -309,7 +309,33 @@ def cmd_demo(args) -> int:
         if rc == 0:
             rc = main(["show", str(perf), "--edit", str(ident), "--frame", "140",
                        "-o", str(out / "d18.edited_mesh_140.png")])
+    if rc == 0:
+        edited = out / "d18_edited.mp4"
+        rc = main(["render", str(video), str(perf), str(ident), "-o", str(edited)])
+        if rc == 0:
+            side_by_side(video, edited, out / "d18_side_by_side.mp4", out / "d18_compare.png", frames=(40, 140))
+            print(f"wrote {out / 'd18_side_by_side.mp4'} and {out / 'd18_compare.png'}")
     return rc
+
+
+def side_by_side(original, edited, video_out, png_out, *, frames: tuple = (0,)) -> None:
+    """Original | edited, as a video and as a still of the given frames (one row each)."""
+    import cv2
+
+    from workbench.core.io import atomic_path
+    from workbench.video.encode import VideoEncoder
+    from workbench.video.io import open_frames
+
+    a, b = open_frames(original), open_frames(edited)
+    rows = []
+    with VideoEncoder(video_out, a.fps, (a.width * 2, a.height)) as enc:
+        for (i, fa), (_, fb) in zip(a.frames(), b.frames()):
+            pair = np.hstack([fa, fb])
+            enc.write(pair)
+            if i in frames:
+                rows.append(pair)
+    with atomic_path(png_out) as tmp:
+        cv2.imwrite(str(tmp), np.vstack(rows))
 
 
 def _range(text: str) -> tuple:

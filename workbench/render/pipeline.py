@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -21,6 +21,16 @@ from workbench.fitting.performance import Performance
 from workbench.render.compose import FaceRenderer, MeanIsomap, RenderSettings, facing_weight
 from workbench.render.isomap import extract_isomap, fill_holes
 from workbench.video.io import FrameSource
+
+
+@runtime_checkable
+class Warper2D(Protocol):
+    """What a 2D-warper plugin (entry-point group ``workbench.warpers_2d``) provides: the paper's 2D baseline."""
+
+    name: str
+
+    def warp(self, frame: np.ndarray, src_landmarks: np.ndarray, dst_landmarks: np.ndarray) -> np.ndarray:
+        """The frame (h, w, 3) uint8 with the face warped from ``src_landmarks`` to ``dst_landmarks`` (68, 2)."""
 
 
 @dataclass
@@ -133,7 +143,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     elif method == "2d-mls":
         from workbench.plugins import load
 
-        warper = load("workbench.warpers_2d", "2d-mls")
+        warper = load("workbench.warpers_2d", "2d-mls", Warper2D)
         if edit is None:
             raise InputFileError(output, "the 2D baseline needs an edit")
     else:
