@@ -41,13 +41,15 @@ def _render(tmp_path, d18, model, name, **kw):
 
 
 def _face_masks(d18, frames, grow: int = 0):
-    """Convex hull of the projected face, grown by ``grow`` px (the outline blend reaches 2 px outside)."""
+    """Convex hull of the projected face as rendered (pose smoothed over time), grown by ``grow`` px
+    (the outline blend reaches 2 px outside)."""
     import cv2
 
-    from workbench.render.pipeline import face_hull_mask
+    from workbench.render.pipeline import face_hull_mask, stabilised
 
+    p = stabilised(d18, RenderSettings().stabilise_sigma)
     k = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
-    return [cv2.dilate(face_hull_mask(d18.project(d18.camera_vertices(t)), (480, 480)).astype(np.uint8), k)
+    return [cv2.dilate(face_hull_mask(p.project(p.camera_vertices(t)), (480, 480)).astype(np.uint8), k)
             .astype(bool) for t in frames]
 
 
@@ -149,3 +151,57 @@ def test_interrupted_render_leaves_nothing(tmp_path, d18, model):
         render_video(open_frames(D18), d18, out, texcoords=model.texcoords, boundary=model.boundary_loop,
                      frames=(0, 20), progress=stop)
     assert not out.exists() and not list(tmp_path.glob(".int*"))
+
+
+def test_edit_follows_into_other_frames(tmp_path, d18, model, d18_edit):
+    """Frame 140 (mouth wide open, far from t0 = 40): the image moves as the edited mesh projects there."""
+    import cv2
+
+    summary, frames = _render(tmp_path, d18, model, "edit140.mp4", edit=d18_edit, background="warp",
+                              frames=(140, 141))
+    original = cv2.cvtColor(open_frames(D18).read(140), cv2.COLOR_BGR2GRAY)
+    flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(
+        original, cv2.cvtColor(frames[0], cv2.COLOR_BGR2GRAY), None)
+    lv = d18.landmark_vertices[140]
+    X = d18.camera_vertices(140)
+    Xh = d18.camera_vertices(140, d18_edit.edited_identity_vertices)
+    idx = np.array([48, 54, 17, 18, 19, 20, 21, 8])
+    want = d18.project(Xh[lv[idx]]) - d18.project(X[lv[idx]])
+    L = d18.landmarks[140]
+    got = np.array([flow[int(round(L[k, 1])), int(round(L[k, 0]))] for k in idx])
+    err = np.linalg.norm(got - want, axis=1).mean()
+    print(f"frame 140: optical-flow displacement {err:.2f} px from the projected edit "
+          f"({np.linalg.norm(want, axis=1).mean():.1f} px)")
+    assert np.linalg.norm(want, axis=1).mean() > 4.0 and err < 3.0
+
+
+def test_still_head_render_is_stable(tmp_path, model):
+    """A still synthetic head with sensor noise: rendering the edit adds at most 1 dB of frame-to-frame change."""
+    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.evaluate.synth import make_synthetic
+    from workbench.fitting.pipeline import fit_file
+    from workbench.model.expressions import expression_basis
+    from workbench.render.pipeline import face_hull_mask
+    from workbench.transfer.edit import transfer_edit
+    from workbench.video.encode import VideoEncoder
+
+    syn = make_synthetic(model, expression_basis(model), n_frames=16, still_frames=16, size=(320, 320), seed=2)
+    rng = np.random.default_rng(0)
+    video = tmp_path / "still.mp4"
+    with VideoEncoder(video, 30, (320, 320), lossless=True) as enc:
+        for frame in syn.frames:
+            enc.write(np.clip(frame + rng.normal(0, 2.0, frame.shape), 0, 255).astype(np.uint8))
+    perf = fit_file(video, model=model)[0].performance
+    assert perf.valid.all()
+    sk = demo_edit(perf, 8)
+    edit = transfer_edit(perf, 8, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    out = tmp_path / "still_edit.mp4"
+    render_video(open_frames(video), perf, out, texcoords=model.texcoords, boundary=model.boundary_loop,
+                 edit=edit, lossless=True)
+    mask = face_hull_mask(perf.project(perf.camera_vertices(8, edit.edited_identity_vertices)), (320, 320))
+    inp = [f for _, f in open_frames(video).frames()]
+    ren = [f for _, f in open_frames(out).frames()]
+    p_in = np.mean([_psnr(a, b, mask) for a, b in zip(inp[1:], inp[:-1])])
+    p_out = np.mean([_psnr(a, b, mask) for a, b in zip(ren[1:], ren[:-1])])
+    print(f"frame-to-frame PSNR of the face region: input {p_in:.2f} dB, rendered edit {p_out:.2f} dB")
+    assert p_out >= p_in - 1.0

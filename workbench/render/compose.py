@@ -49,6 +49,9 @@ class RenderSettings:
         Gaussian sigma (texels) of the blend across hole borders in the refined isomap.
     depth_tolerance : float
         Relative slack of the visibility test in direct mode.
+    stabilise_sigma : float
+        Frames of zero-lag Gaussian smoothing of pose and expression before rendering (0: off);
+        see :func:`workbench.render.pipeline.stabilised`.
     """
 
     mode: str = "direct"
@@ -57,6 +60,7 @@ class RenderSettings:
     median_ksize: int = 5
     hole_sigma: float = 3.0
     depth_tolerance: float = 0.01
+    stabilise_sigma: float = 1.5
 
     def size_for(self, height: int) -> int:
         return self.isomap_size or (512 if height >= 720 else 256)

@@ -92,6 +92,40 @@ def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size
     return fill_holes(mean, seen, erode=1, smooth=2.0), seen
 
 
+def stabilised(perf: Performance, sigma: float) -> Performance:
+    """A copy of ``perf`` whose rotations, translations and expressions are smoothed over time.
+
+    A zero-lag Gaussian of ``sigma`` frames over each run of consecutive valid frames. The fit's
+    temporal prior is causal (it must work on a stream); a finished video can use both neighbours.
+    The per-frame pose jitter left by landmark noise otherwise makes the edit's displacement field
+    shimmer on a still face. Rotations are averaged as matrices and projected back onto SO(3).
+    """
+    import copy
+
+    if sigma <= 0:
+        return perf
+    p = copy.copy(perf)
+    R, t, e = perf.rotation.copy(), perf.translation.copy(), perf.expression.copy()
+    valid = perf.valid
+    radius = int(np.ceil(3 * sigma))
+    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    starts = np.flatnonzero(valid & ~np.r_[False, valid[:-1]])
+    for a in starts:
+        b = a
+        while b < len(valid) and valid[b]:
+            b += 1
+        for i in range(a, b):
+            lo, hi = max(a, i - radius), min(b, i + radius + 1)
+            w = k[lo - i + radius: hi - i + radius]
+            w = w / w.sum()
+            t[i] = w @ perf.translation[lo:hi]
+            e[i] = w @ perf.expression[lo:hi]
+            U, _, Vt = np.linalg.svd(np.tensordot(w, perf.rotation[lo:hi], axes=1))
+            R[i] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    p.rotation, p.translation, p.expression = R, t, e
+    return p
+
+
 def face_hull_mask(uv: np.ndarray, shape: tuple) -> np.ndarray:
     """(h, w) bool: the convex hull of projected vertices (a cheap face mask for the background anchors)."""
     m = np.zeros(shape[:2], np.uint8)
@@ -132,6 +166,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     from workbench.video.encode import VideoEncoder
 
     first = check_match(src, perf)
+    perf = stabilised(perf, settings.stabilise_sigma)
     summary = RenderSummary()
     f, c = perf.focal, perf.principal_point
     size = settings.size_for(src.height)
