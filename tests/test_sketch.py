@@ -14,8 +14,8 @@ from workbench.core.errors import InputFileError
 from workbench.model.landmarks import load_groups
 from workbench.sketch.deform import _energy, deform_group, segment_angle_error
 from workbench.sketch.edit import map_sketch
-from workbench.sketch.keypoints import denormalise, face_frame, normalise, resample, stroke_distance
-from workbench.sketch.mapping import HMMMatcher, emission, transition_matrix, viterbi
+from workbench.sketch.keypoints import face_frame, normalise, resample, stroke_distance
+from workbench.sketch.mapping import emission, transition_matrix, viterbi
 from workbench.sketch.strokes import Sketch, Stroke, load_sketch, parse_sketch
 
 GROUPS = load_groups()

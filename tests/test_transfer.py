@@ -242,9 +242,9 @@ def test_edit_command_and_bad_input(tmp_path, d18, real_edit, capsys, d18_fit):
     sk, _ = real_edit
     perf_path = tmp_path / "d18.perf.npz"
     d18.save(perf_path)
-    from workbench.transfer.edit import checksum
+    from workbench.core.io import file_checksum
 
-    sk.performance_checksum = checksum(perf_path)
+    sk.performance_checksum = file_checksum(perf_path)
     sketch_path = tmp_path / "sketch.json"
     sk.save(sketch_path)
     out = tmp_path / "edit.npz"

@@ -59,7 +59,8 @@ def cmd_sketch(args) -> int:
     from workbench.core.errors import InputFileError
     from workbench.fitting.performance import load_performance
     from workbench.model.landmarks import load_groups
-    from workbench.sketch.edit import file_checksum, map_sketch
+    from workbench.core.io import file_checksum
+    from workbench.sketch.edit import map_sketch
     from workbench.sketch.mapping import SIGMA, load_matcher
     from workbench.sketch.strokes import load_sketch
 
@@ -104,11 +105,12 @@ def cmd_edit(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
     from workbench.sketch.edit import load_edit
-    from workbench.transfer.edit import checksum, reprojection_residual, transfer_edit
+    from workbench.core.io import file_checksum
+    from workbench.transfer.edit import reprojection_residual, transfer_edit
     from workbench.transfer.solvers import TransferWeights
 
     perf = load_performance(args.performance)
-    perf_sum = checksum(args.performance)
+    perf_sum = file_checksum(args.performance)
     if (args.sketch is None) == (args.strokes is None):
         raise WorkbenchError("give exactly one of --sketch EDIT.json or --strokes STROKES.json")
     if args.strokes:
@@ -181,14 +183,15 @@ def cmd_render(args) -> int:
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
     from workbench.render.pipeline import render_video
-    from workbench.transfer.edit import checksum, load_identity_edit
+    from workbench.core.io import file_checksum
+    from workbench.transfer.edit import load_identity_edit
     from workbench.video.io import open_frames
 
     src = open_frames(args.video)
     perf = load_performance(args.performance)
     edit = None
     if args.edit:
-        edit = load_identity_edit(args.edit, performance_checksum=checksum(args.performance))
+        edit = load_identity_edit(args.edit, performance_checksum=file_checksum(args.performance))
     model = load_model()
     bar = _progress(perf.n_frames, "rendering")
     summary = render_video(src, perf, args.output, texcoords=model.texcoords, boundary=model.boundary_loop,
@@ -218,9 +221,10 @@ def cmd_show(args) -> int:
     out = Path(args.output)
     identity = basis = None
     if args.edit and Path(args.edit).suffix.lower() == ".npz":
-        from workbench.transfer.edit import checksum, load_identity_edit
+        from workbench.core.io import file_checksum
+        from workbench.transfer.edit import load_identity_edit
 
-        ie = load_identity_edit(args.edit, performance_checksum=checksum(args.performance))
+        ie = load_identity_edit(args.edit, performance_checksum=file_checksum(args.performance))
         identity, basis = ie.edited_identity_vertices, ie.edited_expression_basis
     if args.frame is not None or out.suffix.lower() in (".png", ".jpg"):
         import cv2

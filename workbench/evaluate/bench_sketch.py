@@ -115,7 +115,7 @@ def run(args) -> int:
     frames = _real_frames(args.every)
     res = stroke_benchmark(frames, n_per_frame=args.sketches, seed=args.seed)
     print(f"stroke benchmark: {len(frames)} real frames (d18, d13), sigma {SIGMA}, shape weight {WEIGHT}")
-    print(f"scored strokes: " + ", ".join(f"{s} {res['counts'][s]}" for s in SETS))
+    print("scored strokes: " + ", ".join(f"{s} {res['counts'][s]}" for s in SETS))
     print(f"\n{'matcher':10s}" + "".join(f"{s:>11s}" for s in SETS))
     for m, acc in res["accuracy"].items():
         print(f"{m:10s}" + "".join(f"{100 * acc[s]:10.1f}%" for s in SETS))

@@ -60,7 +60,7 @@ def run(args) -> int:
     model = load_model()
     perf = fit_file(demo_video(), model=model)[0].performance
     sk = demo_edit(perf)
-    print(f"sketch on d18 frame 40: " + ", ".join(
+    print("sketch on d18 frame 40: " + ", ".join(
         "rejected" if m.group is None else sk.groups.names[m.group] for m in sk.matches))
     print(f"\n{'method':11s} {'resid px':>9s} {'bound mm':>9s} {'Dirichlet':>10s} {'dQ':>8s} {'flips':>6s} "
           f"{'prepare ms':>11s} {'solve ms':>9s} {'max disp':>9s}")

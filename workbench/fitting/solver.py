@@ -28,7 +28,7 @@ import numpy as np
 
 from workbench.core.camera import project, project_jacobian, rodrigues, skew
 from workbench.model.expressions import ExpressionBasis
-from workbench.model.landmarks import CHIN, JAW_LEFT, JAW_RIGHT
+from workbench.model.landmarks import JAW_LEFT, JAW_RIGHT
 from workbench.model.sfm import FaceModel
 
 
@@ -210,7 +210,6 @@ def gauss_newton(
     K = len(u) if fit_identity else 0
     Ks = K + int(fit_focal)  # shared unknowns: identity, then log focal
     log_f0 = np.log(focal_prior) if focal_prior else np.log(f)
-    n = len(states)
     npf = 6 + E
     states = [s.copy() for s in states]
     u = np.array(u, dtype=np.float64)

@@ -9,7 +9,6 @@ group the later one wins (a redraw). Unedited landmarks do not move.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -22,7 +21,7 @@ from workbench.core.io import atomic_path
 from workbench.model.landmarks import LandmarkGroups, load_groups
 from workbench.sketch.deform import WEIGHT, deform_group
 from workbench.sketch.keypoints import denormalise, face_frame, normalise
-from workbench.sketch.mapping import SIGMA, HMMMatcher, StrokeMatch, StrokeMatcher
+from workbench.sketch.mapping import SIGMA, HMMMatcher, StrokeMatcher
 from workbench.sketch.strokes import Sketch
 
 EDIT_FORMAT = "workbench.sketch_edit"
@@ -87,15 +86,6 @@ class SketchEdit:
         """Write the edit file atomically."""
         with atomic_path(path) as tmp:
             tmp.write_text(json.dumps(self.to_json(), indent=1))
-
-
-def file_checksum(path: str | os.PathLike) -> str:
-    """First 16 hex digits of a file's SHA-256."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]
 
 
 def map_sketch(landmarks: np.ndarray, sketch: Sketch, *, matcher: StrokeMatcher | None = None,

@@ -17,7 +17,6 @@ smoothness term; the rest of the boundary stays fixed exactly.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -260,12 +259,3 @@ def reprojection_residual(perf: Performance, edit: IdentityEdit, t0: int) -> tup
     has = np.flatnonzero(lv >= 0)
     X = edit.frame_vertices(perf, t0)[lv[has]]
     return np.linalg.norm(perf.project(X) - edit.targets_2d[has], axis=1), has
-
-
-def checksum(path: str | os.PathLike) -> str:
-    """First 16 hex digits of a file's SHA-256 (links edits to their Performance file)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]

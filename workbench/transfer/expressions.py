@@ -35,13 +35,11 @@ def transfer_expressions(I: np.ndarray, I_hat: np.ndarray, F: np.ndarray, shapes
     N, nF = len(I), len(F)
     G_src = deformation_gradient_operator(I, F)
     G_dst = deformation_gradient_operator(I_hat, F)
-    n = N + nF
     reg = sp.diags(np.r_[np.full(N, eps), np.zeros(nF)])
     A = (G_dst.T @ G_dst + reg).tocsc()
     # The fourth vertices need a little regularisation too (they are otherwise only tied to Q).
     A = A + sp.diags(np.r_[np.zeros(N), np.full(nF, eps * 1e-3)]).tocsc()
     lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A")
-    x_hat = np.vstack([I_hat, fourth_vertices(I_hat, F)])
     out = np.empty_like(shapes)
     for k, S in enumerate(shapes):
         Q = G_src @ np.vstack([I + S, fourth_vertices(I + S, F)])  # (3F, 3) target gradients
@@ -49,5 +47,4 @@ def transfer_expressions(I: np.ndarray, I_hat: np.ndarray, F: np.ndarray, shapes
             + eps * 1e-3 * np.vstack([np.zeros((N, 3)), fourth_vertices(I_hat + S, F)])
         x = lu.solve(np.asarray(rhs))
         out[k] = x[:N] - I_hat
-    del x_hat
     return out

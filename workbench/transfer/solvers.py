@@ -226,6 +226,26 @@ class DeformationTransfer:
         return out
 
 
+def _handles(constraints: Constraints, F: np.ndarray, fixed: np.ndarray) -> tuple:
+    """Hard handles of the libigl solvers: the constraints' nearest vertices, then the fixed ones.
+
+    Returns
+    -------
+    b : (k,) int
+        Distinct handle vertices.
+    order : (k,) int
+        Position of each handle in ``[constraints..., fixed...]``; ``order < m`` marks constraint handles.
+    m : int
+        Number of constraints.
+    """
+    handles = constraints.nearest_vertices(F)
+    fixed = np.setdiff1d(np.unique(fixed), handles)
+    b = np.concatenate([handles, fixed]).astype(np.int64)
+    _, first = np.unique(b, return_index=True)
+    order = np.sort(first)
+    return b[order], order, len(handles)
+
+
 class Biharmonic:
     """libigl biharmonic deformation: constraint and fixed vertices as handles (``igl.harmonic``, k = 2).
 
@@ -244,17 +264,12 @@ class Biharmonic:
 
         t0 = time.perf_counter()
         self.V = np.asarray(V, dtype=np.float64)
-        handles = constraints.nearest_vertices(F)
-        fixed = np.setdiff1d(np.unique(fixed), handles)
-        b = np.concatenate([handles, fixed]).astype(np.int64)
-        _, first = np.unique(b, return_index=True)
-        self._order = np.sort(first)
-        self._b = b[self._order]
+        self._b, self._order, self._m = _handles(constraints, F, fixed)
         self.timings.assemble = time.perf_counter() - t0
         t1 = time.perf_counter()
         W = igl.harmonic(self.V, np.asarray(F, dtype=np.int64), self._b, np.eye(len(self._b)), 2)
         self.timings.factorise = time.perf_counter() - t1
-        self._W, self._m = W, len(handles)
+        self._W = W
 
     def solve(self, targets: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
@@ -281,13 +296,7 @@ class Arap:
 
         t0 = time.perf_counter()
         self.V = np.asarray(V, dtype=np.float64)
-        handles = constraints.nearest_vertices(F)
-        fixed = np.setdiff1d(np.unique(fixed), handles)
-        b = np.concatenate([handles, fixed]).astype(np.int64)
-        _, first = np.unique(b, return_index=True)
-        self._order = np.sort(first)
-        self._b = b[self._order]
-        self._m = len(handles)
+        self._b, self._order, self._m = _handles(constraints, F, fixed)
         self.data = igl.ARAPData()
         self.data.max_iter = self.iterations
         self.timings.assemble = time.perf_counter() - t0
