@@ -52,3 +52,66 @@ def file_checksum(path: str | os.PathLike) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()[:16]
+
+
+def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int, what: str, arrays: tuple,
+                       hint: str = "") -> tuple[dict, dict]:
+    """Read a workbench ``.npz`` with a JSON ``meta`` entry, checking its format, version and arrays.
+
+    Parameters
+    ----------
+    path : path-like
+    fmt : str
+        Expected ``meta["format"]``.
+    version : int
+        Expected ``meta["version"]``.
+    what : str
+        The kind of file, for messages ("Performance", "identity-edit").
+    arrays : tuple of str
+        Arrays that must be present.
+    hint : str
+        Appended to the version message (what to do instead).
+
+    Returns
+    -------
+    data : dict
+        Arrays by name (``meta`` removed).
+    meta : dict
+
+    Raises
+    ------
+    InputFileError
+        Missing, not an ``.npz``, no or corrupt ``meta``, another format, arrays missing.
+    FormatVersionError
+        Another version.
+    """
+    import json
+    import zipfile
+
+    import numpy as np
+
+    from workbench.core.errors import FormatVersionError, InputFileError
+
+    path = Path(path)
+    if not path.exists():
+        raise InputFileError(path, "file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise InputFileError(path, f"not a workbench {what} file (.npz): {exc}") from None
+    if "meta" not in data:
+        raise InputFileError(path, f"not a workbench {what} file: no 'meta' entry")
+    try:
+        meta = json.loads(str(data.pop("meta")))
+    except json.JSONDecodeError as exc:
+        raise InputFileError(path, f"corrupt 'meta' JSON ({exc})") from None
+    if meta.get("format") != fmt:
+        raise InputFileError(path, f"not a {what} file (format is {meta.get('format')!r})")
+    if meta.get("version") != version:
+        raise FormatVersionError(path, f"{what} format version {meta.get('version')} is not supported "
+                                       f"(this workbench reads version {version}){hint}")
+    missing = [k for k in arrays if k not in data]
+    if missing:
+        raise InputFileError(path, f"{what} file lacks arrays: {', '.join(missing)}")
+    return data, meta

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,8 +16,8 @@ import numpy as np
 
 from workbench import __version__
 from workbench.core.camera import project, transform
-from workbench.core.errors import FormatVersionError, InputFileError
-from workbench.core.io import atomic_path
+from workbench.core.errors import FormatVersionError
+from workbench.core.io import atomic_path, read_versioned_npz
 
 FORMAT = "workbench.performance"
 FORMAT_VERSION = 1
@@ -127,30 +126,10 @@ def load_performance(path: str | os.PathLike, *, model_checksum: str | None = No
         Another format version, or fitted with another model.
     """
     path = Path(path)
-    if not path.exists():
-        raise InputFileError(path, "file not found")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise InputFileError(path, f"not a workbench Performance file (.npz): {exc}") from None
-    if "meta" not in data:
-        raise InputFileError(path, "not a workbench Performance file: no 'meta' entry")
-    try:
-        meta = json.loads(str(data.pop("meta")))
-    except json.JSONDecodeError as exc:
-        raise InputFileError(path, f"corrupt 'meta' JSON ({exc})") from None
-    if meta.get("format") != FORMAT:
-        raise InputFileError(path, f"not a Performance file (format is {meta.get('format')!r})")
-    if meta.get("version") != FORMAT_VERSION:
-        raise FormatVersionError(path, f"Performance format version {meta.get('version')} is not supported "
-                                       f"(this workbench reads version {FORMAT_VERSION}); refit the video")
+    data, meta = read_versioned_npz(path, FORMAT, FORMAT_VERSION, "Performance", ARRAYS, "; refit the video")
     if model_checksum is not None and meta.get("model_checksum") != model_checksum:
         raise FormatVersionError(path, f"fitted with model {meta.get('model')} checksum "
                                        f"{meta.get('model_checksum')}, but the loaded model has checksum "
                                        f"{model_checksum}; refit or point WORKBENCH_MODEL_DIR at that model")
-    missing = [k for k in ARRAYS if k not in data]
-    if missing:
-        raise InputFileError(path, f"Performance file lacks arrays: {', '.join(missing)}")
     data["focal"] = float(data["focal"])
     return Performance(meta=meta, **data)

@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench import __version__
-from workbench.core.errors import FormatVersionError, InputFileError, WorkbenchError
-from workbench.core.io import atomic_path
+from workbench.core.errors import FormatVersionError, WorkbenchError
+from workbench.core.io import atomic_path, read_versioned_npz
 from workbench.fitting.performance import Performance
 from workbench.transfer.lift import LandmarkTargets, lift_edit
 from workbench.transfer.solvers import Constraints, TransferWeights, make_solver
@@ -106,28 +106,11 @@ class IdentityEdit:
 
 def load_identity_edit(path: str | os.PathLike, *, performance_checksum: str | None = None) -> IdentityEdit:
     """Read an edit result file; with ``performance_checksum``, check it was made for that Performance."""
-    import zipfile
-
     path = Path(path)
-    if not path.exists():
-        raise InputFileError(path, "file not found")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-        meta = json.loads(str(data.pop("meta")))
-    except (zipfile.BadZipFile, ValueError, OSError, KeyError, json.JSONDecodeError) as exc:
-        raise InputFileError(path, f"not a workbench identity-edit file (.npz): {exc}") from None
-    if meta.get("format") != FORMAT:
-        raise InputFileError(path, f"not an identity-edit file (format is {meta.get('format')!r})")
-    if meta.get("version") != FORMAT_VERSION:
-        raise FormatVersionError(path, f"identity-edit format version {meta.get('version')} is not supported "
-                                       f"(this workbench reads version {FORMAT_VERSION})")
+    data, meta = read_versioned_npz(path, FORMAT, FORMAT_VERSION, "identity-edit", ARRAYS)
     if performance_checksum is not None and meta.get("performance_checksum") != performance_checksum:
         raise FormatVersionError(path, f"was made for another Performance file (checksum "
                                        f"{meta.get('performance_checksum')}, this one is {performance_checksum})")
-    missing = [k for k in ARRAYS if k not in data]
-    if missing:
-        raise InputFileError(path, f"identity-edit file lacks arrays: {', '.join(missing)}")
     return IdentityEdit(meta=meta, edited_expression_basis=data.pop("edited_expression_basis", None),
                         **{k: data[k] for k in ARRAYS})
 
