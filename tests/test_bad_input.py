@@ -143,3 +143,44 @@ def test_outputs_get_ordinary_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
+
+
+def _corrupt_mjpeg(path, n=20, bad=(10,)):
+    """An MJPG AVI of d18's first ``n`` frames whose frames ``bad`` have their JPEG data zeroed."""
+    src = cv2.VideoCapture(str(D18))
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (480, 480))
+    for _ in range(n):
+        w.write(src.read()[1])
+    w.release()
+    data = bytearray(path.read_bytes())
+    soi = [i for i in range(len(data) - 1) if data[i] == 0xFF and data[i + 1] == 0xD8]
+    for k in bad:
+        data[soi[k]:soi[k] + 2000] = bytes(2000)
+    path.write_bytes(bytes(data))
+
+
+def test_corrupt_frame_in_the_middle_is_reported_and_passed_through(tmp_path, model, capsys):
+    from workbench.fitting.pipeline import fit_file
+    from workbench.video.io import open_frames
+
+    video = tmp_path / "damaged.avi"
+    _corrupt_mjpeg(video)
+    result, track = fit_file(video, model=model)
+    perf = result.performance
+    assert track.reasons == {10: "frame could not be decoded"}
+    assert perf.valid.sum() == 19 and not perf.valid[10]
+    perf_path = tmp_path / "damaged.perf.npz"
+    perf.save(perf_path)
+    out = tmp_path / "out.mp4"
+    assert main(["render", str(video), str(perf_path), "-o", str(out), "--background", "none"]) == 0
+    text = capsys.readouterr().out
+    assert "20 frames, 19 re-rendered, 1 passed through" in text and "frame 10" in text
+    assert open_frames(out).frame_count == 20
+
+
+def test_video_cut_short_is_an_error(tmp_path, model, capsys):
+    video = tmp_path / "cut.avi"
+    _corrupt_mjpeg(video, n=12, bad=(8, 9, 10, 11))
+    out = tmp_path / "cut.perf.npz"
+    rc, err = _run(capsys, ["fit", str(video), "-o", str(out)])
+    assert rc != 0 and str(video) in err and "truncated or corrupt video: frames 8-11" in err and not out.exists()

@@ -259,6 +259,12 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
     reasons = {}
     spent = 0.0
     for i, frame in frames:
+        if frame is None:  # an undecodable frame (see FrameSource.frames_tolerant)
+            reasons[int(i)] = "frame could not be decoded"
+            tracker.previous = None
+            if progress is not None:
+                progress()
+            continue
         t0 = time.perf_counter()
         gray = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
         res = tracker.update(gray)

@@ -61,8 +61,13 @@ def fit_file(
     src = open_frames(path)
     start, stop = (0, src.frame_count) if frames is None else (frames[0], min(frames[1], src.frame_count))
     detector = detector or default_detector()
-    track = track_frames(((i - start, f) for i, f in src.frames(start, stop)), stop - start, detector, model,
-                         progress=on_frame)
+    track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
+                         model, progress=on_frame)
+    bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
+    if bad and bad[-1] == stop - start - 1 and bad == list(range(bad[0], stop - start)):
+        # Undecodable from some frame to the end: the file is cut short, not damaged in one place.
+        raise InputFileError(path, f"truncated or corrupt video: frames {start + bad[0]}-{stop - 1} cannot be "
+                                   f"decoded (the file declares {src.frame_count} frames)")
     if not track.valid.any():
         raise InputFileError(path, f"no face found in any of its {stop - start} frames")
     meta = dict(video=str(path.resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
