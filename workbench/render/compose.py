@@ -22,6 +22,7 @@ face and background.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -30,6 +31,8 @@ import numpy as np
 
 from workbench.render.isomap import extract_isomap, texture_pixels
 from workbench.render.raster import rasterize
+
+_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-raster")
 
 
 @dataclass(frozen=True)
@@ -166,17 +169,24 @@ class FaceRenderer:
         F = self.F
         c = np.asarray(c, dtype=np.float64)
         uv_hat = f * X_hat[:, :2] / X_hat[:, 2:3] + c
+        direct = self.settings.mode == "direct"
+        if direct:
+            # The original mesh's z-buffer (for the visibility test) is rasterised on a second thread
+            # while this one rasterises the edited mesh: the numba kernels release the GIL.
+            pending = _POOL.submit(rasterize, f * X[:, :2] / X[:, 2:3] + c, X[:, 2], F, w, h, bbox="mesh")
         r = rasterize(uv_hat, X_hat[:, 2], F, w, h, bbox="mesh")
         out = frame.copy()
         mask = np.zeros((h, w), bool)
         if not r.mask.any():
             return FrameRender(out, mask, 0)
         box = out[r.slices]
-        if self.settings.mode == "direct":
-            orig = rasterize(f * X[:, :2] / X[:, 2:3] + c, X[:, 2], F, w, h, bbox="mesh")
-            hidden = _direct_kernel(r.triangle, r.bary, r.x0, r.y0, X, F, float(f), c[0], c[1], orig.depth,
-                                    orig.x0, orig.y0, frame, self.mean, self.tex_px,
-                                    float(self.settings.depth_tolerance), box)
+        if direct:
+            orig = pending.result()
+            args = (r.triangle, r.bary, r.x0, r.y0, X, F, float(f), c[0], c[1], orig.depth, orig.x0, orig.y0,
+                    frame, self.mean, self.tex_px, float(self.settings.depth_tolerance), box)
+            half = r.triangle.shape[0] // 2  # the two halves of the rows on two threads
+            other = _POOL.submit(_direct_kernel, *args, half, r.triangle.shape[0])
+            hidden = _direct_kernel(*args, 0, half) + other.result()
         else:
             hidden = 0
             cov = r.mask
@@ -207,16 +217,18 @@ def _bilinear(img, x, y, out):
         out[k] = (1 - ay) * top + ay * bottom
 
 
-@numba.njit(cache=True)
-def _direct_kernel(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy0, frame, mean, tex_px, tol, box):
+@numba.njit(cache=True, nogil=True)
+def _direct_kernel(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy0, frame, mean, tex_px, tol, box,
+                   row_a, row_b):
     """Direct mode, per covered pixel: the surface point on the original mesh, its pixel, a visibility
-    test against the original z-buffer, then a bilinear sample of the frame (or of the mean isomap)."""
+    test against the original z-buffer, then a bilinear sample of the frame (or of the mean isomap).
+    Rows ``row_a`` to ``row_b - 1`` of the box only (two calls share a frame between threads)."""
     h, w = tri_map.shape
     oh, ow = orig_depth.shape
     fh, fw = frame.shape[0], frame.shape[1]
     col = np.empty(3)
     hidden = 0
-    for i in range(h):
+    for i in range(row_a, row_b):
         for j in range(w):
             t = tri_map[i, j]
             if t < 0:

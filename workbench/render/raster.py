@@ -114,7 +114,7 @@ def _top_left(ex: float, ey: float) -> bool:
     return (ey == 0.0 and ex > 0.0) or ey < 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _rasterize_kernel(uv, depth, F, x0, y0, cull, tri_out, bary_out, depth_out):
     h, w = tri_out.shape
     xmax_box, ymax_box = x0 + w - 1, y0 + h - 1
