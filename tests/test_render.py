@@ -205,3 +205,27 @@ def test_still_head_render_is_stable(tmp_path, model):
     p_out = np.mean([_psnr(a, b, mask) for a, b in zip(ren[1:], ren[:-1])])
     print(f"frame-to-frame PSNR of the face region: input {p_in:.2f} dB, rendered edit {p_out:.2f} dB")
     assert p_out >= p_in - 1.0
+
+
+def test_photo_is_rendered_to_an_image(tmp_path, model):
+    import cv2
+
+    from conftest import IMAGE_0010
+    from workbench.core.errors import InputFileError
+    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.fitting.pipeline import fit_file
+    from workbench.transfer.edit import transfer_edit
+
+    perf = fit_file(IMAGE_0010, model=model)[0].performance
+    sk = demo_edit(perf, 0)
+    edit = transfer_edit(perf, 0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    out = tmp_path / "photo_edited.png"
+    summary = render_video(open_frames(IMAGE_0010), perf, out, texcoords=model.texcoords,
+                           boundary=model.boundary_loop, edit=edit)
+    img, orig = cv2.imread(str(out)), cv2.imread(str(IMAGE_0010))
+    assert summary.edited == 1 and img.shape == orig.shape
+    changed = np.abs(img.astype(int) - orig).sum(2) > 20
+    assert 0.002 < changed.mean() < 0.2  # the face changed, the rest of the photo mostly not
+    with pytest.raises(InputFileError, match="image file"):
+        render_video(open_frames(IMAGE_0010), perf, tmp_path / "x.mp4", texcoords=model.texcoords,
+                     boundary=model.boundary_loop, edit=edit)

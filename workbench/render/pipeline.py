@@ -57,6 +57,40 @@ class RenderSummary:
     ms: dict = field(default_factory=dict)
 
 
+class _ImageOutput:
+    """Writes the one frame of a photo to an image file atomically (the photo counterpart of VideoEncoder)."""
+
+    def __init__(self, path):
+        from workbench.core.io import atomic_path
+
+        self._ctx = atomic_path(path)
+        self._tmp = self._ctx.__enter__()
+        self.path = path
+
+    def write(self, frame: np.ndarray) -> None:
+        if not cv2.imwrite(str(self._tmp), frame):
+            raise InputFileError(self.path, "cannot write an image of this type")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self._ctx.__exit__(exc_type, exc, tb)
+
+
+def _output(output, src: FrameSource, lossless: bool):
+    """The sink for rendered frames: an image file for a photo, else a video encoder."""
+    from pathlib import Path
+
+    from workbench.video.encode import VideoEncoder
+
+    if src.is_image:
+        if Path(output).suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"):
+            raise InputFileError(output, "the input is a photo: write the result to an image file (.png, .jpg)")
+        return _ImageOutput(output)
+    return VideoEncoder(output, src.fps, (src.width, src.height), lossless=lossless, audio_from=src.path)
+
+
 def check_match(src: FrameSource, perf: Performance) -> int:
     """First frame of ``src`` that row 0 of ``perf`` describes; refuses a video the Performance does not fit."""
     w, h = (int(v) for v in perf.image_size)
@@ -146,7 +180,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         The video the Performance was fitted on.
     perf : Performance
     output : path-like
-        Video file (.mp4, H.264) or a folder (PNG sequence).
+        Video file (.mp4, H.264) or a folder (PNG sequence); an image file when ``src`` is a photo.
     texcoords : (N, 2) float
         The model's texture coordinates.
     boundary : (B,) int
@@ -163,8 +197,6 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     progress : callable, optional
         Called once per frame.
     """
-    from workbench.video.encode import VideoEncoder
-
     first = check_match(src, perf)
     perf = stabilised(perf, settings.stabilise_sigma)
     summary = RenderSummary()
@@ -188,8 +220,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     hidden = covered = 0
     last = None
     t_dec = time.perf_counter()
-    with VideoEncoder(output, src.fps, (src.width, src.height), lossless=lossless,
-                      audio_from=None if src.is_image else src.path) as enc:
+    with _output(output, src, lossless) as enc:
         start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
         for i, frame in src.frames_tolerant(first + start, first + stop):
             t = i - first
