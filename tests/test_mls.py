@@ -211,7 +211,8 @@ def test_warp_background_is_bit_exact_outside_its_region_and_inside_keep():
     keep = np.zeros(img.shape[:2], np.uint8)
     cv2.circle(keep, (230, 170), 66, 1, -1)
     keep = keep.astype(bool)
-    out, reg = warp_background(img, anchors, src, dst, keep, min_shift=0.25)
+    # falloff=None: the raw MLS field, whose value just outside the region is checked below
+    out, reg = warp_background(img, anchors, src, dst, keep, min_shift=0.25, falloff=None)
     fixed = np.concatenate([anchors, frame_border_points(480, 360, 16)])  # what it pins
     assert reg is not None
     x0, y0, x1, y1 = reg
@@ -417,3 +418,19 @@ def test_propagate_edit_is_exact_for_a_similarity(d18_fit):
     Lt_nan[3] = np.nan
     out = propagate_edit(L0, Le, Lt_nan)
     assert np.isnan(out[3]).all() and np.isfinite(np.delete(out, 3, 0)).all()
+
+
+def test_warp_background_falloff_keeps_far_background_still():
+    """With the default falloff nothing farther than 0.6 face sizes (+ one grid node) from the face moves."""
+    img = (RNG.uniform(0, 255, (360, 480, 3))).astype(np.uint8)
+    c = np.array([230.0, 170.0])
+    src = _ring(32, 60, c)
+    dst = c + (src - c) * 1.08
+    out, reg = warp_background(img, np.zeros((0, 2)), src, dst, None)
+    assert reg is not None
+    face = 120.0  # the ring's diameter
+    yy, xx = np.mgrid[0:360, 0:480]
+    far = np.hypot(xx - c[0], yy - c[1]) > 60 + 0.6 * face + 2 * 8
+    assert np.array_equal(out[far], img[far])
+    near = (np.hypot(xx - c[0], yy - c[1]) > 62) & (np.hypot(xx - c[0], yy - c[1]) < 70)
+    assert (out[near] != img[near]).any()  # next to the face the background does follow

@@ -297,7 +297,7 @@ def frame_border_points(width: int, height: int, per_side: int) -> np.ndarray:
 
 def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
                     keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int = 8,
-                    alpha: float = 1.0, border: int = 16) -> tuple:
+                    alpha: float = 1.0, border: int = 16, falloff: float | None = 0.6) -> tuple:
     """Warp the background so that the face boundary moves from ``boundary_src`` to ``boundary_dst``.
 
     The MLS deformation (affine, :mod:`workbench.render.mls`) has the
@@ -331,6 +331,11 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         MLS weight falloff.
     border : int
         Fixed control points per side of the frame (0: none).
+    falloff : float or None
+        The displacement is faded to zero (smoothstep) over this many face sizes outside the
+        boundary's outline (face size: the larger side of the boundary's box). Far background then
+        never moves, whatever the anchors, and the warped rectangle stays near the face (on a plain
+        wall without anchors it would otherwise span the frame). None: no fading.
 
     Returns
     -------
@@ -358,6 +363,15 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
     X, Y = np.meshgrid(nx, ny)
     disp = mls_displacement(np.stack([X.ravel(), Y.ravel()], 1), q, p, alpha)
     disp = disp.reshape(len(ny), len(nx), 2)
+    if falloff is not None and len(src) >= 3:
+        # Distance of each node to the boundary's outline, on the coarse grid (a tiny distance transform).
+        hull = cv2.convexHull(((src - [offx, offy]) / grid).astype(np.float32))
+        outside = np.ones((len(ny), len(nx)), np.uint8)
+        cv2.fillConvexPoly(outside, np.round(hull).astype(np.int32), 0)
+        dist = cv2.distanceTransform(outside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * grid
+        radius = max(float(falloff) * float(np.ptp(src, axis=0).max()), grid)
+        x = np.clip(1.0 - dist / radius, 0.0, 1.0)
+        disp *= (x * x * (3 - 2 * x))[..., None]
     moved = np.hypot(disp[..., 0], disp[..., 1]) > min_shift
     if not moved.any():
         return out, None
