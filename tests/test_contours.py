@@ -133,6 +133,7 @@ def check_surface_coordinates(polys, V, F, cam):
         np.testing.assert_allclose(P, p.points3d, atol=1e-6)
         np.testing.assert_allclose(cam.project(p.points3d), p.points2d, atol=1e-6)
         assert np.all(p.bary >= 0) and np.allclose(p.bary.sum(1), 1)
+        assert len(p) >= 2 and np.all(np.linalg.norm(np.diff(p.points3d, axis=0), axis=1) > 1e-9)  # no repeats
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -262,6 +263,20 @@ def test_torus_occluding_contour_and_hidden_parts():
     assert 0.5 < truth.mean() < 0.95  # the view hides part of the contour
     assert disagree < 0.02
     assert np.sum(vis & ~truth) <= 0.005 * len(P)
+
+
+def test_torus_silhouette_is_the_outline_and_the_hole():
+    V, F = torus()
+    for (yaw, pitch), n_loops in (((0, 30), 2), ((20, 70), 1)):
+        cam = Camera.look_at(V, yaw, pitch, 600, 600)
+        lines = extract_contours(V, F, cam, kinds=("silhouette", "occluding"))
+        sil = [p for p in lines if p.kind == "silhouette"]
+        occ = [p for p in lines if p.kind == "occluding"]
+        print(f"\ntorus yaw {yaw} pitch {pitch}: silhouette loops {[round(p.length_px) for p in sil]} px, "
+              f"other occluding lines {[round(p.length_px) for p in occ]} px")
+        assert len(sil) == n_loops and all(np.allclose(p.points3d[0], p.points3d[-1]) for p in sil)
+        assert (len(occ) > 0) == (n_loops == 1)  # seen at 70 degrees the hole closes: its rim is an inner line
+        check_surface_coordinates(lines, V, F, cam)
 
 
 def test_no_suggestive_contours_on_a_cylinder():
@@ -518,3 +533,29 @@ def test_json_validation_errors(tmp_path):
     with pytest.raises(TypeError):
         write_json([_line("feature", 5)], {"bad": object()}, 10, 10, target)
     assert json.loads(target.read_text()) == good
+
+
+def test_contours_command_writes_the_three_maps(tmp_path, capsys):
+    import json
+    import xml.etree.ElementTree as ET
+
+    import cv2
+
+    from workbench.cli import main
+    from workbench.core.meshio import write_mesh
+    from workbench.model.sfm import load_model
+
+    m = load_model()
+    obj = tmp_path / "mean.obj"
+    write_mesh(obj, m.mean, m.triangles)
+    png, svg, js = tmp_path / "c.png", tmp_path / "c.svg", tmp_path / "c.json"
+    assert main(["contours", str(obj), "--view", "yaw=30,pitch=-10", "--size", "400", "-o", str(png),
+                 "--svg", str(svg), "--json", str(js)]) == 0
+    assert "polylines" in capsys.readouterr().out
+    img = cv2.imread(str(png))
+    assert img.shape == (400, 400, 3) and (img < 128).any()
+    doc = json.loads(js.read_text())
+    assert doc["version"] == 1 and doc["view"]["yaw"] == 30.0 and doc["image_size"] == [400, 400]
+    kinds = {p["kind"] for p in doc["polylines"]}
+    assert {"silhouette", "suggestive", "feature"} <= kinds
+    assert ET.parse(svg).getroot().tag.endswith("svg")

@@ -209,6 +209,60 @@ def cmd_render(args) -> int:
     return 0
 
 
+def _view(text: str) -> dict:
+    """``yaw=30,pitch=-10[,ortho]`` -> {"yaw": 30.0, "pitch": -10.0, "orthographic": bool}."""
+    view = {"yaw": 0.0, "pitch": 0.0, "orthographic": False}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, _, value = part.partition("=")
+        if key in ("yaw", "pitch"):
+            try:
+                view[key] = float(value)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"{key} must be a number of degrees, got {value!r}") from None
+        elif key in ("ortho", "orthographic"):
+            view["orthographic"] = True
+        else:
+            raise argparse.ArgumentTypeError(f"unknown view setting {key!r} (use yaw=, pitch=, ortho)")
+    return view
+
+
+def cmd_contours(args) -> int:
+    import time
+
+    from workbench.contours.contourmap import render_png, write_json, write_svg
+    from workbench.contours.extract import Camera, extract_contours, landmark_feature_chains
+    from workbench.model.sfm import load_model
+
+    model = load_model()
+    if args.mesh.endswith(".npz"):
+        from workbench.transfer.edit import load_identity_edit
+
+        edit = load_identity_edit(args.mesh)
+        V, F = (edit.identity_vertices if args.original else edit.edited_identity_vertices), edit.triangles
+    else:
+        from workbench.core.meshio import read_obj
+
+        V, F = read_obj(args.mesh)
+    view = args.view
+    cam = Camera.look_at(V, view["yaw"], view["pitch"], args.size, args.size, orthographic=view["orthographic"])
+    t0 = time.perf_counter()
+    lines = extract_contours(V, F, cam, features=landmark_feature_chains(model) if len(V) == model.n_vertices
+                             else None)
+    ms = 1000 * (time.perf_counter() - t0)
+    render_png(lines, args.size, args.size, args.output)
+    if args.svg:
+        write_svg(lines, args.size, args.size, args.svg)
+    if args.json:
+        write_json(lines, dict(view, camera=cam.to_dict()), args.size, args.size, args.json)
+    kinds = {}
+    for line in lines:
+        kinds[line.kind] = kinds.get(line.kind, 0) + 1
+    print(f"wrote {args.output}" + (f", {args.svg}" if args.svg else "") + (f", {args.json}" if args.json else ""))
+    print(f"{len(lines)} polylines (" + ", ".join(f"{k} {n}" for k, n in sorted(kinds.items())) +
+          f") in {ms:.0f} ms, view yaw {view['yaw']:g} pitch {view['pitch']:g}")
+    return 0
+
+
 def cmd_show(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.video.io import VideoWriter, open_frames
@@ -406,6 +460,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--method", default="3d", choices=("3d", "2d-mls"), help="3d (ours) or the 2D MLS baseline")
     r.add_argument("--lossless", action="store_true", help="bit-exact output (large files)")
     r.set_defaults(func=cmd_render)
+
+    c = sub.add_parser("contours", help="line drawing of a mesh from a viewpoint: PNG, SVG and JSON contour maps")
+    c.add_argument("mesh", help="identity-edit file (.npz; the edited identity) or a mesh (.obj)")
+    c.add_argument("--view", type=_view, default=_view(""), help="yaw=DEG,pitch=DEG[,ortho] (default frontal)")
+    c.add_argument("-o", "--output", required=True, help="PNG contour map")
+    c.add_argument("--svg", help="also write an SVG")
+    c.add_argument("--json", help="also write the JSON contour map (docs/formats.md)")
+    c.add_argument("--size", type=int, default=800, help="image side in pixels (default 800)")
+    c.add_argument("--original", action="store_true", help="with an edit file: the original identity")
+    c.set_defaults(func=cmd_contours)
 
     x = sub.add_parser("export-mesh", help="write the original or edited identity (or one frame's mesh)")
     x.add_argument("edit", help="identity-edit file (.npz)")

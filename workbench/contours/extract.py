@@ -33,8 +33,12 @@ silhouette
     around the mask and enclosed empty regions of at least 0.5 % of the image
     (the hole of a torus, not the slit between a face mesh's lips). Runs of
     either state shorter than the minimum fragment length are absorbed by
-    their neighbours, stretches where a contour and the boundary run along the
-    same outline are kept once, and pieces whose ends meet are joined.
+    their neighbours. The silhouette points are then put in the order of the
+    mask's border loops (each border pixel takes a point within 2.5 px,
+    staying on one line while it can), so that each loop of the outline is one
+    polyline, closed when fully covered, and a stretch where a contour and the
+    boundary run side by side is drawn once. Sharp creases are not contours
+    here (normals are interpolated): their part of the outline is missing.
 feature
     Given vertex chains (e.g. the landmark groups), the straight 3D segments
     between consecutive vertices sampled every ``step_px`` pixels and snapped
@@ -802,12 +806,35 @@ def _runs(flags: np.ndarray, *, overlap: bool = False) -> list:
     return [(int(a), int(b)) for a, b in zip(starts, stops)]
 
 
+def _clean(polys: list) -> list:
+    """Drop repeated consecutive points (within 1e-9 mm: zero crossings at a vertex where the scalar is 0, joins)
+    and lines left with fewer than 2 points."""
+    out = []
+    for p in polys:
+        if len(p) >= 2:
+            keep = np.append(np.linalg.norm(np.diff(p.points3d, axis=0), axis=1) > 1e-9, True)
+            # of two equal points the second stays: its face is the one of the segment that follows
+            if not keep.all():
+                p = p.take(keep)
+        if len(p) >= 2:
+            out.append(p)
+    return out
+
+
 def _split(poly: Polyline, keep: np.ndarray, kind: str | None = None, overlap: bool = False) -> list:
     return [poly.take(slice(a, b), kind) for a, b in _runs(keep, overlap=overlap) if b - a >= 2]
 
 
 def _is_closed(P: np.ndarray) -> bool:
     return len(P) > 2 and np.allclose(P[0], P[-1])
+
+
+def _merge_wrap(poly: Polyline, keep: np.ndarray, pieces: list) -> list:
+    """A closed line's pieces that run through its first (= last) point are one piece."""
+    if _is_closed(poly.points3d) and keep[0] and keep[-1] and len(pieces) > 1:
+        first, last = pieces[0], pieces.pop()
+        pieces[0] = _concat(last, first.take(slice(1, None)), first.kind)
+    return pieces
 
 
 def _transitions(scene: Scene, poly: Polyline, vis: np.ndarray, occluding: bool, iters: int = 5) -> dict:
@@ -842,13 +869,13 @@ def _split_hidden(scene: Scene, poly: Polyline, occluding: bool = False, refine:
     if vis.all() or not vis.any():
         return [poly] if vis.all() else []
     ends = _transitions(scene, poly, vis, occluding) if refine else {}
-    n = len(poly)
     pieces = []
     for a, b in _runs(vis):
         P, fc, B = [poly.points3d[a:b]], [poly.faces[a:b]], [poly.bary[a:b]]
         for i, first in ((a - 1, True), (b - 1, False)):
-            if i in ends and 0 <= i < n - 1:
-                e = ends[i]
+            e = ends.get(i)
+            # (the bisection may find no visible point beyond the run's own end)
+            if e is not None and np.linalg.norm(e[0] - poly.points3d[a if first else b - 1]) > 1e-9:
                 k = 0 if first else len(P)
                 P.insert(k, e[0][None])
                 fc.insert(k, [e[1]])
@@ -856,11 +883,7 @@ def _split_hidden(scene: Scene, poly: Polyline, occluding: bool = False, refine:
         P = np.vstack(P)
         if len(P) >= 2:
             pieces.append(Polyline(poly.kind, P, scene.cam.project(P), np.concatenate(fc), np.vstack(B), poly.name))
-    if _is_closed(poly.points3d) and vis[0] and vis[-1] and len(pieces) > 1:
-        # a closed line cut open by a hidden part: its first and last visible pieces are one
-        first, last = pieces[0], pieces.pop()
-        pieces[0] = _concat(last, first.take(slice(1, None)), poly.kind)
-    return pieces
+    return _merge_wrap(poly, vis, pieces)  # a closed line cut open by a hidden part
 
 
 def _from_chains(scene: Scene, chains: list, kind: str, step_px: float, hidden: bool) -> list:
@@ -900,7 +923,7 @@ def occluding_contours(V: np.ndarray, F: np.ndarray, cam: Camera, *, hidden: boo
     """
     sc = _scene(V, F, cam, scene)
     g = np.einsum("nc,nc->n", sc.normals, sc.cam.view_dirs(sc.V))
-    return _from_chains(sc, _zero_crossing_chains(sc, g), "occluding", step_px, hidden)
+    return _clean(_from_chains(sc, _zero_crossing_chains(sc, g), "occluding", step_px, hidden))
 
 
 def radial_curvature(scene: Scene) -> tuple:
@@ -953,7 +976,7 @@ def suggestive_contours(V: np.ndarray, F: np.ndarray, cam: Camera, *, threshold:
     wn = np.linalg.norm(w, axis=1)
     dw = np.einsum("fc,fc->f", grad, w) / np.maximum(wn, 1e-12)
     keep = (ndv > 0) & (wn > 1e-6) & np.isfinite(dw) & (dw * sc.diag**2 > threshold)
-    return _from_chains(sc, _zero_crossing_chains(sc, kr, keep), "suggestive", step_px, hidden)
+    return _clean(_from_chains(sc, _zero_crossing_chains(sc, kr, keep), "suggestive", step_px, hidden))
 
 
 def boundary_chains(F: np.ndarray) -> list:
@@ -977,7 +1000,7 @@ def mesh_boundaries(V: np.ndarray, F: np.ndarray, cam: Camera, *, hidden: bool =
     """The mesh's boundary loops (edges with a single face) as polylines, hidden parts removed."""
     sc = _scene(V, F, cam, scene)
     chains = [(sc.V[nodes], faces) for nodes, faces in boundary_chains(sc.F)]
-    return _from_chains(sc, chains, "boundary", step_px, hidden)
+    return _clean(_from_chains(sc, chains, "boundary", step_px, hidden))
 
 
 def feature_lines(V: np.ndarray, F: np.ndarray, cam: Camera, vertex_chains: dict, *, hidden: bool = True,
@@ -1015,7 +1038,7 @@ def feature_lines(V: np.ndarray, F: np.ndarray, cam: Camera, vertex_chains: dict
         poly = sc.polyline("feature", C[k:k + len(P)], I[k:k + len(P)], name=name)
         k += len(P)
         out.extend(_split_hidden(sc, poly, refine=False) if hidden else [poly])
-    return out
+    return _clean(out)
 
 
 def landmark_feature_chains(model, groups=None, *, skip=("jaw",)) -> dict:
@@ -1043,17 +1066,32 @@ def landmark_feature_chains(model, groups=None, *, skip=("jaw",)) -> dict:
 # Silhouette
 
 
-def _close_runs(flags: np.ndarray, q: np.ndarray, min_px: float) -> np.ndarray:
+def _close_runs(flags: np.ndarray, q: np.ndarray, min_px: float, closed: bool = False) -> np.ndarray:
     """Fill the False runs shorter than ``min_px`` (2D length) between two True runs, then clear the True runs
-    shorter than ``min_px`` between False runs (or the line's ends): no fragment too short to be kept."""
-    flags = flags.copy()
+    shorter than ``min_px`` between False runs (or the line's ends): no fragment too short to be kept.
+
+    ``closed``: ``q`` is a loop (last point = first), whose first and last runs are neighbours.
+    """
+    flags = np.asarray(flags, dtype=bool).copy()
+    if closed and len(flags) > 2:
+        core = flags[:-1]
+        change = np.nonzero(core != np.roll(core, 1))[0]
+        if change.size == 0:
+            return flags
+        r = int(change[0])  # roll a run start to index 0: then every run is bounded on both sides
+        qc = np.roll(q[:-1], -r, axis=0)
+        out = np.roll(_close_runs_linear(np.roll(core, -r), qc, min_px, True), r)
+        return np.append(out, out[0])
+    return _close_runs_linear(flags, q, min_px, False)
+
+
+def _close_runs_linear(flags, q, min_px, all_inner):
     seg = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
     for value in (False, True):
-        runs = _runs(flags == value)
-        for a, b in runs:
+        for a, b in _runs(flags == value):
             if a == 0 and b == len(flags):
                 continue
-            inner = a > 0 and b < len(flags)
+            inner = all_inner or (a > 0 and b < len(flags))
             if (inner or value) and seg[min(b, len(q) - 1)] - seg[max(a - 1, 0)] < min_px:
                 flags[a:b] = not value
     return flags
@@ -1074,101 +1112,124 @@ def _silhouette_flags(scene: Scene, poly: Polyline, silhouette_px: float) -> np.
             e = np.zeros(len(q), dtype=bool)
             e[ok] = ~mask[i[ok], j[ok]]
             empty |= e
-    return _close_runs(empty, q, scene.min_length_px)
+    return _close_runs(empty, q, scene.min_length_px, closed=_is_closed(poly.points3d))
 
 
-def _head(q: np.ndarray, length: float) -> int:
-    """Number of leading points of a 2D polyline within arc length ``length`` of its start (at least 1)."""
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
-    return max(1, int(np.searchsorted(s, length, side="right")))
+def _trace_outline(scene: Scene, lines: list, flags: list, reach_px: float) -> list:
+    """Silhouette polylines: the flagged points of ``lines`` taken in the order of the mask's border.
 
-
-def _link(a: Polyline, b: Polyline, tol_px: float, overlap_px: float):
-    """Best way to continue ``a`` (at its end) with ``b`` (at its start): ``(gap, merged)`` or None.
-
-    The ends may meet, or overlap for up to ``overlap_px`` of arc length (a contour ending on the boundary
-    runs along it for a few pixels): the overlapped part of ``b`` or ``a`` is cut off.
+    Every border loop of the non-background mask (``cv2.findContours``) is
+    walked pixel by pixel. Each border pixel takes a flagged point within
+    ``reach_px``: on the line it took last while that line is within reach
+    (the point nearest along the line to the last one taken), else the
+    nearest. Each run of border pixels on one line then becomes that line's
+    stretch from the run's first to its last point, all points between
+    included (one-pixel spurs of the border cannot make it go back and
+    forth). Where a contour and the boundary run side by side the outline is
+    thus drawn once, from one of them; where a contour ends on the boundary it
+    continues on the boundary; border stretches without a flagged point (a
+    crease, the image's edge) end a polyline.
     """
-    qa, qb = a.points2d, b.points2d
-    kb = _head(qb, overlap_px)
-    d1 = np.linalg.norm(qb[:kb] - qa[-1], axis=1)
-    ka = _head(qa[::-1], overlap_px)
-    d2 = np.linalg.norm(qa[::-1][:ka] - qb[0], axis=1)
-    i, j = int(np.argmin(d1)), int(np.argmin(d2))
-    if min(d1[i], d2[j]) > tol_px:
-        return None
-    if d1[i] <= d2[j]:
-        rest = b.take(slice(i + 1, None))
-        return float(d1[i]), (_concat(a, rest, a.kind) if len(rest) else a)
-    return float(d2[j]), _concat(a.take(slice(0, len(qa) - j)), b, a.kind)
-
-
-def _join(polys: list, tol_px: float, kind: str, overlap_px: float = 0.0) -> list:
-    """Greedily join polylines whose ends meet within ``tol_px`` (or overlap, see :func:`_link`); close loops."""
-    polys = [p.take(slice(None), kind) for p in polys]
-    while len(polys) > 1:
-        best = None
-        for i in range(len(polys)):
-            for j in range(i + 1, len(polys)):
-                for a in (polys[i], polys[i].reversed()):
-                    for b in (polys[j], polys[j].reversed()):
-                        r = _link(a, b, tol_px, overlap_px)
-                        if r is not None and (best is None or r[0] < best[0]):
-                            best = (r[0], i, j, r[1])
-        if best is None:
-            break
-        _, i, j, merged = best
-        polys = [p for k, p in enumerate(polys) if k not in (i, j)] + [merged]
-    for k, p in enumerate(polys):  # a loop whose ends meet is closed
-        if _is_closed(p.points3d) or p.length_px <= 3 * max(overlap_px, tol_px):
-            continue
-        q = p.points2d
-        kb = _head(q, overlap_px)
-        d1 = np.linalg.norm(q[:kb] - q[-1], axis=1)  # the end against the head
-        ka = _head(q[::-1], overlap_px)
-        d2 = np.linalg.norm(q[::-1][:ka] - q[0], axis=1)  # the start against the tail
-        i, j = int(np.argmin(d1)), int(np.argmin(d2))
-        if min(d1[i], d2[j]) <= tol_px:
-            loop = p.take(slice(i, None)) if d1[i] <= d2[j] else p.take(slice(0, len(q) - j))
-            polys[k] = _concat(loop, loop.take(slice(0, 1)), kind)
-    return polys
-
-
-def _partition_silhouette(scene: Scene, lines: list, silhouette_px: float, join_px: float):
-    """Split occluding/boundary polylines into silhouette pieces and the rest (which share their end points).
-
-    Where two lines run along the same stretch of outline (a contour beside the
-    mesh boundary), the points within ``silhouette_px`` of an earlier line's
-    silhouette are dropped from the later line (stretches longer than the
-    minimum fragment length only): the outline is drawn once.
-    """
+    import cv2
     from scipy.spatial import cKDTree
 
-    sil, rest, taken = [], [], []
-    for p in lines:
-        flags = _silhouette_flags(scene, p, silhouette_px)
-        keep = flags.copy()
-        if taken:
-            d, _ = cKDTree(np.vstack(taken)).query(p.points2d, distance_upper_bound=silhouette_px)
-            # only long shared stretches count: where a contour ends on the boundary the two overlap briefly
-            dup = _close_runs(flags & np.isfinite(d), p.points2d, scene.min_length_px)
-            keep = flags & ~dup
-        sil += _split(p, keep, "silhouette")
-        rest += _split(p, ~flags, overlap=True)
-        taken.append(p.points2d[keep])
-    return _join(sil, join_px, "silhouette", overlap_px=scene.min_length_px), rest
+    src = [(li, k) for li, f in enumerate(flags) for k in np.nonzero(f)[0]]
+    if not src:
+        return []
+    line_of = np.array([a for a, _ in src], dtype=np.int64)
+    index_of = np.array([b for _, b in src], dtype=np.int64)
+    tree = cKDTree(np.array([lines[a].points2d[b] for a, b in src]))
+    # closed lines (last point = first) have cyclic indices modulo ``period``
+    period = [len(p) - 1 if _is_closed(p.points3d) else 0 for p in lines]
+
+    def step(li, a, b):  # signed index step a -> b along line li (the short way round a loop)
+        d = b - a
+        n = period[li]
+        if n:
+            d = (d + n // 2) % n - n // 2
+        return d
+
+    loops, _ = cv2.findContours((~scene.background).astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    kq = min(8, len(src))
+    out = []
+    for loop in loops:
+        B = loop[:, 0, :].astype(np.float64)  # border pixel centres (x, y), in order
+        if len(B) < 3:
+            continue
+        dist, near = tree.query(B, k=kq, distance_upper_bound=reach_px)
+        dist, near = dist.reshape(len(B), -1), near.reshape(len(B), -1)
+        picks = np.full(len(B), -1, dtype=np.int64)
+        cur = -1
+        for t in range(len(B)):
+            ok = np.isfinite(dist[t])
+            if not ok.any():
+                cur = -1
+                continue
+            nb, d = near[t][ok], dist[t][ok]
+            pick = -1
+            if cur >= 0:
+                li = line_of[cur]
+                same = nb[line_of[nb] == li]
+                if same.size:
+                    gaps = [abs(step(li, index_of[cur], index_of[c])) for c in same]
+                    pick = int(same[int(np.argmin(gaps))])
+            if pick < 0:
+                pick = int(nb[np.argmin(d)])
+            picks[t] = cur = pick
+        closed = bool(np.all(picks >= 0))
+        if not closed:  # start right after a gap so that no piece is cut at the loop's arbitrary start
+            picks = np.roll(picks, -int(np.nonzero(picks < 0)[0][0]))
+        pieces, runs = [], []  # runs: [line, first index, unwrapped offset] of consecutive picks on one line
+        for c in list(picks) + [-1]:
+            if c < 0:
+                if runs:
+                    pieces.append(runs)
+                runs = []
+                continue
+            li, k = int(line_of[c]), int(index_of[c])
+            if runs and runs[-1][0] == li:
+                runs[-1][2] += step(li, runs[-1][3], k)
+                runs[-1][3] = k
+            else:
+                runs.append([li, k, 0, k])
+        for runs in pieces:
+            pts = []
+            for li, k0, span, _ in runs:
+                sgn = 1 if span >= 0 else -1
+                ks = k0 + sgn * np.arange(abs(span) + 1)
+                if period[li]:
+                    ks %= period[li]
+                pts += [(li, int(k)) for k in ks]
+            if len(pts) < 2:
+                continue
+            poly = Polyline("silhouette", *(np.array([getattr(lines[a], attr)[b] for a, b in pts])
+                                            for attr in ("points3d", "points2d", "faces", "bary")))
+            if closed and len(pts) > 2:
+                poly = _concat(poly, poly.take(slice(0, 1)), "silhouette")
+            out.append(poly)
+    return out
+
+
+def _partition_silhouette(scene: Scene, lines: list, silhouette_px: float):
+    """Silhouette polylines (:func:`_trace_outline`) and the non-silhouette rest of the lines (sharing end points)."""
+    flags = [_silhouette_flags(scene, p, silhouette_px) for p in lines]
+    rest = [r for p, f in zip(lines, flags) for r in _merge_wrap(p, ~f, _split(p, ~f, overlap=True))]
+    sil = _trace_outline(scene, lines, flags, reach_px=silhouette_px + 1.0)
+    return _clean(sil), _clean(rest)
 
 
 def silhouettes(V: np.ndarray, F: np.ndarray, cam: Camera, *, occluding: list | None = None,
-                boundaries: list | None = None, silhouette_px: float = 1.5, join_px: float = 4.0,
-                step_px: float = 2.0, scene: Scene | None = None) -> list[Polyline]:
+                boundaries: list | None = None, silhouette_px: float = 1.5, step_px: float = 2.0,
+                scene: Scene | None = None) -> list[Polyline]:
     """The silhouette: the visible occluding-contour and boundary points on the border of the rendered mask.
 
-    A point is on it when an empty mask pixel lies within ``silhouette_px``
-    pixels on either side of the line (so the line borders empty space);
-    runs of such points become polylines of kind ``"silhouette"``, and pieces
-    whose ends meet (within ``join_px``, e.g. a contour running into the mesh
-    boundary) are joined. ``occluding`` and ``boundaries`` default to
+    A point is on it when a background pixel (:attr:`Scene.background`) lies
+    within ``silhouette_px`` pixels on either side of its line, i.e. the line
+    borders empty space (runs of either state shorter than the minimum
+    fragment length are absorbed). These points are then taken in the order of
+    the mask's border (:func:`_trace_outline`): one polyline per border loop,
+    closed when the whole loop is covered, drawing a stretch that a contour and
+    the boundary share once. ``occluding`` and ``boundaries`` default to
     :func:`occluding_contours` and :func:`mesh_boundaries` of the mesh.
     """
     sc = _scene(V, F, cam, scene)
@@ -1176,7 +1237,7 @@ def silhouettes(V: np.ndarray, F: np.ndarray, cam: Camera, *, occluding: list | 
         occluding = occluding_contours(V, F, cam, step_px=step_px, scene=sc)
     if boundaries is None:
         boundaries = mesh_boundaries(V, F, cam, step_px=step_px, scene=sc)
-    return _partition_silhouette(sc, list(occluding) + list(boundaries), silhouette_px, join_px)[0]
+    return _partition_silhouette(sc, list(occluding) + list(boundaries), silhouette_px)[0]
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -1244,7 +1305,7 @@ def extract_contours(V: np.ndarray, F: np.ndarray, cam: Camera, *, kinds=KINDS, 
     bnd = mesh_boundaries(V, F, cam, step_px=step_px, scene=sc) if ("boundary" in kinds or want_sil) else []
     sil = []
     if want_sil:
-        sil, rest = _partition_silhouette(sc, occ + bnd, silhouette_px, join_px=2 * step_px)
+        sil, rest = _partition_silhouette(sc, occ + bnd, silhouette_px)
         if exclusive:
             occ = [p for p in rest if p.kind == "occluding"]
             bnd = [p for p in rest if p.kind == "boundary"]
