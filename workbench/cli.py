@@ -263,6 +263,38 @@ def cmd_contours(args) -> int:
     return 0
 
 
+def cmd_refine(args) -> int:
+    from workbench.contours.extract import Camera, extract_contours
+    from workbench.contours.refine import refine, undo_refinement
+    from workbench.core.errors import InputFileError
+    from workbench.transfer.edit import load_identity_edit
+
+    edit = load_identity_edit(args.edit)
+    if args.undo:
+        out = undo_refinement(edit)
+    else:
+        if not (args.erase and args.redraw):
+            raise WorkbenchError("give --erase and --redraw (or --undo)")
+        docs = {}
+        for name, path in (("erase", args.erase), ("redraw", args.redraw)):
+            try:
+                docs[name] = json.loads(Path(path).read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise InputFileError(path, f"not a JSON file ({exc})") from None
+        stroke = np.asarray(docs["redraw"].get("points", []), dtype=float)
+        view = args.view
+        V = edit.edited_identity_vertices
+        cam = Camera.look_at(V, view["yaw"], view["pitch"], args.size, args.size, orthographic=view["orthographic"])
+        lines = extract_contours(V, edit.triangles, cam)
+        out = refine(edit, cam, lines, docs["erase"], stroke)
+    out.save(args.output)
+    n = len(out.meta.get("refinements", []))
+    moved = np.linalg.norm(out.edited_identity_vertices - edit.edited_identity_vertices, axis=1).max()
+    print(f"wrote {args.output}: {n} refinement(s), {len(out.targets)} constraints, largest change {moved:.2f} mm, "
+          f"constraint residual {out.meta['constraint_residual_mm']:.3f} mm")
+    return 0
+
+
 def cmd_show(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.video.io import VideoWriter, open_frames
@@ -470,6 +502,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--size", type=int, default=800, help="image side in pixels (default 800)")
     c.add_argument("--original", action="store_true", help="with an edit file: the original identity")
     c.set_defaults(func=cmd_contours)
+
+    f2 = sub.add_parser("refine", help="erase a contour line in a view, redraw it, re-solve the identity")
+    f2.add_argument("edit", help="identity-edit file (.npz)")
+    f2.add_argument("--view", type=_view, default=_view(""), help="yaw=DEG,pitch=DEG[,ortho]")
+    f2.add_argument("--erase", help='JSON: {"polygon": [[x, y], ...]} or {"stroke": [[x, y], ...], "width": px}')
+    f2.add_argument("--redraw", help='JSON: {"points": [[x, y], ...]} in the view\'s pixels')
+    f2.add_argument("--size", type=int, default=800, help="the view's image side (as in `workbench contours`)")
+    f2.add_argument("--undo", action="store_true", help="remove the last refinement instead")
+    f2.add_argument("-o", "--output", required=True, help="refined identity-edit file (.npz)")
+    f2.set_defaults(func=cmd_refine)
 
     x = sub.add_parser("export-mesh", help="write the original or edited identity (or one frame's mesh)")
     x.add_argument("edit", help="identity-edit file (.npz)")

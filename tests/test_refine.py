@@ -1,0 +1,92 @@
+"""Contour-based refinement (paper sec. 7): erase a line in a side view, redraw it, re-solve."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.contours.extract import Camera, extract_contours
+from workbench.contours.refine import refine, undo_refinement
+from workbench.core.errors import WorkbenchError
+from workbench.transfer.edit import reprojection_residual
+
+
+@pytest.fixture(scope="module")
+def setup(d18_fit, model):
+    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.transfer.edit import transfer_edit
+
+    perf = d18_fit[0].performance
+    sk = demo_edit(perf, 40)
+    edit = transfer_edit(perf, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    cam = Camera.look_at(edit.edited_identity_vertices, 60, 0, 800, 800)
+    lines = extract_contours(edit.edited_identity_vertices, edit.triangles, cam)
+    sil = max((ln for ln in lines if ln.kind == "silhouette"), key=len)
+    a, b = len(sil) // 3, len(sil) // 3 + 40
+    seg = sil.points2d[a:b]
+    X = sil.points3d[a:b] @ cam.R.T + cam.t
+    px_per_mm = cam.f / X[:, 2].mean()
+    out = seg - cam.project(edit.edited_identity_vertices).mean(0)
+    stroke = seg + 3.0 * px_per_mm * out / np.linalg.norm(out, axis=1, keepdims=True)  # 3 mm outwards
+    erase = {"stroke": seg.tolist(), "width": 12}
+    refined = refine(edit, cam, lines, erase, stroke)
+    return perf, sk, edit, cam, lines, sil, (a, b), stroke, px_per_mm, refined, erase
+
+
+def test_redrawn_contour_follows_the_stroke(setup):
+    perf, sk, edit, cam, lines, sil, (a, b), stroke, px_per_mm, refined, _ = setup
+    new = extract_contours(refined.edited_identity_vertices, refined.triangles, cam)
+    pts = np.vstack([ln.points2d for ln in new if ln.kind in ("silhouette", "occluding")])
+    d = np.linalg.norm(stroke[:, None, :] - pts[None], axis=2).min(axis=1) / px_per_mm
+    print(f"redrawn stroke to the re-extracted contour: mean {d.mean():.3f} mm, max {d.max():.3f} mm")
+    assert d.mean() < 0.5
+    # Parts of the outline not erased (away from the edited run) stay put: < 0.3 mm.
+    far = np.linalg.norm(sil.points2d[:, None, :] - sil.points2d[None, a:b], axis=2).min(axis=1) > 60
+    keep = sil.points2d[far]
+    e = np.linalg.norm(keep[:, None, :] - pts[None], axis=2).min(axis=1) / px_per_mm
+    print(f"outline away from the edit moved {np.percentile(e, 95):.3f} mm (95th percentile)")
+    assert np.percentile(e, 95) < 0.3
+
+
+def test_sketch_constraints_still_hold_and_undo(setup):
+    perf, sk, edit, cam, lines, sil, _, stroke, _, refined, erase = setup
+    res, ids = reprojection_residual(perf, refined, 40)
+    edited = sk.edited[ids]
+    print(f"t0 residual of the sketch's landmarks after refining: {res[edited].mean():.3f} px")
+    assert res[edited].mean() < 1.0
+    assert refined.meta["refinements"][0]["constraints"] > 10
+    twice = refine(refined, cam, extract_contours(refined.edited_identity_vertices, refined.triangles, cam),
+                   erase, stroke)
+    assert len(twice.meta["refinements"]) == 2 and len(twice.targets) > len(refined.targets)
+    back = undo_refinement(undo_refinement(twice))
+    np.testing.assert_allclose(back.edited_identity_vertices, edit.edited_identity_vertices, atol=1e-8)
+
+
+def test_refinement_bad_input(setup):
+    perf, sk, edit, cam, lines, sil, _, stroke, _, refined, erase = setup
+    with pytest.raises(WorkbenchError, match="covers no contour"):
+        refine(edit, cam, lines, {"polygon": [[0, 0], [5, 0], [5, 5]]}, stroke)
+    with pytest.raises(WorkbenchError, match="at least two distinct"):
+        refine(edit, cam, lines, erase, stroke[:1])
+    behind = Camera(R=cam.R, t=cam.t - [0, 0, 2000.0], width=800, height=800, f=cam.f)
+    with pytest.raises(WorkbenchError, match="behind the camera"):
+        refine(edit, behind, lines, erase, stroke)
+    with pytest.raises(WorkbenchError, match="no refinement"):
+        undo_refinement(edit)
+
+
+def test_refine_command(tmp_path, setup, capsys):
+    from workbench.cli import main
+
+    perf, sk, edit, cam, lines, sil, _, stroke, _, refined, erase = setup
+    ep = tmp_path / "edit.npz"
+    edit.save(ep)
+    (tmp_path / "erase.json").write_text(json.dumps(erase))
+    (tmp_path / "redraw.json").write_text(json.dumps({"points": stroke.tolist()}))
+    out = tmp_path / "refined.npz"
+    assert main(["refine", str(ep), "--view", "yaw=60", "--erase", str(tmp_path / "erase.json"),
+                 "--redraw", str(tmp_path / "redraw.json"), "-o", str(out)]) == 0
+    assert "1 refinement(s)" in capsys.readouterr().out
+    assert main(["refine", str(out), "--undo", "-o", str(tmp_path / "undone.npz")]) == 0
