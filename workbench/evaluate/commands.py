@@ -27,6 +27,12 @@ def _bench_render(args) -> int:
     return run(args)
 
 
+def _bench_contours(args) -> int:
+    from workbench.evaluate.bench_contours import run
+
+    return run(args)
+
+
 def add_commands(sub) -> None:
     """Register ``synth`` and ``bench`` on the ``workbench`` sub-parser ``sub``."""
     from workbench.evaluate import synth
@@ -53,3 +59,7 @@ def add_commands(sub) -> None:
     r.add_argument("-o", "--output", default="out/bench_render", help="folder for the rendered videos and curves")
     r.add_argument("--no-content", action="store_true", help="skip the content-distance part (the slowest)")
     r.set_defaults(func=_bench_render)
+    c = bsub.add_parser("contours", help="contour extraction time per view, refinement solve time")
+    c.add_argument("--size", type=int, default=800)
+    c.add_argument("--repeats", type=int, default=5)
+    c.set_defaults(func=_bench_contours)
