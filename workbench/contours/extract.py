@@ -443,6 +443,37 @@ def _occluder_depth(q, faces, uv, zr, F, cs, gw, gh, start, items, indptr, nbr, 
 # Scene: everything the extractors share for one mesh and camera
 
 
+_CURVATURE_CACHE: dict = {}
+
+
+def _principal_curvature(V: np.ndarray, F: np.ndarray, radius: int) -> tuple:
+    """``(k1, k2, d1)`` of a mesh (see :attr:`Scene.curvature`), cached for the last few meshes.
+
+    Curvature depends on the mesh only, not on the view, and is half of an extraction's time:
+    orbiting one mesh (the GUI, the bench's views) reuses it. The key is a hash of the arrays.
+    """
+    import hashlib
+
+    import igl
+
+    key = (hashlib.sha1(np.ascontiguousarray(V).tobytes()).hexdigest(),
+           hashlib.sha1(np.ascontiguousarray(F).tobytes()).hexdigest(), int(radius))
+    if key not in _CURVATURE_CACHE:
+        out = igl.principal_curvature(V, F, radius=radius)
+        d1, _d2, k1, k2 = (np.asarray(x, dtype=np.float64) for x in out[:4])
+        k1, k2 = k1.copy(), k2.copy()
+        bad = np.asarray(out[4], dtype=np.int64) if len(out) > 4 else np.zeros(0, np.int64)
+        if bad.size:
+            k1[bad] = np.nan
+            k2[bad] = np.nan
+        if len(_CURVATURE_CACHE) >= 4:
+            _CURVATURE_CACHE.pop(next(iter(_CURVATURE_CACHE)))
+        for a in (k1, k2, d1):
+            a.setflags(write=False)
+        _CURVATURE_CACHE[key] = (k1, k2, d1)
+    return _CURVATURE_CACHE[key]
+
+
 class Scene:
     """A mesh seen by a camera: projections, normals, z-buffer and curvature, computed once for all line kinds.
 
@@ -594,16 +625,7 @@ class Scene:
 
         Vertices libigl flags as bad get NaN.
         """
-        import igl
-
-        out = igl.principal_curvature(self.V, self.F, radius=self.curvature_radius)
-        d1, _d2, k1, k2 = (np.asarray(x, dtype=np.float64) for x in out[:4])
-        k1, k2 = k1.copy(), k2.copy()
-        bad = np.asarray(out[4], dtype=np.int64) if len(out) > 4 else np.zeros(0, np.int64)
-        if bad.size:
-            k1[bad] = np.nan
-            k2[bad] = np.nan
-        return k1, k2, d1
+        return _principal_curvature(self.V, self.F, self.curvature_radius)
 
     # -- visibility --------------------------------------------------------------------------------------------
 
