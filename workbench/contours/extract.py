@@ -1137,6 +1137,44 @@ def _silhouette_flags(scene: Scene, poly: Polyline, silhouette_px: float) -> np.
     return _close_runs(empty, q, scene.min_length_px, closed=_is_closed(poly.points3d))
 
 
+@numba.njit(cache=True)
+def _pick_along_border(dist, near, line_of, index_of, period):  # pragma: no cover - compiled
+    """For each border pixel, the flagged point it takes (see :func:`_trace_outline`); -1 where none is in reach.
+
+    ``dist``, ``near`` (n, k): the k nearest flagged points of each border pixel (inf / any index where
+    out of reach). A pixel keeps to the line it took last (the point nearest along that line to the
+    last one), else takes the nearest point; ties go to the nearer-listed point.
+    """
+    n, k = dist.shape
+    picks = np.full(n, -1, np.int64)
+    cur = -1
+    for t in range(n):
+        best_same, best_gap = -1, 1 << 62
+        best_any, best_d = -1, np.inf
+        for j in range(k):
+            d = dist[t, j]
+            if not np.isfinite(d):
+                continue
+            c = near[t, j]
+            if d < best_d:
+                best_d, best_any = d, c
+            if cur >= 0 and line_of[c] == line_of[cur]:
+                li = line_of[cur]
+                g = index_of[c] - index_of[cur]
+                m = period[li]
+                if m:
+                    g = (g + m // 2) % m - m // 2
+                g = abs(g)
+                if g < best_gap:
+                    best_gap, best_same = g, c
+        if best_any < 0:
+            cur = -1
+            continue
+        cur = best_same if best_same >= 0 else best_any
+        picks[t] = cur
+    return picks
+
+
 def _trace_outline(scene: Scene, lines: list, flags: list, reach_px: float) -> list:
     """Silhouette polylines: the flagged points of ``lines`` taken in the order of the mask's border.
 
@@ -1180,24 +1218,9 @@ def _trace_outline(scene: Scene, lines: list, flags: list, reach_px: float) -> l
             continue
         dist, near = tree.query(B, k=kq, distance_upper_bound=reach_px)
         dist, near = dist.reshape(len(B), -1), near.reshape(len(B), -1)
-        picks = np.full(len(B), -1, dtype=np.int64)
-        cur = -1
-        for t in range(len(B)):
-            ok = np.isfinite(dist[t])
-            if not ok.any():
-                cur = -1
-                continue
-            nb, d = near[t][ok], dist[t][ok]
-            pick = -1
-            if cur >= 0:
-                li = line_of[cur]
-                same = nb[line_of[nb] == li]
-                if same.size:
-                    gaps = [abs(step(li, index_of[cur], index_of[c])) for c in same]
-                    pick = int(same[int(np.argmin(gaps))])
-            if pick < 0:
-                pick = int(nb[np.argmin(d)])
-            picks[t] = cur = pick
+        picks = _pick_along_border(np.ascontiguousarray(dist, dtype=np.float64),
+                                   np.ascontiguousarray(near, dtype=np.int64), line_of, index_of,
+                                   np.asarray(period, dtype=np.int64))
         closed = bool(np.all(picks >= 0))
         if not closed:  # start right after a gap so that no piece is cut at the loop's arbitrary start
             picks = np.roll(picks, -int(np.nonzero(picks < 0)[0][0]))
