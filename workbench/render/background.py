@@ -361,8 +361,7 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
     offx, nx = grid_nodes(w, grid)
     offy, ny = grid_nodes(h, grid)
     X, Y = np.meshgrid(nx, ny)
-    disp = mls_displacement(np.stack([X.ravel(), Y.ravel()], 1), q, p, alpha)
-    disp = disp.reshape(len(ny), len(nx), 2)
+    fade = np.ones((len(ny), len(nx)))
     if falloff is not None and len(src) >= 3:
         # Distance of each node to the boundary's outline, on the coarse grid (a tiny distance transform).
         hull = cv2.convexHull(((src - [offx, offy]) / grid).astype(np.float32))
@@ -371,7 +370,12 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         dist = cv2.distanceTransform(outside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * grid
         radius = max(float(falloff) * float(np.ptp(src, axis=0).max()), grid)
         x = np.clip(1.0 - dist / radius, 0.0, 1.0)
-        disp *= (x * x * (3 - 2 * x))[..., None]
+        fade = x * x * (3 - 2 * x)
+    # The MLS only where the fade leaves something to move.
+    disp = np.zeros((len(ny), len(nx), 2))
+    live = fade > 0
+    if live.any():
+        disp[live] = mls_displacement(np.stack([X[live], Y[live]], 1), q, p, alpha) * fade[live][:, None]
     moved = np.hypot(disp[..., 0], disp[..., 1]) > min_shift
     if not moved.any():
         return out, None
