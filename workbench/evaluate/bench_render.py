@@ -193,18 +193,30 @@ def run(args) -> int:
 
     fit_rows = {r["height"]: r for r in fit_speed(model, None, n_frames=60)}
     rows = speed(perf, edit, demo_video(), model)
+    # One transfer solve after factorisation, measured here (the per-frame share of deformation transfer).
+    from workbench.transfer.solvers import Constraints, DeformationTransfer
+
+    dt = DeformationTransfer()
+    dt.prepare(edit.identity_vertices, edit.triangles, Constraints(edit.constraint_faces, edit.constraint_bary),
+               edit.fixed_vertices)
+    solves = []
+    for _ in range(20):
+        t0 = time.perf_counter()
+        dt.solve(edit.targets)
+        solves.append(time.perf_counter() - t0)
+    transfer_ms = 1000 * float(np.median(solves))
     print("\n== speed, ms per frame (d18 scaled and padded to 16:9; the bench sketch) ==")
     print(f"{'size':>10s} {'render':>7s} {'paper':>6s} {'bg':>6s} {'paper':>6s} {'2D MLS':>7s} "
           f"{'fit':>6s} {'FPS':>6s} {'paper':>6s} {'FPS+bg':>7s} {'paper':>6s}")
     for r in rows:
         h = r["height"]
         fit_ms = fit_rows[h]["total_ms"]
-        transfer_ms = 0.14  # one solve after factorisation (workbench bench transfer)
         fps = 1000 / (fit_ms + transfer_ms + r["render_ms"])
         fps_bg = 1000 / (fit_ms + transfer_ms + r["render_ms"] + r["background_ms"])
         print(f"{r['width']:>5d}x{h:<4d} {r['render_ms']:7.2f} {PAPER_RENDER_MS[h]:6.1f} {r['background_ms']:6.2f} "
               f"{PAPER_BG_MS[h]:6.1f} {r['baseline_2d_ms']:7.2f} {fit_ms:6.2f} {fps:6.1f} {PAPER_FPS[h]:6.1f} "
               f"{fps_bg:7.1f} {PAPER_FPS_BG[h]:6.1f}")
+    print(f"FPS = 1000 / (fit + transfer solve {transfer_ms:.2f} ms + render [+ bg]); decode and encode excluded")
     print("targets at 720p: render <= 8 ms, background <= 10 ms, FPS >= 40, FPS with background >= 25")
 
     if not args.no_content:
