@@ -152,10 +152,12 @@ def cmd_edit(args) -> int:
           f"fixed vertices {len(edit.fixed_vertices)}, released boundary vertices "
           f"{len(edit.meta['released_boundary'])}")
     extra = f", precomputed response {1000 * tm['response_s']:.1f} ms" if "response_s" in tm else ""
+    bs = f", back-substitution {1000 * tm['backsubstitute_s']:.2f} ms" if "backsubstitute_s" in tm else ""
     print(f"solver: {args.method}  assembly {1000 * tm['assemble_s']:.1f} ms, factorisation "
-          f"{1000 * tm['factorise_s']:.1f} ms{extra}, solve {1000 * tm['solve_s']:.2f} ms (total {total:.2f} s)")
+          f"{1000 * tm['factorise_s']:.1f} ms{extra}; per new set of targets: solve {1000 * tm['solve_s']:.2f} ms"
+          f"{bs} (total {total:.2f} s)")
     print(f"landmark residual at frame {t0}: {edit.meta['residual_px_edited']:.3f} px (edited, off the boundary), "
-          f"{res[~edited[ids]].mean():.3f} px (unedited)")
+          f"{res[~edited[ids]].mean():.3f} px (unedited, groups that follow the edit included)")
     print(f"largest vertex displacement: {edit.displacement.max():.2f} mm")
     print(f"wrote {args.output}")
     return 0

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -206,6 +207,10 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
     if not np.all(np.isfinite(I_hat)):
         raise WorkbenchError(f"the {method} solve produced non-finite vertices")
     tm = solver.timings
+    if hasattr(solver, "backsubstitute"):  # dt: also time a true back-substitution through the LU factors
+        t_bs = time.perf_counter()
+        solver.backsubstitute(targets)
+        tm.extra["backsubstitute"] = time.perf_counter() - t_bs
     achieved = cons.points(I_hat, F)
     B_hat = None
     if transfer_expression:
@@ -225,8 +230,8 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
                 released_boundary=[int(v) for v in released], n_constraints=int(len(targets)),
                 n_edited_constraints=int(lt.edited.sum()),
                 timings={"assemble_s": tm.assemble, "factorise_s": tm.factorise, "solve_s": tm.solve,
-                         **({"response_s": tm.extra["response"]} if "response" in tm.extra else {}),
-                         **{k: v for k, v in tm.extra.items() if k != "response"}},
+                         **{(k + "_s" if k in ("response", "backsubstitute") else k): v
+                            for k, v in tm.extra.items()}},
                 constraint_residual_mm=float(np.linalg.norm(achieved - targets, axis=1).mean()))
     return IdentityEdit(
         identity_vertices=I, edited_identity_vertices=I_hat, triangles=F,
