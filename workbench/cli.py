@@ -268,7 +268,7 @@ def cmd_contours(args) -> int:
 def cmd_refine(args) -> int:
     from workbench.contours.extract import Camera, extract_contours
     from workbench.contours.refine import refine, undo_refinement
-    from workbench.core.errors import InputFileError
+    from workbench.core.io import read_json
     from workbench.transfer.edit import load_identity_edit
 
     edit = load_identity_edit(args.edit)
@@ -279,10 +279,7 @@ def cmd_refine(args) -> int:
             raise WorkbenchError("give --erase and --redraw (or --undo)")
         docs = {}
         for name, path in (("erase", args.erase), ("redraw", args.redraw)):
-            try:
-                docs[name] = json.loads(Path(path).read_text())
-            except (OSError, json.JSONDecodeError) as exc:
-                raise InputFileError(path, f"not a JSON file ({exc})") from None
+            docs[name] = read_json(path)
         stroke = np.asarray(docs["redraw"].get("points", []), dtype=float)
         view = args.view
         V = edit.edited_identity_vertices

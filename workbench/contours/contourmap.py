@@ -35,7 +35,7 @@ import numpy as np
 
 from workbench.contours.extract import KINDS, Polyline
 from workbench.core.errors import FormatVersionError, InputFileError
-from workbench.core.io import atomic_path
+from workbench.core.io import atomic_path, read_json
 
 #: JSON format version written and read.
 FORMAT_VERSION = 1
@@ -251,16 +251,7 @@ def load_json(path: str | os.PathLike) -> dict:
         Another format version.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputFileError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(path, f"cannot be read ({exc})") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputFileError(path, f"not a contour-map JSON file ({exc})") from None
+    doc = read_json(path, "not a contour-map JSON file")
     return validate(doc, path)
 
 

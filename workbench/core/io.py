@@ -115,3 +115,31 @@ def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int, what: st
     if missing:
         raise InputFileError(path, f"{what} file lacks arrays: {', '.join(missing)}")
     return data, meta
+
+
+def read_json(path: str | os.PathLike, problem: str = "not valid JSON"):
+    """The decoded JSON document of ``path``; errors name the file (``problem`` when it is not JSON).
+
+    Python's decoder accepts NaN and Infinity, so a stroke with such values reaches the per-stroke
+    checks of its reader instead of failing the whole file.
+
+    Raises
+    ------
+    InputFileError
+        Missing, unreadable, or not JSON (``problem``, with the decoder's message).
+    """
+    import json
+
+    from workbench.core.errors import InputFileError
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputFileError(path, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(path, f"cannot be read as text ({exc})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputFileError(path, f"{problem} ({exc})") from None

@@ -87,16 +87,13 @@ def load_groups(path=None) -> LandmarkGroups:
     InputFileError
         Not valid JSON, wrong version, unknown group in ``related``, index out of 0..67.
     """
-    import json
     from pathlib import Path
 
     from workbench.core.errors import InputFileError
+    from workbench.core.io import read_json
 
     path = Path(path) if path is not None else Path(__file__).with_name("data") / GROUPS_FILE
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputFileError(path, f"cannot read landmark groups ({exc})") from None
+    doc = read_json(path, "not a landmark-group JSON file")
     if doc.get("version") != 1:
         raise InputFileError(path, f"landmark-group file version {doc.get('version')!r} is not supported (1)")
     groups = doc.get("groups", {})

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import FormatVersionError, InputFileError
-from workbench.core.io import atomic_path
+from workbench.core.io import atomic_path, read_json
 from workbench.model.landmarks import LandmarkGroups, load_groups
 from workbench.sketch.deform import WEIGHT, deform_group
 from workbench.sketch.keypoints import denormalise, face_frame, normalise
@@ -138,12 +138,7 @@ def map_sketch(landmarks: np.ndarray, sketch: Sketch, *, matcher: StrokeMatcher 
 def load_edit(path: str | os.PathLike) -> dict:
     """Read an edit file (returns the JSON document after checking format and version)."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError(path, "file not found") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputFileError(path, f"not a JSON edit file ({exc})") from None
+    doc = read_json(path, "not a JSON edit file")
     if not isinstance(doc, dict) or doc.get("format") != EDIT_FORMAT:
         raise InputFileError(path, "not a workbench sketch-edit file")
     if doc.get("version") != EDIT_VERSION:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import InputFileError
-from workbench.core.io import atomic_path
+from workbench.core.io import atomic_path, read_json
 
 STROKES_VERSION = 1
 
@@ -131,15 +131,5 @@ def load_sketch(path: str | os.PathLike) -> Sketch:
         Missing, not JSON, wrong version or structure.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputFileError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(path, f"cannot be read as text ({exc})") from None
-    try:
-        # NaN/Infinity are not JSON; Python accepts them, so such strokes reach the per-stroke check.
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputFileError(path, f"not valid JSON ({exc})") from None
+    doc = read_json(path)
     return parse_sketch(doc, path)
