@@ -193,7 +193,7 @@ class FaceRenderer:
             t = np.einsum("nk,nkc->nc", r.bary[cov].astype(np.float64), self.tex_px[F[r.triangle[cov]]])
             box[cov] = np.clip(np.rint(_sample(self._frame_isomap, t)), 0, 255).astype(np.uint8)
         mask[r.slices] = r.mask
-        _blend_outline(out, frame, mask, self.settings.band_px, self.settings.median_ksize)
+        _blend_outline(out, mask, self.settings.band_px, self.settings.median_ksize)
         return FrameRender(out, mask, int(hidden))
 
     def set_frame_isomap(self, frame: np.ndarray, X: np.ndarray, uv: np.ndarray) -> None:
@@ -276,7 +276,7 @@ def _sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:
     return out.reshape(-1, 3)[:n].astype(np.float32)
 
 
-def _blend_outline(out: np.ndarray, original: np.ndarray, mask: np.ndarray, band: int, ksize: int) -> None:
+def _blend_outline(out: np.ndarray, mask: np.ndarray, band: int, ksize: int) -> None:
     """Median-filter a band of ``band`` px on both sides of the mask's outline, in place (sec. 8)."""
     if band <= 0 or not mask.any():
         return

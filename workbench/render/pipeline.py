@@ -210,6 +210,8 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     elif method == "2d-mls":
         from workbench.plugins import load
 
+        from workbench_plugins.warp2d import propagate_edit
+
         warper = load("workbench.warpers_2d", "2d-mls", Warper2D)
         if edit is None:
             raise InputFileError(output, "the 2D baseline needs an edit")
@@ -233,8 +235,6 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
                 summary.passed_through[t] = perf.meta.get("reasons", {}).get(str(t), "no fit")
                 out = frame
             elif method == "2d-mls":
-                from workbench_plugins.warp2d import propagate_edit
-
                 target = propagate_edit(edit.landmarks, edit.edited_landmarks, perf.landmarks[t])
                 t1 = time.perf_counter()
                 out = warper.warp(frame, perf.landmarks[t], target)
