@@ -1,13 +1,16 @@
-"""Render a synthetic performance with known ground truth, fit it, and compare.
+"""Render a synthetic performance with known ground truth, fit it with the real pipeline, and compare.
 
-    python examples/synthetic_ground_truth.py     # writes out/examples/synthetic/{video.mp4,ground_truth.npz,compare.png}
+    python examples/synthetic_ground_truth.py [--out DIR] [--small]
+
+writes DIR/video.mp4 and DIR/ground_truth.npz (the synthetic video and its truth, as
+`workbench synth` does) and DIR/compare.png (a frame | the fit drawn on it); --small makes
+30 frames instead of 60.
 """
-
-from pathlib import Path
 
 import cv2
 import numpy as np
 
+from _common import example_args, wrote
 from workbench.core.camera import rotation_angle
 from workbench.evaluate.synth import make_synthetic, write_synthetic
 from workbench.fitting.pipeline import fit_file
@@ -16,10 +19,14 @@ from workbench.model.landmarks import normalised_error
 from workbench.model.sfm import load_model
 from workbench.viz.overlay import draw_overlay
 
-out = Path("out/examples/synthetic")
+args = example_args("synthetic_ground_truth", __doc__, performance=False)
 model = load_model()
-syn = make_synthetic(model, expression_basis(model), n_frames=60, still_frames=10, seed=4)
-video, gt = write_synthetic(syn, out)
+n = 30 if args.small else 60
+syn = make_synthetic(model, expression_basis(model), n_frames=n, still_frames=10, seed=4)
+video, gt = write_synthetic(syn, args.out)
+wrote(video)
+wrote(gt)
+
 result, _ = fit_file(video, model=model)  # the real pipeline: dlib tracking, then fitting
 perf = result.performance
 ok = perf.valid
@@ -30,7 +37,8 @@ nme = np.nanmean(normalised_error(perf.landmarks, syn.landmarks, model.inner_lan
 # compare with `workbench bench fit`, which fits the true projections plus 1 px noise.
 print(f"{ok.sum()}/{len(ok)} frames tracked; dlib vs true inner landmarks NME {nme:.3f}")
 print(f"identity error {err_id:.2f} mm; median rotation error {err_rot:.2f} deg")
-t = 40
+
+t = 20 if args.small else 40
 frame, _ = syn.render(t)
-cv2.imwrite(str(out / "compare.png"), np.hstack([frame, draw_overlay(frame, perf, t)]))
-print(f"wrote {video}, {gt} and {out / 'compare.png'}")
+cv2.imwrite(str(args.out / "compare.png"), np.hstack([frame, draw_overlay(frame, perf, t)]))
+wrote(args.out / "compare.png")

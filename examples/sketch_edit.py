@@ -1,0 +1,61 @@
+"""Sketch an edit on frame 40 of d18 from a stroke file, transfer it to the identity, draw both.
+
+The library calls behind ``workbench sketch`` and ``workbench edit``: the strokes are matched
+to landmark groups (the HMM of sec. 5), the matched groups deformed (eq. 7), and the landmark
+edit lifted to 3D and transferred to the identity mesh (sec. 6).
+
+    python examples/sketch_edit.py [--strokes FILE.json] [--out DIR] [--small] [--performance FILE]
+
+writes DIR/sketch_40.png (the strokes in their group's colour, landmarks before in green and
+after in red | the edited mesh on frame 40 | the edited mesh on a later frame) and
+DIR/identity_edit.npz, the file `workbench render` and `workbench contours` take.
+"""
+
+import cv2
+import numpy as np
+
+from _common import SKETCH_FRAME, d18_performance, example_args, wrote
+from workbench.core.paths import demo_strokes, demo_video
+from workbench.model.landmarks import load_groups
+from workbench.model.sfm import load_model
+from workbench.sketch.edit import map_sketch
+from workbench.sketch.strokes import load_sketch
+from workbench.transfer.edit import reprojection_residual, transfer_edit
+from workbench.video.io import open_frames
+from workbench.viz.overlay import draw_overlay
+from workbench.viz.sketch_view import draw_sketch
+
+args = example_args("sketch_edit", __doc__)
+model = load_model()
+perf = d18_performance(args, model)
+t0 = SKETCH_FRAME
+strokes = load_sketch(demo_strokes())  # a stroke file as the GUI writes it (docs/formats.md)
+
+# 1. Map: each stroke to a landmark group, then deform the matched groups towards their strokes.
+groups = load_groups()
+sketch = map_sketch(perf.landmarks[t0], strokes, groups=groups)
+for k, m in enumerate(sketch.matches):
+    print(f"stroke {k}: " + (f"{groups.names[m.group]} (d = {m.distance:.3f})" if m.group is not None
+                             else f"rejected: {m.reason}"))
+
+# 2. Transfer: lift the landmark edit with frame t0's depth and deform the neutral identity.
+edit = transfer_edit(perf, t0, sketch.landmarks, sketch.edited_landmarks, sketch.edited, model.boundary_loop)
+res, ids = reprojection_residual(perf, edit, t0)  # how well the edited mesh meets the edited landmarks
+print(f"largest vertex move {edit.displacement.max():.1f} mm; landmark residual at frame {t0}: "
+      f"{res[sketch.edited[ids]].mean():.2f} px")
+edit.save(args.out / "identity_edit.npz")
+wrote(args.out / "identity_edit.npz")
+
+# 3. Draw: the mapping on t0, and the edited identity posed in t0 and in a later frame, where it
+#    moves with that frame's expression and head pose.
+src = open_frames(demo_video())
+first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
+later = perf.n_frames - 1 if args.small else 140
+panels = [draw_sketch(src.read(first + t0), sketch.to_json(), groups.names)]
+for t in (t0, later):
+    panel = draw_overlay(src.read(first + t), perf, t, identity_vertices=edit.edited_identity_vertices)
+    cv2.putText(panel, f"edited mesh, frame {t}", (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 255, 255), 1,
+                cv2.LINE_AA)
+    panels.append(panel)
+cv2.imwrite(str(args.out / f"sketch_{t0}.png"), np.hstack(panels))
+wrote(args.out / f"sketch_{t0}.png")
