@@ -12,7 +12,10 @@ from running it). Every example takes
     ``workbench fit`` instead of fitting again; with ``--small`` it must
     cover frames 0-59.
 
-and prints ``wrote PATH`` for each file it writes.
+and prints ``wrote PATH`` for each file it writes. An example's docstring shows its usage
+line, e.g. ``python examples/isomaps.py [--out DIR] [--small] [--performance FILE]``;
+``tests/test_examples.py`` passes its shared fit to the examples whose usage line offers
+``[--performance FILE]``.
 """
 
 from __future__ import annotations
