@@ -531,6 +531,10 @@ def build_parser() -> argparse.ArgumentParser:
     mi.add_argument("--json", action="store_true")
     mi.set_defaults(func=cmd_models_info)
 
+    from workbench.stream.cli import add_stream_command
+
+    add_stream_command(sub)
+
     from workbench.evaluate import commands as ev
 
     ev.add_commands(sub)

@@ -96,6 +96,105 @@ def choose_keyframes(R: np.ndarray, frames: np.ndarray, n: int) -> np.ndarray:
 
 
 @dataclass
+class FrameFit:
+    """The fit of one frame by :class:`FrameFitter`.
+
+    Attributes
+    ----------
+    rotation : (3, 3) float
+    translation : (3,) float
+        mm, camera space.
+    expression : (E,) float
+    landmark_vertices : (68,) int
+        Vertex of each landmark (-1 where none).
+    fitted_landmarks : (68, 2) float
+        Projection of those vertices (NaN where none).
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    expression: np.ndarray
+    landmark_vertices: np.ndarray
+    fitted_landmarks: np.ndarray
+
+
+class FrameFitter:
+    """Step 4 of :func:`fit_landmarks` on its own: one frame at a time, identity and camera fixed.
+
+    Each call to :meth:`fit` is warm-started from the previous frame's
+    solution with the temporal prior (causal), as frames of a stream
+    arrive; :meth:`reset` (a frame without a face) makes the next frame
+    start from PnP with more iterations. ``workbench bench fit`` times
+    exactly this path ("fit with the identity known").
+
+    Parameters
+    ----------
+    model : FaceModel
+    basis : ExpressionBasis
+        E expression shapes.
+    focal : float
+        Focal length (px).
+    c : (2,) float
+        Principal point (px).
+    identity : (K,) float, optional
+        Identity coefficients u.
+    identity_vertices : (N, 3) float, optional
+        The neutral identity mesh I instead of ``identity`` (e.g. an
+        identity-edit file's ``identity_vertices``); it need not lie in the
+        model's PCA span. Exactly one of the two is given.
+    options : FitOptions
+    landmark_model : LandmarkModel, optional
+        Reuse one already built for ``model`` and ``basis``.
+    """
+
+    def __init__(self, model: FaceModel, basis: ExpressionBasis, focal: float, c: np.ndarray, *,
+                 identity: np.ndarray | None = None, identity_vertices: np.ndarray | None = None,
+                 options: FitOptions = FitOptions(), landmark_model: LandmarkModel | None = None):
+        if (identity is None) == (identity_vertices is None):
+            raise ValueError("give exactly one of identity (coefficients) or identity_vertices")
+        self.model, self.basis = model, basis
+        self.lmodel = landmark_model or LandmarkModel(model, basis)
+        self.focal = float(focal)
+        self.c = np.asarray(c, dtype=np.float64)
+        self.options = options
+        if identity is not None:
+            self.u = np.asarray(identity, dtype=np.float64)
+            self.identity_vertices = model.identity_mesh(self.u)
+        else:
+            I = np.asarray(identity_vertices, dtype=np.float64)
+            if I.shape != model.mean.shape:
+                raise ValueError(f"identity_vertices {I.shape} do not match the model's {model.mean.shape}")
+            self.identity_vertices = I
+            # With the identity fixed the solver only reads the landmark candidates' positions.
+            self.u = np.zeros(0)
+            self.lmodel.pin_identity(self.u, I[self.lmodel.vertices])
+        self.previous: FrameState | None = None
+
+    def reset(self) -> None:
+        """Forget the previous frame (the next one is a cold start)."""
+        self.previous = None
+
+    def fit(self, landmarks: np.ndarray) -> FrameFit:
+        """Fit pose and expression to one frame's ``(68, 2)`` landmarks (no NaN)."""
+        E = self.basis.size
+        prev = self.previous
+        start = prev.copy() if prev is not None else _pnp_state(self.model, landmarks, self.focal, self.c, E)
+        (s,), _, _, _ = gauss_newton(self.lmodel, [landmarks], [start], self.u, self.focal, self.c,
+                                     self.options.weights, fit_identity=False, prev=prev,
+                                     # a cold start (no previous frame) needs more iterations
+                                     iterations=self.options.frame_iterations * (1 if prev is not None else 4))
+        self.previous = s
+        lm_vertices = np.full(68, -1, dtype=np.int64)
+        fitted = np.full((68, 2), np.nan)
+        has = s.lm_index >= 0
+        lm_vertices[has] = self.lmodel.vertices[s.lm_index[has]]
+        V = self.identity_vertices[lm_vertices[has]] + np.tensordot(
+            s.e, self.basis.shapes[:, lm_vertices[has]], axes=1)
+        fitted[has] = project(V @ s.R.T + s.t, self.focal, self.c)
+        return FrameFit(s.R, s.t, s.e, lm_vertices, fitted)
+
+
+@dataclass
 class FitResult:
     """A Performance plus timings (s) of the stages."""
 
@@ -180,23 +279,15 @@ def fit_landmarks(
     ex = np.zeros((T, E))
     lm_vertices = np.full((T, 68), -1, dtype=np.int64)
     fitted = np.full((T, 68, 2), np.nan)
-    I = model.identity_mesh(u)
-    prev = None
+    fitter = FrameFitter(model, basis, focal, c, identity=u, options=options, landmark_model=lmodel)
+    I = fitter.identity_vertices
     for n_done, i in enumerate(range(T)):
         if not valid[i]:
-            prev = None
+            fitter.reset()
         else:
-            start = prev.copy() if prev is not None else _pnp_state(model, landmarks[i], focal, c, E)
-            (s,), _, _, _ = gauss_newton(lmodel, [landmarks[i]], [start], u, focal, c, W, fit_identity=False,
-                                      prev=prev,
-                                      # a cold start (no previous frame) needs more iterations
-                                      iterations=options.frame_iterations * (1 if prev is not None else 4))
-            R[i], tr[i], ex[i] = s.R, s.t, s.e
-            has = s.lm_index >= 0
-            lm_vertices[i, has] = lmodel.vertices[s.lm_index[has]]
-            V = I[lm_vertices[i, has]] + np.tensordot(s.e, basis.shapes[:, lm_vertices[i, has]], axes=1)
-            fitted[i, has] = project(V @ s.R.T + s.t, focal, c)
-            prev = s
+            fr = fitter.fit(landmarks[i])
+            R[i], tr[i], ex[i] = fr.rotation, fr.translation, fr.expression
+            lm_vertices[i], fitted[i] = fr.landmark_vertices, fr.fitted_landmarks
         if progress is not None:
             progress(n_done + 1)
     timings["frames"] = time.perf_counter() - t2

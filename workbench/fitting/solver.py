@@ -96,6 +96,17 @@ class LandmarkModel:
             self._identity_key = key
         return self._identity
 
+    def pin_identity(self, u: np.ndarray, positions: np.ndarray) -> None:
+        """Use ``positions`` (C, 3) as the neutral identity of the candidate vertices for coefficients ``u``.
+
+        For an identity given as a mesh (an edited or refined identity need not lie in the PCA span):
+        :meth:`identity_positions` returns ``positions`` while it is called with these ``u``.
+        """
+        positions = np.asarray(positions, dtype=np.float64)
+        if positions.shape != self.mean.shape:
+            raise ValueError(f"positions {positions.shape} do not match the candidate vertices {self.mean.shape}")
+        self._identity_key, self._identity = np.asarray(u, dtype=np.float64).tobytes(), positions
+
     def positions(self, u: np.ndarray, e: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
         """Model-space positions ``I + E e`` of the candidate vertices ``index`` (default all), (n, 3)."""
         I = self.identity_positions(u)
