@@ -238,34 +238,37 @@ def test_warp_background_is_bit_exact_outside_its_region_and_inside_keep():
     assert abs(mx[i, j] - src[0, 0]) < 0.6 and abs(my[i, j] - src[0, 1]) < 0.6
 
 
-def _textured(h, w, seed=0):
+def _textured(h, w, seed=0, sigma=2.0):
     rng = np.random.default_rng(seed)
-    img = cv2.GaussianBlur((rng.random((h, w)) * 255).astype(np.float32), (0, 0), 2.0)
+    img = cv2.GaussianBlur((rng.random((h, w)) * 255).astype(np.float32), (0, 0), sigma)
     return cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
 
 
-def test_anchors_split_static_and_dynamic_on_synthetic_motion():
-    base = _textured(240, 320)
-    face = np.zeros((240, 320), bool)
-    face[80:160, 130:190] = True
+@pytest.mark.parametrize("k", [1, 3])  # 240x320, and 720x960 where the frame-to-frame tracks run at half size
+def test_anchors_split_static_and_dynamic_on_synthetic_motion(k):
+    h, w = 240 * k, 320 * k
+    base = _textured(h, w, sigma=2.0 * k)
+    face = np.zeros((h, w), bool)
+    face[80 * k:160 * k, 130 * k:190 * k] = True
     frames = []
     for t in range(12):  # right third drifts right by 0.3 px per frame, the rest is still
         M = np.float32([[1, 0, 0.3 * t], [0, 1, 0]])
-        moving = cv2.warpAffine(base, M, (320, 240), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+        moving = cv2.warpAffine(base, M, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
         f = base.copy()
-        f[:, 220:] = moving[:, 220:]
+        f[:, 220 * k:] = moving[:, 220 * k:]
         frames.append(f)
     A = BackgroundAnchors(frames[0], face, max_points=150)
+    assert A.flow_scale == (0.5 if k == 3 else 1.0)
     ref = {i: r for i, r in zip(A.ids, A.reference)}
     assert len(A) >= 40
     for t in range(1, 12):
         a = A.update(frames[t], face)
-        left = A.reference[:, 0] < 200
-        right = A.reference[:, 0] > 235
+        left = A.reference[:, 0] < 200 * k
+        right = A.reference[:, 0] > 235 * k
         assert A.static[left].all()  # still background: static, at the first-frame position exactly
         assert np.array_equal(a[left], np.array([ref[i] for i in A.ids[left]], np.float64))
         if 0.3 * t >= 0.75:
-            assert not A.static[right].any()  # moving background: dynamic, tracked
+            assert right.sum() >= 5 and not A.static[right].any()  # moving background: dynamic, tracked
             err = np.abs(a[right] - (A.reference[right] + [0.3 * t, 0])).max()
             assert err < 0.25, err
         assert (distance_to_mask(a, face, A.margin_px) >= 0.5 * A.margin_px).all()

@@ -1,3 +1,11 @@
 """workbench: sketch-based face editing in videos (Zhao et al., Computers & Graphics 2019)."""
 
+import os
+
+# numba's OpenMP threads (the parallel MLS kernels) otherwise spin for a while after every parallel
+# loop, and on a 2-core machine that spinning takes the CPU from the rendering that follows: at 720p
+# it made the face render 16.7 ms instead of 8.9 ms and the background warp 13.8 ms instead of
+# 8.5 ms (docs/benchmarks.md). Read once, when the OpenMP runtime starts; a user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 __version__ = "0.1.0"
