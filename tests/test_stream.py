@@ -1,0 +1,155 @@
+"""Streaming edits (workbench/stream): an edit made on d18 applied frame by frame to d13, on real footage."""
+
+from __future__ import annotations
+
+import copy
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import D18, DATA
+
+D13 = DATA / "videos" / "liveportrait_d13.mp4"
+
+
+@pytest.fixture(scope="module")
+def d18_edit(model, d18_fit, tmp_path_factory):
+    """The demo strokes on d18 frame 40, mapped and transferred (what `workbench edit --strokes` does); saved."""
+    from workbench.core.paths import demo_strokes
+    from workbench.stream.pipeline import edit_from_strokes
+
+    edit = edit_from_strokes(d18_fit[0].performance, demo_strokes(), model)
+    path = tmp_path_factory.mktemp("stream") / "d18.identity_edit.npz"
+    edit.save(path)
+    return edit, path
+
+
+def _no_edit(edit):
+    e = copy.copy(edit)
+    e.edited_identity_vertices = edit.identity_vertices.copy()
+    return e
+
+
+def _frames(path, n):
+    from workbench.video.io import open_frames
+
+    return [f for _, f in open_frames(path).frames(0, n)]
+
+
+def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
+    """Every frame comes out, the edit shows in the face and nowhere else, a no-edit stream reproduces the input."""
+    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.sources import FileStream
+    from workbench.video.encode import VideoEncoder
+    from workbench.video.io import open_frames
+
+    edit, _ = d18_edit
+    n = 45
+    outs = {}
+    for name, e in (("edit", edit), ("none", _no_edit(edit))):
+        src = FileStream(D13, max_frames=n)
+        ed = StreamEditor(model, e, (src.width, src.height), StreamSettings(report_every=0))
+        got, masks = [], []
+
+        def keep(i, res, ed=ed, got=got, masks=masks):
+            got.append(res.image)
+            X, Xh = ed.meshes(ed.last_fit)
+            from workbench.render.pipeline import face_hull_mask
+
+            masks.append(face_hull_mask(ed._project(Xh), res.image.shape) | face_hull_mask(ed._project(X),
+                                                                                            res.image.shape))
+
+        path = tmp_path / f"{name}.mp4"
+        with VideoEncoder(path, src.fps, (src.width, src.height)) as enc:
+            s = run_stream(src, ed, enc, report=None, on_frame=keep)
+        assert s.frames_in == n and s.dropped == 0
+        assert s.frames_out == s.frames_in - s.dropped == n
+        assert s.edited == n  # d13 has a face in every frame
+        assert open_frames(path).frame_count == n
+        assert {"landmarks", "fit", "render", "pipeline", "decode", "encode"} <= set(s.ms)
+        outs[name] = (got, masks)
+    inputs = _frames(D13, n)
+    k = np.ones((9, 9), np.uint8)
+    for t in (5, 25, n - 1):
+        edited, none, inp = outs["edit"][0][t], outs["none"][0][t], inputs[t]
+        face = outs["edit"][1][t]
+        near = cv2.dilate(face.astype(np.uint8), k).astype(bool)
+        diff = np.abs(edited.astype(int) - none.astype(int)).max(axis=2)
+        # The demo edit (bigger mouth, raised brow and lid) changes a visible part of the face ...
+        assert (diff[face] > 20).mean() > 0.05, (t, (diff[face] > 20).mean())
+        # ... and nothing away from it (no background warp).
+        assert np.array_equal(edited[~near], inp[~near])
+        # Without an edit the face is re-rendered onto itself: face PSNR >= 40 dB (the render target).
+        d = none[face].astype(float) - inp[face]
+        assert 10 * np.log10(255**2 / np.mean(d**2)) > 40
+
+
+def test_live_source_faster_than_pipeline_drops_and_counts(model, d18_edit):
+    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.sources import ArrayStream
+
+    edit, _ = d18_edit
+    frames = _frames(D18, 8)
+    # A camera-like source that delivers frames as fast as memory allows: far faster than the pipeline.
+    src = ArrayStream(frames, count=300, live=True)
+    ed = StreamEditor(model, edit, (480, 480), StreamSettings(queue_size=2, report_every=0))
+    depth = []
+    s = run_stream(src, ed, None, report=None, on_frame=lambda i, r: depth.append(i))
+    assert s.frames_in == 300
+    assert s.dropped > 100
+    assert s.frames_out == s.frames_in - s.dropped == len(depth)
+    # The same source read as a file (not live) waits for the pipeline: nothing dropped.
+    src = ArrayStream(frames, count=20, live=False)
+    s = run_stream(src, StreamEditor(model, edit, (480, 480), StreamSettings(queue_size=2, report_every=0)),
+                   None, report=None)
+    assert s.dropped == 0 and s.frames_out == 20
+
+
+def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):
+    """Resident memory after N frames and after 2N frames of a looped real source, encoded to H.264."""
+    from workbench.stream.pipeline import StreamEditor, StreamSettings, rss_mb, run_stream
+    from workbench.stream.sources import FileStream
+    from workbench.video.encode import VideoEncoder
+
+    edit, _ = d18_edit
+    N = 120
+    src = FileStream(D18, loops=None, max_frames=2 * N + 1)  # d18 has 216 frames: it loops once
+    ed = StreamEditor(model, edit, (src.width, src.height), StreamSettings(background="warp", report_every=0))
+    rss = {}
+
+    def sample(i, res):
+        if i in (N, 2 * N):
+            rss[i] = rss_mb()
+
+    with VideoEncoder(tmp_path / "loop.mp4", src.fps, (src.width, src.height)) as enc:
+        s = run_stream(src, ed, enc, report=None, on_frame=sample)
+    assert s.frames_out == 2 * N + 1
+    assert rss[2 * N] - rss[N] < 16, rss  # MiB; a leak of one 480x480 frame per frame would be 80 MiB
+    assert s.peak_rss_mb < 2048
+
+
+def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
+    from workbench.cli import main
+    from workbench.core.errors import InputFileError
+    from workbench.stream.pipeline import StreamEditor, stream_edit
+    from workbench.stream.sources import CameraStream
+    from workbench.video.io import open_frames
+
+    edit, path = d18_edit
+    out = tmp_path / "live.mp4"
+    assert main(["stream", "--edit", str(path), "--input", str(D13), "-o", str(out), "--max-frames", "12"]) == 0
+    text = capsys.readouterr().out
+    assert "FPS" in text and "dropped" in text and "decode" in text and "encode" in text
+    assert open_frames(out).frame_count == 12
+    # An input that cannot be opened, an edit from another model, no camera: errors naming the culprit.
+    with pytest.raises(InputFileError, match="nothere.mp4"):
+        stream_edit(path, tmp_path / "nothere.mp4", None)
+    bad = copy.copy(edit)
+    bad.identity_vertices = edit.identity_vertices[:-10]
+    with pytest.raises(InputFileError, match="bad_edit.npz.*another face model"):
+        StreamEditor(model, bad, (480, 480), edit_path="bad_edit.npz")
+    if not any(__import__("pathlib").Path("/dev").glob("video*")):
+        with pytest.raises(InputFileError, match="camera:0"):
+            CameraStream(0)
+        assert main(["stream", "--edit", str(path), "--input", "camera:0"]) == 2
