@@ -535,6 +535,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_stream_command(sub)
 
+    from workbench.gui.cli import add_gui_command
+
+    add_gui_command(sub)
+
     from workbench.evaluate import commands as ev
 
     ev.add_commands(sub)

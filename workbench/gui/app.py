@@ -1,0 +1,1112 @@
+"""The workbench window: video frame, 3D fitted mesh and contour lines side by side.
+
+Layout: left the frame (:class:`~workbench.gui.views.FrameView`), middle the
+mesh (:class:`~workbench.gui.views.MeshView`), right the contour lines of the
+middle view's mesh from its camera (:class:`~workbench.gui.views.ContourView`);
+below them the timeline, the workflow buttons and the stage parameters, and
+the status bar with a progress bar and a cancel button for the running job.
+
+Threads: fitting, transfer, refinement, the mean isomap, contour extraction
+and video rendering run in :mod:`workbench.gui.workers` jobs (library code
+only); everything that touches Qt or VTK happens here, on the GUI thread.
+A frame change only marks the window dirty: one zero-delay timer then
+updates the views once, so a fast slider drag shows the latest frame instead
+of queueing every one it passed.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from qtpy.QtCore import Qt, QTimer, QUrl, Signal
+from qtpy.QtGui import QAction, QDesktopServices, QKeySequence
+from qtpy.QtWidgets import (QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QFrame,
+                            QGridLayout, QGroupBox, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar,
+                            QPushButton, QSlider, QSplitter, QToolButton, QVBoxLayout, QWidget)
+
+from workbench.core.errors import WorkbenchError
+from workbench.gui import project as proj
+from workbench.gui.frames import FrameComposer
+from workbench.gui.views import ContourView, FrameView, MeshView
+from workbench.gui.workers import Job, JobRunner
+
+CONTOUR_KINDS = ("silhouette", "occluding", "suggestive", "boundary", "feature")
+MESH_MODES = ("original", "edited", "both")
+VIDEO_FILTER = "Videos and projects (*.mp4 *.avi *.mov *.mkv *.webm *.wbproj *.png *.jpg);;All files (*)"
+
+
+# -- job functions (worker threads: library calls only) ---------------------------------------------------
+
+
+def fit_video(video, output, *, progress) -> Path:
+    """Fit ``video`` (as ``workbench fit``) and save the Performance to ``output``."""
+    from workbench.fitting.pipeline import fit_file
+    from workbench.video.io import open_frames
+
+    n = open_frames(video).frame_count
+    progress(0, 2 * n, "tracking landmarks")
+    result, _ = fit_file(video, on_frame=lambda: progress(text="tracking landmarks"),
+                         on_fit=lambda k: progress(n + k, 2 * n, "fitting"))
+    result.performance.save(output)
+    return Path(output)
+
+
+def render_edit(video, perf, output, edit, params, texcoords, boundary, *, progress):
+    """Render the edited video (as ``workbench render``); returns the output path and the summary."""
+    from workbench.render.compose import RenderSettings
+    from workbench.render.pipeline import render_video
+    from workbench.video.io import open_frames
+
+    progress(0, perf.n_frames, "rendering")
+    summary = render_video(open_frames(video), perf, output, texcoords=texcoords, boundary=boundary, edit=edit,
+                           settings=RenderSettings(mode=params.mode), background=params.background,
+                           progress=lambda: progress(text="rendering"))
+    return Path(output), summary
+
+
+def contour_lines(V, F, camera, features):
+    """The contour lines of one mesh and camera (:func:`workbench.contours.extract.extract_contours`)."""
+    from workbench.contours.extract import extract_contours
+
+    t0 = time.perf_counter()
+    lines = extract_contours(V, F, camera, features=features)
+    return lines, camera, time.perf_counter() - t0
+
+
+def anchor_tracks(video, perf, first_frame, start, stop, *, progress) -> list:
+    """Background control points tracked over frames start..stop-1 (their positions per frame)."""
+    import cv2
+
+    from workbench.render.background import BackgroundAnchors
+    from workbench.render.pipeline import face_hull_mask
+    from workbench.video.io import open_frames
+
+    src = open_frames(video)
+    anchors, tracks = None, {}
+    for i, frame in src.frames(first_frame + start, first_frame + stop):
+        t = i - first_frame
+        progress(t - start + 1, stop - start, "tracking background points")
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if perf.valid[t]:
+            face = face_hull_mask(perf.project(perf.camera_vertices(t)), frame.shape)
+        else:
+            face = np.zeros(gray.shape, bool)
+        if anchors is None:
+            anchors = BackgroundAnchors(gray, face)
+            pts = anchors.anchors
+        else:
+            pts = anchors.update(gray, face)
+        for k, p in zip(anchors.ids.tolist(), pts):
+            tracks.setdefault(k, []).append(p)
+    return [np.array(v) for v in tracks.values()]
+
+
+class MainWindow(QMainWindow):
+    """The workbench window (see the module docstring). ``open_path`` loads a video or a project."""
+
+    sessionChanged = Signal()
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setWindowTitle("workbench")
+        self.session: proj.Session | None = None
+        self.composer: FrameComposer | None = None
+        self.jobs = JobRunner(self)
+        self.jobs.changed.connect(self._jobs_changed)
+        self.last_error = ""
+        self._error_box: QMessageBox | None = None
+        self._features = None
+        self._contour_pending = None  # the newest contour request while one is being extracted
+        self._contour_key = None
+        self._contour_source = None  # ("edited" | "original", with expression?) of the shown lines
+        self._erase = None  # (erase region, selected run points)
+        self._dirty = set()
+        self._refresh_timer = QTimer(self)
+        self._refresh_timer.setSingleShot(True)
+        self._refresh_timer.setInterval(0)
+        self._refresh_timer.timeout.connect(self._refresh)
+        self._play_timer = QTimer(self)
+        self._play_timer.timeout.connect(self._play_step)
+        self._contour_timer = QTimer(self)  # contours wait until the mesh stops changing for a moment
+        self._contour_timer.setSingleShot(True)
+        self._contour_timer.setInterval(150)
+        self._contour_timer.timeout.connect(self._request_contours)
+        self.teaching = None
+        self.frame_rendered = False  # whether the frame view shows the edit rendered into the frame
+        self.contour_ms = float("nan")  # time of the last contour extraction
+        self._build_ui()
+        self._build_menus()
+        self._update_enabled()
+
+    # ---------------------------------------------------------------------------------------------------
+    # layout
+
+    def _header(self, title: str, *widgets) -> QWidget:
+        w = QWidget()
+        lay = QHBoxLayout(w)
+        lay.setContentsMargins(2, 0, 2, 0)
+        label = QLabel(f"<b>{title}</b>")
+        lay.addWidget(label)
+        lay.addStretch(1)
+        for x in widgets:
+            lay.addWidget(x)
+        return w
+
+    def _check(self, text: str, checked: bool, slot, tip: str = "") -> QCheckBox:
+        c = QCheckBox(text)
+        c.setChecked(checked)
+        c.setToolTip(tip)
+        c.toggled.connect(slot)
+        return c
+
+    def _build_ui(self) -> None:
+        central = QWidget()
+        outer = QVBoxLayout(central)
+        outer.setContentsMargins(4, 4, 4, 4)
+        self.setCentralWidget(central)
+
+        # -- the three views
+        self.frame_view = FrameView()
+        self.frame_view.strokeDrawn.connect(self._stroke_drawn)
+        self.chk_landmarks = self._check("Landmarks", True, self._overlay_toggled, "detected landmarks (L)")
+        self.chk_wireframe = self._check("Wireframe", True, self._overlay_toggled, "fitted mesh wireframe (W)")
+        self.chk_strokes = self._check("Strokes", True, self._overlay_toggled, "strokes, coloured by group (S)")
+        self.chk_edit = self._check("Edit", True, self._overlay_toggled, "show the edited frame, rendered on the fly (E)")
+        left = self._panel(self._header("Frame", self.chk_landmarks, self.chk_wireframe, self.chk_strokes,
+                                        self.chk_edit), self.frame_view)
+
+        self.mesh_view = MeshView()
+        self.mesh_view.cameraChanged.connect(self._schedule_contours)
+        self.cmb_mesh = QComboBox()
+        self.cmb_mesh.addItems(MESH_MODES)
+        self.cmb_mesh.setCurrentText("edited")
+        self.cmb_mesh.setToolTip("original, edited, or both with a displacement-magnitude colour map (1, 2, 3)")
+        self.cmb_mesh.currentTextChanged.connect(self._mesh_mode_changed)
+        self.chk_expr = self._check("Expression", True, self._mesh_toggled,
+                                    "the frame's expression (off: the neutral identity) (X)")
+        self.chk_mesh_lm = self._check("Landmarks", True, self._mesh_toggled, "landmark vertices as points")
+        middle = self._panel(self._header("Mesh", self.cmb_mesh, self.chk_expr, self.chk_mesh_lm), self.mesh_view)
+
+        self.contour_view = ContourView()
+        self.contour_view.eraseDrawn.connect(self._erase_drawn)
+        self.contour_view.redrawDrawn.connect(lambda pts: self._update_enabled())
+        self.kind_checks = {}
+        for k in CONTOUR_KINDS:
+            self.kind_checks[k] = self._check(k[:4], True, self._kinds_toggled, f"{k} lines")
+        right = self._panel(self._header("Contours", *self.kind_checks.values()), self.contour_view,
+                            self._refine_bar())
+
+        self.splitter = QSplitter(Qt.Orientation.Horizontal)
+        for w in (left, middle, right):
+            self.splitter.addWidget(w)
+        self.splitter.setSizes([1, 1, 1])
+        outer.addWidget(self.splitter, 1)
+
+        # -- timeline
+        tl = QHBoxLayout()
+        self.btn_play = QPushButton("Play")
+        self.btn_play.setCheckable(True)
+        self.btn_play.setToolTip("play / pause at the video's fps (Space)")
+        self.btn_play.toggled.connect(self._play_toggled)
+        self.slider = QSlider(Qt.Orientation.Horizontal)
+        self.slider.setMinimum(0)
+        self.slider.valueChanged.connect(self.set_frame)
+        self.lbl_frame = QLabel("-")
+        self.lbl_frame.setMinimumWidth(260)
+        tl.addWidget(self.btn_play)
+        tl.addWidget(self.slider, 1)
+        tl.addWidget(self.lbl_frame)
+        outer.addLayout(tl)
+
+        # -- workflow buttons, parameters
+        bottom = QHBoxLayout()
+        flow = QGroupBox("Workflow")
+        g = QGridLayout(flow)
+        self.btn_open = self._button("Open...", self.open_dialog, "open a video or a project (Ctrl+O)")
+        self.btn_fit = self._button("Fit", self.start_fit, "fit the face model to every frame (worker thread)")
+        self.btn_frontal = self._button("Most frontal frame", self.goto_frontal, "jump to the most frontal frame (F)")
+        self.btn_clear = self._button("Clear strokes", self.clear_strokes, "remove the strokes (undoable)")
+        self.btn_apply = self._button("Apply", self.apply, "transfer the sketch to the identity (Ctrl+Return)")
+        self.btn_render = self._button("Render video...", self.render_dialog, "render the edited video (worker)")
+        self.btn_result = self._button("Open result", self.open_result, "open the rendered video")
+        self.btn_undo = self._button("Undo", self.undo, "undo (Ctrl+Z)")
+        self.btn_redo = self._button("Redo", self.redo, "redo (Ctrl+Shift+Z)")
+        for i, b in enumerate((self.btn_open, self.btn_fit, self.btn_frontal, self.btn_clear, self.btn_apply,
+                               self.btn_undo, self.btn_redo, self.btn_render, self.btn_result)):
+            g.addWidget(b, i // 5, i % 5)
+        bottom.addWidget(flow)
+        bottom.addWidget(self._params_panel(), 1)
+        outer.addLayout(bottom)
+
+        # -- status bar: message, progress of the running job, cancel
+        self.progress = QProgressBar()
+        self.progress.setMaximumWidth(260)
+        self.progress.setVisible(False)
+        self.btn_cancel = QPushButton("Cancel")
+        self.btn_cancel.setVisible(False)
+        self.btn_cancel.clicked.connect(self.cancel_jobs)
+        self.statusBar().addPermanentWidget(self.progress)
+        self.statusBar().addPermanentWidget(self.btn_cancel)
+        self.resize(1500, 820)
+
+    @staticmethod
+    def _panel(header: QWidget, view: QWidget, footer: QWidget | None = None) -> QWidget:
+        w = QFrame()
+        w.setFrameShape(QFrame.Shape.StyledPanel)
+        lay = QVBoxLayout(w)
+        lay.setContentsMargins(2, 2, 2, 2)
+        lay.addWidget(header)
+        lay.addWidget(view, 1)
+        if footer is not None:
+            lay.addWidget(footer)
+        return w
+
+    def _button(self, text, slot, tip="") -> QPushButton:
+        b = QPushButton(text)
+        b.setToolTip(tip)
+        b.clicked.connect(slot)
+        return b
+
+    def _refine_bar(self) -> QWidget:
+        w = QWidget()
+        lay = QHBoxLayout(w)
+        lay.setContentsMargins(2, 0, 2, 0)
+        lay.addWidget(QLabel("Refine:"))
+        self.tool_erase = QToolButton()
+        self.tool_erase.setText("Erase")
+        self.tool_erase.setToolTip("brush over a contour line to select it for redrawing")
+        self.tool_redraw = QToolButton()
+        self.tool_redraw.setText("Redraw")
+        self.tool_redraw.setToolTip("draw the line's new course")
+        for b in (self.tool_erase, self.tool_redraw):
+            b.setCheckable(True)
+            b.toggled.connect(self._tool_toggled)
+            lay.addWidget(b)
+        self.btn_refine = self._button("Apply refinement", self.apply_refinement,
+                                       "re-solve the identity with the redrawn line")
+        lay.addWidget(self.btn_refine)
+        lay.addStretch(1)
+        return w
+
+    def _params_panel(self) -> QWidget:
+        box = QGroupBox("Parameters")
+        grid = QGridLayout(box)
+        d = proj.Parameters()
+        self.param_widgets = {}
+
+        def spin(name, lo, hi, step, decimals, tip):
+            s = QDoubleSpinBox()
+            s.setRange(lo, hi)
+            s.setSingleStep(step)
+            s.setDecimals(decimals)
+            s.setValue(getattr(d, name))
+            s.setToolTip(tip)
+            s.valueChanged.connect(self._params_changed)
+            self.param_widgets[name] = s
+            return s
+
+        def combo(name, items, tip):
+            c = QComboBox()
+            c.addItems(items)
+            c.setCurrentText(getattr(d, name))
+            c.setToolTip(tip)
+            c.currentTextChanged.connect(self._params_changed)
+            self.param_widgets[name] = c
+            return c
+
+        rows = [
+            ("sigma", spin("sigma", 0.01, 1.0, 0.01, 3, "sketch: emission width, face units (docs/sketch.md)")),
+            ("shape w", spin("shape_weight", 0.0, 5.0, 0.01, 3, "sketch: eq. 7 shape-prior weight")),
+            ("matcher", combo("matcher", ["hmm", "geometry", "learned"], "sketch matcher plugin")),
+            ("method", combo("method", ["dt", "biharmonic", "arap"], "transfer solver (docs/transfer.md)")),
+            ("w_s", spin("ws", 0.0, 100.0, 0.1, 3, "transfer: smoothness weight")),
+            ("w_r", spin("wr", 0.0, 100.0, 0.05, 3, "transfer: identity weight")),
+            ("w_l", spin("wl", 0.0, 100.0, 0.1, 3, "transfer: landmark weight")),
+            ("jaw mm", spin("jaw_release", 0.0, 200.0, 1.0, 1, "transfer: boundary released around an edited jaw")),
+            ("mode", combo("mode", ["direct", "isomap"], "render mode (docs/render.md)")),
+            ("background", combo("background", ["warp", "none"], "background warp of the rendered video")),
+            ("brush px", spin("brush_px", 2.0, 80.0, 1.0, 0, "refinement: erase brush width")),
+        ]
+        for i, (label, w) in enumerate(rows):
+            grid.addWidget(QLabel(label), i // 4, 2 * (i % 4))
+            grid.addWidget(w, i // 4, 2 * (i % 4) + 1)
+        return box
+
+    def _build_menus(self) -> None:
+        mb = self.menuBar()
+
+        def act(menu, text, slot, shortcut=None, checkable=False, checked=False):
+            a = QAction(text, self)
+            if shortcut:
+                a.setShortcut(QKeySequence(shortcut))
+            a.setCheckable(checkable)
+            if checkable:
+                a.setChecked(checked)
+                a.toggled.connect(slot)
+            else:
+                a.triggered.connect(slot)
+            menu.addAction(a)
+            return a
+
+        f = mb.addMenu("&File")
+        act(f, "&Open video or project...", self.open_dialog, "Ctrl+O")
+        act(f, "&Save project", self.save_project, "Ctrl+S")
+        act(f, "Save project &as...", self.save_project_as, "Ctrl+Shift+S")
+        f.addSeparator()
+        act(f, "Load strokes...", self.load_strokes_dialog)
+        act(f, "Save strokes...", self.save_strokes_dialog)
+        f.addSeparator()
+        act(f, "&Render video...", self.render_dialog, "Ctrl+R")
+        act(f, "Open rendered result", self.open_result)
+        act(f, "Save screenshot...", self.screenshot_dialog)
+        f.addSeparator()
+        act(f, "&Quit", self.close, "Ctrl+Q")
+
+        e = mb.addMenu("&Edit")
+        act(e, "&Undo", self.undo, QKeySequence.StandardKey.Undo)
+        act(e, "&Redo", self.redo, "Ctrl+Shift+Z")
+        act(e, "Apply sketch", self.apply, "Ctrl+Return")
+        act(e, "Clear strokes", self.clear_strokes)
+        act(e, "Fit video", self.start_fit)
+        act(e, "Cancel running job", self.cancel_jobs, "Esc")
+
+        v = mb.addMenu("&View")
+        for key, chk in (("L", self.chk_landmarks), ("W", self.chk_wireframe), ("S", self.chk_strokes),
+                         ("E", self.chk_edit), ("X", self.chk_expr)):
+            act(v, f"Toggle {chk.text().lower()}", chk.toggle, key)
+        for i, m in enumerate(MESH_MODES):
+            act(v, f"Mesh: {m}", lambda _=False, m=m: self.cmb_mesh.setCurrentText(m), str(i + 1))
+        act(v, "Most frontal frame", self.goto_frontal, "F")
+        act(v, "Reset mesh camera", self.reset_camera, "R")
+        act(v, "Play / pause", self.btn_play.toggle, "Space")
+        act(v, "Next frame", lambda: self.step(1), "Right")
+        act(v, "Previous frame", lambda: self.step(-1), "Left")
+
+        t = mb.addMenu("&Teaching")
+        self.act_residuals = act(t, "D_t residual vectors (x4)", self._residuals_toggled, "D", checkable=True)
+        act(t, "HMM emissions and Viterbi path", lambda: self._teaching().show_hmm())
+        act(t, "Displacement heat map", lambda: self.cmb_mesh.setCurrentText("both"))
+        act(t, "Isomaps: frame, mean, hole mask", self._show_isomaps)
+        self.act_tracks = act(t, "Background control points and flow tracks", self._tracks_toggled,
+                              checkable=True)
+        act(t, "Expression coefficients over time", lambda: self._teaching().show_expressions())
+
+    def _show_isomaps(self) -> None:
+        self._ensure_mean_isomap(force=True)
+        self._teaching().show_isomaps()
+
+    def _teaching(self):
+        from workbench.gui.teaching import TeachingViews
+
+        if self.teaching is None:
+            self.teaching = TeachingViews(self)
+        return self.teaching
+
+    # ---------------------------------------------------------------------------------------------------
+    # opening
+
+    def open_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open a video or a project", "", VIDEO_FILTER)
+        if path:
+            self.open_path(path)
+
+    def open_path(self, path) -> bool:
+        """Open a project (``.wbproj``) or a video; a video without a Performance beside it is fitted first."""
+        path = Path(path)
+        try:
+            if path.suffix == proj.PROJECT_SUFFIX:
+                self.set_session(proj.open_project(path))
+                self.status(f"opened {path}")
+                return True
+            from workbench.video.io import open_frames
+
+            open_frames(path)  # a video that does not open fails here, with the library's message
+            perf_path = proj.find_performance(path)
+            if perf_path is None:
+                self.start_fit(video=path)
+                return True
+            from workbench.fitting.performance import load_performance
+
+            self.set_session(proj.Session(path, load_performance(perf_path), perf_path))
+            self.status(f"opened {path} with {perf_path}")
+            return True
+        except WorkbenchError as exc:
+            self.show_error("Cannot open", str(exc))
+            return False
+
+    def set_session(self, session: proj.Session) -> None:
+        """Show a session: build the mesh actors once, set the timeline, parameters and view settings."""
+        self.stop()
+        if self.composer is not None:
+            self.composer.cache.close()
+        self.session = session
+        self.composer = FrameComposer(session)
+        self._features = None
+        self._contour_key = None
+        perf = session.perf
+        self.mesh_view.build(perf.identity_vertices, perf.triangles)
+        self._set_params_widgets(session.params)
+        self._apply_view_settings(session.view)
+        self.slider.blockSignals(True)
+        self.slider.setMaximum(perf.n_frames - 1)
+        self.slider.setValue(session.frame)
+        self.slider.blockSignals(False)
+        self.setWindowTitle(f"workbench - {session.project_path or session.video}")
+        self._ensure_mean_isomap()
+        self.contour_view.clear_refinement()
+        self._mark("all")
+        self.sessionChanged.emit()
+
+    def _set_params_widgets(self, params: proj.Parameters) -> None:
+        for name, w in self.param_widgets.items():
+            w.blockSignals(True)
+            v = getattr(params, name)
+            w.setCurrentText(v) if isinstance(w, QComboBox) else w.setValue(v)
+            w.blockSignals(False)
+
+    def _apply_view_settings(self, view: dict) -> None:
+        ov = view.get("overlays", {})
+        for key, chk in (("landmarks", self.chk_landmarks), ("wireframe", self.chk_wireframe),
+                         ("strokes", self.chk_strokes), ("edit", self.chk_edit), ("expression", self.chk_expr),
+                         ("mesh_landmarks", self.chk_mesh_lm)):
+            chk.blockSignals(True)
+            chk.setChecked(bool(ov.get(key, chk.isChecked())))
+            chk.blockSignals(False)
+        kinds = view.get("contour_kinds")
+        for k, chk in self.kind_checks.items():
+            chk.blockSignals(True)
+            chk.setChecked(kinds is None or k in kinds)
+            chk.blockSignals(False)
+        self.contour_view.kinds = {k for k, c in self.kind_checks.items() if c.isChecked()}
+        self.cmb_mesh.blockSignals(True)
+        self.cmb_mesh.setCurrentText(view.get("mesh_mode", self.cmb_mesh.currentText()))
+        self.cmb_mesh.blockSignals(False)
+        self._sync_view_flags()
+        if "camera" in view:
+            self.mesh_view.set_camera_pose(view["camera"])
+
+    def view_settings(self) -> dict:
+        """The view settings a project file keeps (overlays, mesh mode, contour kinds, mesh camera)."""
+        return {"overlays": {"landmarks": self.chk_landmarks.isChecked(), "wireframe": self.chk_wireframe.isChecked(),
+                             "strokes": self.chk_strokes.isChecked(), "edit": self.chk_edit.isChecked(),
+                             "expression": self.chk_expr.isChecked(), "mesh_landmarks": self.chk_mesh_lm.isChecked()},
+                "mesh_mode": self.cmb_mesh.currentText(),
+                "contour_kinds": sorted(k for k, c in self.kind_checks.items() if c.isChecked()),
+                "camera": self.mesh_view.camera_pose()}
+
+    # ---------------------------------------------------------------------------------------------------
+    # fitting, rendering (worker jobs with progress and cancel)
+
+    def start_fit(self, _=False, video=None) -> None:
+        video = Path(video) if video else (self.session.video if self.session else None)
+        if video is None:
+            self.show_error("Fit", "open a video first")
+            return
+        if self.jobs.running("fit"):
+            return
+        out = proj.fit_output_path(video)
+        self.status(f"fitting {video} (the Performance goes to {out})")
+        self._start(Job("fit", fit_video, video, out, wants_progress=True),
+                    lambda path, v=video: self._fit_done(v, path), "Fit failed")
+
+    def _fit_done(self, video, perf_path) -> None:
+        from workbench.fitting.performance import load_performance
+
+        try:
+            self.set_session(proj.Session(video, load_performance(perf_path), perf_path))
+        except WorkbenchError as exc:
+            self.show_error("Fit", str(exc))
+            return
+        self.status(f"fitted {video}: {int(self.session.perf.valid.sum())}/{self.session.perf.n_frames} frames, "
+                    f"saved {perf_path}")
+
+    def render_dialog(self) -> None:
+        if self.session is None:
+            return
+        default = str(Path("out") / "gui" / f"{self.session.video.stem}_edited.mp4")
+        path, _ = QFileDialog.getSaveFileName(self, "Render the edited video", default, "MP4 video (*.mp4)")
+        if path:
+            self.start_render(path)
+
+    def start_render(self, output) -> None:
+        s = self.session
+        if s is None or self.jobs.running("render"):
+            return
+        self.status(f"rendering {output}")
+        self._start(Job("render", render_edit, s.video, s.perf, output, s.edit, s.params, s.model.texcoords,
+                        s.model.boundary_loop, wants_progress=True), self._render_done, "Render failed")
+
+    def _render_done(self, result) -> None:
+        path, summary = result
+        self.session.rendered = path
+        self.status(f"wrote {path}: {summary.frames} frames, {summary.edited} re-rendered")
+        self._update_enabled()
+
+    def open_result(self) -> None:
+        if self.session is not None and self.session.rendered is not None:
+            QDesktopServices.openUrl(QUrl.fromLocalFile(str(Path(self.session.rendered).resolve())))
+
+    def _start(self, job: Job, on_done, error_title: str) -> Job:
+        self.progress.setRange(0, 0)
+        return self.jobs.start(job, on_done=on_done, on_error=lambda msg: self.show_error(error_title, msg),
+                               on_progress=self._job_progress, on_cancel=lambda: self.status(f"{job.name} cancelled"))
+
+    def _job_progress(self, done: int, total: int, text: str) -> None:
+        if total > 0:
+            self.progress.setRange(0, total)
+            self.progress.setValue(min(done, total))
+        if text:
+            self.progress.setFormat(f"{text} %p%")
+
+    def _jobs_changed(self) -> None:
+        # Only the long jobs get the progress bar and the cancel button.
+        long_jobs = [j for j in self.jobs.jobs if j.name in ("fit", "render", "mean isomap", "tracks")]
+        self.progress.setVisible(bool(long_jobs))
+        self.btn_cancel.setVisible(bool(long_jobs))
+        if long_jobs:
+            self.btn_cancel.setText(f"Cancel {long_jobs[0].name}")
+        self._update_enabled()
+
+    def cancel_jobs(self) -> None:
+        for j in self.jobs.jobs:
+            if j.name in ("fit", "render", "tracks"):
+                j.cancel()
+
+    def _ensure_mean_isomap(self, force: bool = False) -> None:
+        """The on-the-fly edited frame needs the video's mean isomap: computed once, in a worker.
+
+        Without ``force`` only once there is an edit (the teaching view asks for it with ``force``).
+        """
+        s = self.session
+        if s is None or (s.edit is None and not force) or s.mean_isomap is not None \
+                or self.jobs.running("mean isomap"):
+            return
+        from workbench.render.compose import RenderSettings
+
+        size = RenderSettings().size_for(s.source.height)
+        self._start(Job("mean isomap", proj.compute_mean_isomap, s.video, self.composer.stable, s.model.texcoords,
+                        size), self._mean_isomap_done, "Mean isomap failed")
+
+    def _mean_isomap_done(self, result) -> None:
+        if self.session is not None:
+            self.session.mean_isomap = result
+            self._mark("frame")
+            if self.teaching is not None:
+                self.teaching.refresh()
+
+    # ---------------------------------------------------------------------------------------------------
+    # frames and the timeline
+
+    def set_frame(self, t: int) -> None:
+        s = self.session
+        if s is None:
+            return
+        t = int(np.clip(t, 0, s.perf.n_frames - 1))
+        if self.slider.value() != t:
+            self.slider.setValue(t)  # comes back here through valueChanged
+            return
+        s.frame = t
+        self._mark("frame", "mesh")
+
+    def step(self, k: int) -> None:
+        if self.session is not None:
+            self.set_frame(self.session.frame + k)
+
+    def goto_frontal(self) -> None:
+        if self.session is not None:
+            self.set_frame(proj.most_frontal_frame(self.session.perf))
+
+    def _play_toggled(self, on: bool) -> None:
+        if on and self.session is not None:
+            self._play_timer.start(int(round(1000.0 / self.session.fps)))
+            self.btn_play.setText("Pause")
+        else:
+            self._play_timer.stop()
+            self.btn_play.setText("Play")
+
+    def stop(self) -> None:
+        self.btn_play.setChecked(False)
+
+    def _play_step(self) -> None:
+        s = self.session
+        if s is not None:
+            self.set_frame((s.frame + 1) % s.perf.n_frames)
+
+    # ---------------------------------------------------------------------------------------------------
+    # refresh (coalesced)
+
+    def _mark(self, *what) -> None:
+        self._dirty.update(("frame", "mesh", "strokes") if "all" in what else what)
+        if not self._refresh_timer.isActive():
+            self._refresh_timer.start()
+
+    def refresh_now(self) -> None:
+        """Update every dirty view at once (tests and screenshots call it instead of waiting)."""
+        self._refresh_timer.stop()
+        self._refresh()
+
+    def _refresh(self) -> None:
+        s = self.session
+        if s is None:
+            return
+        dirty, self._dirty = self._dirty, set()
+        t = s.frame
+        if "strokes" in dirty:
+            self._update_strokes()
+        if "frame" in dirty or "strokes" in dirty:
+            self._update_frame_view(t)
+        if "mesh" in dirty:
+            self._update_mesh_view(t)
+        self.lbl_frame.setText(f"frame {t} / {s.perf.n_frames - 1}   fit: {s.frame_status(t)}")
+        self._update_enabled()
+
+    def _update_frame_view(self, t: int) -> None:
+        s, fv = self.session, self.frame_view
+        try:
+            img, rendered = self.composer.compose(t, edited=self.chk_edit.isChecked(),
+                                                  wireframe=self.chk_wireframe.isChecked())
+        except WorkbenchError as exc:
+            self.status(str(exc))
+            return
+        fv.set_image(img)
+        fv.landmarks = s.perf.landmarks[t] if s.perf.valid[t] else None
+        fv.residual = (s.perf.fitted_landmarks[t], s.perf.landmarks[t]) if s.perf.valid[t] else None
+        on_sketch = t == s.sketch.frame
+        fv.strokes = self._stroke_items() if on_sketch else []
+        notes = []
+        if s.edit is not None and self.chk_edit.isChecked():
+            notes.append("edit rendered" if rendered else
+                         ("computing the mean isomap..." if s.mean_isomap is None else "edit: no fit here"))
+        if s.sketch.strokes and not on_sketch:
+            notes.append(f"strokes on frame {s.sketch.frame}")
+        fv.banner = "   ".join(notes)
+        self.frame_rendered = rendered
+
+    def _stroke_items(self) -> list:
+        s = self.session
+        out = []
+        gi = {n: i for i, n in enumerate(s.groups.names)}
+        matches = s.mapping.matches if s.mapping is not None else [None] * len(s.sketch.strokes)
+        for k, (stroke, (group, reason), m) in enumerate(zip(s.sketch.strokes, s.stroke_labels(), matches)):
+            if group is None:
+                tip = f"stroke {k}: rejected - {reason}"
+            else:
+                tip = f"stroke {k}: {group} (d = {m.distance:.3f}, P = {m.probability:.3f})"
+            out.append((stroke.points, gi.get(group), tip))
+        return out
+
+    def _update_strokes(self) -> None:
+        s = self.session
+        labels = s.stroke_labels()
+        if labels:
+            last, reason = labels[-1]
+            self.status(f"{len(labels)} stroke(s); the last one: " + (last or f"rejected ({reason})"))
+
+    def meshes(self, t: int | None = None) -> tuple:
+        """(original V, edited V or None) in model space as the mesh view shows them for frame t."""
+        s = self.session
+        t = s.frame if t is None else t
+        expr = self.chk_expr.isChecked()
+        V = s.perf.vertices(t) if expr else s.perf.identity_vertices
+        if s.edit is None:
+            return V, None
+        I_hat, B = s.edit.edited_identity_vertices, s.edit.edited_expression_basis
+        return V, (s.perf.vertices(t, I_hat, B) if expr else I_hat)
+
+    def _update_mesh_view(self, t: int) -> None:
+        s = self.session
+        V, Ve = self.meshes(t)
+        lv = s.perf.landmark_vertices[t]
+        lv = lv[lv >= 0]
+        shown = V if (Ve is None or self.mesh_view.mode == "original") else Ve
+        text = f"frame {t}" + ("" if Ve is None else f"   largest displacement {np.linalg.norm(Ve - V, axis=1).max():.1f} mm")
+        self.mesh_view.update_mesh(V, Ve, shown[lv] if len(lv) else None, text)
+        self._schedule_contours()
+
+    # ---------------------------------------------------------------------------------------------------
+    # contours
+
+    def _schedule_contours(self) -> None:
+        if self.session is not None:
+            self._contour_timer.start()
+
+    def _contour_mesh(self) -> tuple:
+        V, Ve = self.meshes()
+        use_edit = Ve is not None and self.mesh_view.mode != "original"
+        return (Ve if use_edit else V), ("edited" if use_edit else "original", self.chk_expr.isChecked())
+
+    def _request_contours(self) -> None:
+        """Extract the contour lines of the shown mesh and camera in a worker (the newest request wins)."""
+        s = self.session
+        if s is None:
+            return
+        w, h = max(self.contour_view.width(), 64), max(self.contour_view.height(), 64)
+        cam = self.mesh_view.contour_camera(w, h)
+        V, source = self._contour_mesh()
+        key = (source, s.frame if source[1] else -1, id(s.edit), w, h, tuple(np.round(cam.R, 9).ravel()),
+               tuple(np.round(cam.t, 6)), cam.f)
+        if key == self._contour_key:
+            return
+        if self.jobs.running("contours"):
+            self._contour_pending = True
+            return
+        self._contour_pending = None
+        if self._features is None:
+            from workbench.contours.extract import landmark_feature_chains
+
+            self._features = landmark_feature_chains(s.model)
+        self._contour_key = key
+        job = Job("contours", contour_lines, np.array(V), s.perf.triangles, cam, self._features)
+        self.jobs.start(job, on_done=lambda r, src=source: self._contours_done(r, src),
+                        on_error=lambda msg: self.status(f"contours: {msg.splitlines()[0]}"))
+
+    def _contours_done(self, result, source) -> None:
+        lines, cam, seconds = result
+        self._contour_source = source
+        self.contour_view.set_lines(lines, cam)
+        if self._erase is not None:  # the lines changed under the selection
+            self._erase = None
+            self.contour_view.clear_refinement()
+        self.contour_ms = 1000 * seconds
+        if self._contour_pending:
+            self._contour_pending = None
+            self._request_contours()
+
+    # ---------------------------------------------------------------------------------------------------
+    # strokes, apply, undo
+
+    def _stroke_drawn(self, points, times) -> None:
+        s = self.session
+        if s is None:
+            return
+        try:
+            s.add_stroke(points, times)
+        except WorkbenchError as exc:
+            self.show_error("Stroke", str(exc))
+            return
+        self._mark("strokes", "frame")
+
+    def clear_strokes(self) -> None:
+        if self.session is not None and self.session.sketch.strokes:
+            self.session.clear_strokes()
+            self._mark("strokes", "frame")
+
+    def apply(self) -> None:
+        """Transfer the mapped sketch to the identity (worker); the middle view updates when done."""
+        s = self.session
+        if s is None or self.jobs.running("transfer"):
+            return
+        try:
+            inputs = s.apply_inputs()
+        except WorkbenchError as exc:
+            self.show_error("Apply", str(exc))
+            return
+        self.status("transferring the sketch to the identity...")
+        self.jobs.start(Job("transfer", proj.compute_apply, **inputs), on_done=self._apply_done,
+                        on_error=lambda msg: self.show_error("Apply failed", msg))
+
+    def _apply_done(self, edit) -> None:
+        s = self.session
+        s.commit_edit(edit, "apply")
+        tm = edit.meta.get("timings", {})
+        self.status(f"applied: largest displacement {edit.displacement.max():.2f} mm, "
+                    f"{edit.meta.get('n_constraints')} constraints, factorisation "
+                    f"{1000 * tm.get('factorise_s', 0):.0f} ms")
+        self._edit_changed()
+
+    def _edit_changed(self) -> None:
+        self._ensure_mean_isomap()
+        self._erase = None
+        self.contour_view.clear_refinement()
+        self._mark("all")
+
+    def undo(self) -> None:
+        if self.session is not None and not self.jobs.running("transfer"):
+            label = self.session.undo()
+            self.status(f"undid {label}" if label else "nothing to undo")
+            self._edit_changed()
+
+    def redo(self) -> None:
+        if self.session is not None and not self.jobs.running("transfer"):
+            label = self.session.redo()
+            self.status(f"redid {label}" if label else "nothing to redo")
+            self._edit_changed()
+
+    # ---------------------------------------------------------------------------------------------------
+    # refinement (right view)
+
+    def _tool_toggled(self, on: bool) -> None:
+        sender = self.sender()
+        if on:
+            for b in (self.tool_erase, self.tool_redraw):
+                if b is not sender:
+                    b.blockSignals(True)
+                    b.setChecked(False)
+                    b.blockSignals(False)
+            # Refinement works on the neutral edited identity (the contour map's mesh, docs/contours.md).
+            if self.chk_expr.isChecked():
+                self.chk_expr.setChecked(False)
+                self.status("refinement draws on the neutral identity: expression off")
+            if self.cmb_mesh.currentText() == "original":
+                self.cmb_mesh.setCurrentText("edited")
+        tool = "erase" if self.tool_erase.isChecked() else "redraw" if self.tool_redraw.isChecked() else None
+        self.contour_view.brush_px = self.session.params.brush_px if self.session else 14.0
+        self.contour_view.set_tool(tool)
+
+    def _erase_drawn(self, points) -> None:
+        from workbench.contours.refine import select_run
+
+        erase = {"stroke": np.asarray(points, float).tolist(), "width": float(self.contour_view.brush_px)}
+        try:
+            line, a, b = select_run(self.contour_view.lines, erase)
+        except WorkbenchError as exc:
+            self._erase = None
+            self.contour_view.selected = None
+            self.status(str(exc))
+            return
+        self._erase = erase
+        self.contour_view.selected = line.points2d[a:b]
+        self.status(f"selected {b - a} points of a {line.kind} line: now redraw it")
+        self.tool_redraw.setChecked(True)
+        self._update_enabled()
+
+    def apply_refinement(self) -> None:
+        s, cv = self.session, self.contour_view
+        if s is None or self.jobs.running("refine"):
+            return
+        if s.edit is None:
+            self.show_error("Refine", "apply a sketch first: refinement changes an edit")
+            return
+        if self._erase is None or cv.redraw_stroke is None:
+            self.show_error("Refine", "erase a line (brush over it) and redraw it first")
+            return
+        if self._contour_source != ("edited", False):
+            self.show_error("Refine", "the contour view must show the neutral edited identity (wait for it)")
+            return
+        self.status("refining...")
+        self.jobs.start(Job("refine", proj.compute_refine, s.edit, cv.camera, list(cv.lines), self._erase,
+                            np.asarray(cv.redraw_stroke, float)),
+                        on_done=self._refine_done, on_error=lambda msg: self.show_error("Refinement failed", msg))
+
+    def _refine_done(self, edit) -> None:
+        self.session.commit_edit(edit, "refinement")
+        self.status(f"refined: {len(edit.meta.get('refinements', []))} refinement(s), constraint residual "
+                    f"{edit.meta.get('constraint_residual_mm', float('nan')):.3f} mm")
+        self.tool_redraw.setChecked(False)
+        self._edit_changed()
+
+    # ---------------------------------------------------------------------------------------------------
+    # toggles and parameters
+
+    def _sync_view_flags(self) -> None:
+        fv = self.frame_view
+        fv.show_landmarks = self.chk_landmarks.isChecked()
+        fv.show_strokes = self.chk_strokes.isChecked()
+        self.mesh_view.mode = self.cmb_mesh.currentText()
+        self.mesh_view.show_landmarks = self.chk_mesh_lm.isChecked()
+
+    def _overlay_toggled(self, _=None) -> None:
+        self._sync_view_flags()
+        self._mark("frame")
+
+    def _mesh_toggled(self, _=None) -> None:
+        self._sync_view_flags()
+        self._mark("mesh")
+
+    def _mesh_mode_changed(self, _=None) -> None:
+        self._sync_view_flags()
+        self._mark("mesh")
+
+    def _kinds_toggled(self, _=None) -> None:
+        self.contour_view.set_kinds(k for k, c in self.kind_checks.items() if c.isChecked())
+
+    def _residuals_toggled(self, on: bool) -> None:
+        self.frame_view.show_residuals = on
+        self.frame_view.update()
+
+    def _tracks_toggled(self, on: bool) -> None:
+        self.frame_view.show_tracks = on
+        if on and self.session is not None:
+            s = self.session
+            start, stop = max(0, s.frame - 30), s.frame + 1
+            self._start(Job("tracks", anchor_tracks, s.video, s.perf, s.first_frame, start, stop,
+                            wants_progress=True), self._tracks_done, "Background tracks failed")
+        self.frame_view.update()
+
+    def _tracks_done(self, tracks) -> None:
+        self.frame_view.tracks = tracks
+        self.status(f"{len(tracks)} background control points tracked over the last 30 frames")
+        self.frame_view.update()
+
+    def _params_changed(self, _=None) -> None:
+        if self.session is None:
+            return
+        kw = {n: (w.currentText() if isinstance(w, QComboBox) else float(w.value()))
+              for n, w in self.param_widgets.items()}
+        try:
+            self.session.set_params(replace(self.session.params, **kw))
+        except WorkbenchError as exc:
+            self.show_error("Parameters", str(exc))
+        self.contour_view.brush_px = self.session.params.brush_px
+        self._mark("strokes", "frame")
+
+    def reset_camera(self) -> None:
+        self.mesh_view.plotter.view_xy()
+        self.mesh_view.plotter.render()
+
+    # ---------------------------------------------------------------------------------------------------
+    # files
+
+    def save_project(self) -> Path | None:
+        if self.session is None:
+            return None
+        if self.session.project_path is None:
+            return self.save_project_as()
+        return self.save_project_to(self.session.project_path)
+
+    def save_project_as(self) -> Path | None:
+        if self.session is None:
+            return None
+        default = str(self.session.video.with_suffix(proj.PROJECT_SUFFIX).name)
+        path, _ = QFileDialog.getSaveFileName(self, "Save the project", default, "workbench project (*.wbproj)")
+        return self.save_project_to(path) if path else None
+
+    def save_project_to(self, path) -> Path | None:
+        s = self.session
+        s.view = self.view_settings()
+        try:
+            out = s.save(path)
+        except (WorkbenchError, OSError) as exc:
+            self.show_error("Save project", str(exc))
+            return None
+        self.setWindowTitle(f"workbench - {out}")
+        self.status(f"saved {out}")
+        return out
+
+    def load_strokes_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Load a stroke file", "", "Stroke files (*.json)")
+        if path:
+            self.load_strokes(path)
+
+    def load_strokes(self, path) -> bool:
+        from workbench.sketch.strokes import load_sketch
+
+        if self.session is None:
+            return False
+        try:
+            sk = load_sketch(path)
+            self.session.set_sketch(sk)
+        except WorkbenchError as exc:
+            self.show_error("Load strokes", str(exc))
+            return False
+        self.set_frame(sk.frame)
+        self._mark("strokes", "frame")
+        return True
+
+    def save_strokes_dialog(self) -> None:
+        if self.session is None:
+            return
+        path, _ = QFileDialog.getSaveFileName(self, "Save the strokes", "strokes.json", "Stroke files (*.json)")
+        if path:
+            self.session.sketch.save(path)
+            self.status(f"saved {path}")
+
+    def screenshot_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save a screenshot", "workbench.png", "PNG (*.png)")
+        if path:
+            self.save_screenshot(path)
+
+    def wait_idle(self, timeout_s: float = 120.0) -> bool:
+        """Process events until no job runs and no refresh is pending (screenshots, tests)."""
+        app = QApplication.instance()
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            app.processEvents()
+            if not self.jobs.busy and not self._refresh_timer.isActive() and not self._contour_timer.isActive() \
+                    and not self._dirty:
+                return True
+            time.sleep(0.01)
+        return False
+
+    def save_screenshot(self, path) -> Path:
+        """Render every view and save a picture of the whole window."""
+        self.wait_idle()
+        self.mesh_view.plotter._render()  # noqa: SLF001 - pyvistaqt's synchronous render
+        QApplication.instance().processEvents()
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not self.grab().save(str(path)):
+            raise WorkbenchError(f"{path}: cannot write the screenshot")
+        return path
+
+    # ---------------------------------------------------------------------------------------------------
+    # messages
+
+    def status(self, text: str) -> None:
+        self.statusBar().showMessage(text, 15000)
+
+    def show_error(self, title: str, message: str) -> None:
+        """The library's message in a (non-blocking) dialog; the window keeps working."""
+        self.last_error = message
+        self.status(f"{title}: {message.splitlines()[0] if message else ''}")
+        if self._error_box is not None:
+            self._error_box.close()
+        box = QMessageBox(QMessageBox.Icon.Critical, title, message, QMessageBox.StandardButton.Ok, self)
+        box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        box.open()
+        self._error_box = box
+        box.finished.connect(lambda _=0: setattr(self, "_error_box", None))
+
+    def _update_enabled(self) -> None:
+        s = self.session
+        has = s is not None
+        busy_fit = self.jobs.running("fit") is not None
+        self.btn_fit.setEnabled(has and not busy_fit)
+        for b in (self.btn_frontal, self.btn_clear, self.btn_play):
+            b.setEnabled(has)
+        self.btn_apply.setEnabled(has and s.mapping is not None and bool(s.mapping.edited.any())
+                                  and not self.jobs.running("transfer"))
+        self.btn_undo.setEnabled(has and bool(s.undo_stack))
+        self.btn_redo.setEnabled(has and bool(s.redo_stack))
+        self.btn_render.setEnabled(has and not self.jobs.running("render"))
+        self.btn_result.setEnabled(has and s.rendered is not None)
+        self.btn_refine.setEnabled(has and s.edit is not None and self._erase is not None
+                                   and self.contour_view.redraw_stroke is not None)
+        for b in (self.tool_erase, self.tool_redraw):
+            b.setEnabled(has and s.edit is not None)
+
+    def closeEvent(self, event) -> None:  # noqa: N802
+        self.stop()
+        self.jobs.cancel_all()
+        if self.composer is not None:
+            self.composer.cache.close()
+        self.mesh_view.plotter.close()
+        super().closeEvent(event)
+
+
+def run(path=None, *, screenshot=None, size=(1500, 820)) -> int:
+    """Open the window (on ``path``, a video or a project); with ``screenshot``, save one and exit."""
+    app = QApplication.instance() or QApplication([])
+    win = MainWindow()
+    win.resize(*size)
+    win.show()
+    ok = True
+    if path:
+        ok = win.open_path(path)
+    if screenshot:
+        app.processEvents()
+        win.wait_idle(600.0)
+        if win.session is not None and win.session.edit is not None:
+            win.wait_idle(600.0)
+        out = win.save_screenshot(screenshot)
+        print(f"wrote {out}")
+        rc = 0 if ok and win.session is not None and not win.last_error else 2
+        if win.last_error:
+            print(f"workbench gui: error: {win.last_error}", file=__import__("sys").stderr)
+        win.close()
+        return rc
+    return app.exec()

@@ -1,0 +1,158 @@
+"""The frame view's pictures (no Qt here): decoded frames, the edit rendered on the fly, the wireframe.
+
+Scrubbing asks for frames in any order, and decoding by index means a seek
+(about 30 ms for 480p H.264 here). :class:`FrameCache` keeps one decoder open
+and reads on without seeking when the next frame is asked for (playing,
+dragging the slider forward), and keeps recently shown frames in memory up
+to a byte budget.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import cv2
+import numpy as np
+
+from workbench.core.errors import InputFileError
+from workbench.render.compose import FaceRenderer, RenderSettings
+from workbench.render.pipeline import stabilised
+from workbench.viz.overlay import MESH
+
+
+class FrameCache:
+    """Frames of one :class:`~workbench.video.io.FrameSource` by index, for the GUI thread only.
+
+    Parameters
+    ----------
+    source : FrameSource
+    budget_mb : float
+        Memory for decoded frames kept (least recently used dropped first).
+    """
+
+    def __init__(self, source, budget_mb: float = 600.0):
+        self.source = source
+        self.budget = int(budget_mb * 2**20)
+        self._frames: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._bytes = 0
+        self._cap = None
+        self._next = -1  # index the open decoder returns on its next read
+
+    def get(self, index: int) -> np.ndarray:
+        """Frame ``index`` of the video (BGR uint8, read-only: do not draw on it)."""
+        if index in self._frames:
+            self._frames.move_to_end(index)
+            return self._frames[index]
+        if self.source.is_image:
+            frame = self.source.read(0)
+        else:
+            frame = self._decode(index)
+        frame.setflags(write=False)
+        self._frames[index] = frame
+        self._bytes += frame.nbytes
+        while self._bytes > self.budget and len(self._frames) > 1:
+            _, old = self._frames.popitem(last=False)
+            self._bytes -= old.nbytes
+        return frame
+
+    def _decode(self, index: int) -> np.ndarray:
+        if self._cap is None:
+            self._cap = cv2.VideoCapture(str(self.source.path))
+        if index != self._next:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        ok, frame = self._cap.read()
+        self._next = index + 1 if ok else -1
+        if not ok or frame is None:
+            raise InputFileError(self.source.path, f"frame {index} cannot be decoded")
+        return frame
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+
+def front_edges(X: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Unique edges (M, 2) of the triangles of camera-space mesh ``X`` that face the camera."""
+    from workbench.viz.overlay import mesh_edges
+
+    n = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
+    return mesh_edges(F[np.einsum("ij,ij->i", n, X[F[:, 0]]) < 0])
+
+
+def draw_wireframe(image: np.ndarray, uv: np.ndarray, edges: np.ndarray, colour=MESH, alpha: float = 0.35) -> None:
+    """Blend the edges of a projected mesh into ``image`` in place (only its bounding box is touched)."""
+    h, w = image.shape[:2]
+    ok = np.all(np.isfinite(uv), axis=1)
+    if not ok.any():
+        return
+    x0, y0 = np.clip(np.floor(uv[ok].min(0)).astype(int) - 2, 0, [w, h])
+    x1, y1 = np.clip(np.ceil(uv[ok].max(0)).astype(int) + 3, 0, [w, h])
+    if x1 <= x0 or y1 <= y0:
+        return
+    box = image[y0:y1, x0:x1]
+    layer = box.copy()
+    sub = 4  # fixed-point sub-pixel bits of cv2's drawing
+    pts = np.round((uv[edges] - [x0, y0]) * (1 << sub)).astype(np.int32)
+    cv2.polylines(layer, list(pts), False, colour, 1, cv2.LINE_AA, sub)
+    cv2.addWeighted(layer, alpha, box, 1 - alpha, 0.0, dst=box)
+
+
+class FrameComposer:
+    """The picture of the frame view for a frame: the frame (or the edited frame) and the wireframe.
+
+    Parameters
+    ----------
+    session : workbench.gui.project.Session
+    """
+
+    def __init__(self, session):
+        self.session = session
+        self.cache = FrameCache(session.source)
+        self.settings = RenderSettings(mode=session.params.mode)
+        # the on-the-fly edit uses the same smoothed poses as the rendered video
+        self.stable = stabilised(session.perf, self.settings.stabilise_sigma)
+        self._renderer: FaceRenderer | None = None
+        self._renderer_key = None
+
+    def frame(self, t: int) -> np.ndarray:
+        return self.cache.get(self.session.first_frame + t)
+
+    def renderer(self) -> FaceRenderer | None:
+        """The face renderer once the mean isomap is known (rebuilt when it or the mode changes)."""
+        s = self.session
+        if s.mean_isomap is None:
+            return None
+        key = (id(s.mean_isomap), s.params.mode)
+        if key != self._renderer_key:
+            self.settings = RenderSettings(mode=s.params.mode)
+            self._renderer = FaceRenderer(s.perf.triangles, s.model.texcoords, s.mean_isomap[0], self.settings)
+            self._renderer_key = key
+        return self._renderer
+
+    def edited_frame(self, t: int) -> np.ndarray | None:
+        """Frame t with the edit rendered into it (no background warp); None if it cannot be yet."""
+        s, r = self.session, self.renderer()
+        if s.edit is None or r is None or not s.perf.valid[t]:
+            return None
+        p = self.stable
+        X = p.camera_vertices(t)
+        X_hat = p.camera_vertices(t, s.edit.edited_identity_vertices, s.edit.edited_expression_basis)
+        frame = self.frame(t)
+        if self.settings.mode == "isomap":
+            r.set_frame_isomap(frame, X, p.project(X))
+        return r.render(frame, X, X_hat, p.focal, p.principal_point).image
+
+    def compose(self, t: int, *, edited: bool, wireframe: bool) -> tuple[np.ndarray, bool]:
+        """(BGR image, whether the edit is rendered in it) for frame t."""
+        s = self.session
+        out = self.edited_frame(t) if edited else None
+        rendered = out is not None
+        if wireframe and s.perf.valid[t]:
+            if out is None:
+                out = self.frame(t).copy()
+            ident = s.edit.edited_identity_vertices if (edited and s.edit is not None) else None
+            basis = s.edit.edited_expression_basis if (edited and s.edit is not None) else None
+            X = s.perf.camera_vertices(t, ident, basis)
+            draw_wireframe(out, s.perf.project(X), front_edges(X, s.perf.triangles))
+        return (self.frame(t) if out is None else out), rendered
