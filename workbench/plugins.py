@@ -7,8 +7,12 @@ Groups (declared in ``setup.cfg`` under ``[options.entry_points]``):
 ``workbench.sketch_matchers``
     factories ``(groups, sigma)`` returning a :class:`workbench.sketch.mapping.StrokeMatcher`.
 ``workbench.warpers_2d``
-    factories returning a 2D face warper (``warp(frame, src_landmarks, dst_landmarks)``), the
-    paper's 2D baseline.
+    factories returning a :class:`workbench.render.pipeline.Warper2D` (``warp(frame,
+    src_landmarks, dst_landmarks)``), the paper's 2D baseline.
+``workbench.face_models``
+    factories ``(directory=None)`` returning a :class:`workbench.model.sfm.FaceModel`;
+    :func:`workbench.model.sfm.load_model` picks one by name (``$WORKBENCH_FACE_MODEL``,
+    default ``sfm``).
 
 A third party adds a plugin the same way, in its own package's metadata.
 """
@@ -20,7 +24,8 @@ from typing import Any
 
 from workbench.core.errors import WorkbenchError
 
-GROUPS = ("workbench.landmark_detectors", "workbench.sketch_matchers", "workbench.warpers_2d")
+GROUPS = ("workbench.landmark_detectors", "workbench.sketch_matchers", "workbench.warpers_2d",
+          "workbench.face_models")
 
 
 def available(group: str) -> dict:

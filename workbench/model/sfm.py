@@ -18,6 +18,10 @@ Eigen matrix
 
 All coordinates are in millimetres in the model frame (x towards the
 subject's left, y up, z out of the face towards the viewer).
+
+The SFM is the face-model plugin ``sfm`` (entry-point group
+``workbench.face_models``, :func:`factory`); :func:`load_model` loads the plugin
+named by its ``name`` argument or ``$WORKBENCH_FACE_MODEL``, the SFM by default.
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ from workbench.core.paths import shared_dir
 
 #: Environment variable naming the model directory.
 MODEL_DIR_ENV = "WORKBENCH_MODEL_DIR"
+#: Environment variable naming the face-model plugin :func:`load_model` uses (default ``sfm``).
+FACE_MODEL_ENV = "WORKBENCH_FACE_MODEL"
 
 SHAPE_FILE = "sfm_shape_3448.bin"
 BLENDSHAPE_FILE = "expression_blendshapes_3448.bin"
@@ -254,7 +260,38 @@ def boundary_loop(F: np.ndarray) -> np.ndarray:
     return np.asarray(igl.boundary_loop(np.ascontiguousarray(F, dtype=np.int64)), dtype=np.int64)
 
 
-def load_model(directory: str | os.PathLike | None = None) -> FaceModel:
+def load_model(directory: str | os.PathLike | None = None, *, name: str | None = None) -> FaceModel:
+    """Load the face model: the SFM unless another face-model plugin is chosen.
+
+    Parameters
+    ----------
+    directory : path-like, optional
+        Passed to the plugin's factory; for the SFM its directory (default
+        :func:`default_model_dir`).
+    name : str, optional
+        The face-model plugin (entry-point group ``workbench.face_models``);
+        default ``$WORKBENCH_FACE_MODEL``, else ``sfm``, the built-in
+        :func:`load_sfm`.
+
+    Raises
+    ------
+    ModelFileError
+        If a file is missing, truncated or inconsistent; the message names it.
+    WorkbenchError
+        If no face-model plugin of that name is installed, or it does not return a :class:`FaceModel`.
+    """
+    from workbench.plugins import load
+
+    name = name or os.environ.get(FACE_MODEL_ENV) or "sfm"
+    return load("workbench.face_models", name, FaceModel, directory=directory)
+
+
+def factory(directory: str | os.PathLike | None = None) -> FaceModel:
+    """Entry point of the ``sfm`` face model (``workbench.face_models``): :func:`load_sfm`."""
+    return load_sfm(directory)
+
+
+def load_sfm(directory: str | os.PathLike | None = None) -> FaceModel:
     """Load the SFM from ``directory`` (default :func:`default_model_dir`).
 
     Raises
