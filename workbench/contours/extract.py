@@ -443,22 +443,39 @@ def _occluder_depth(q, faces, uv, zr, F, cs, gw, gh, start, items, indptr, nbr, 
 # Scene: everything the extractors share for one mesh and camera
 
 
-_CURVATURE_CACHE: dict = {}
+_MESH_CACHE: dict = {}
 
 
-def _principal_curvature(V: np.ndarray, F: np.ndarray, radius: int) -> tuple:
-    """``(k1, k2, d1)`` of a mesh (see :attr:`Scene.curvature`), cached for the last few meshes.
-
-    Curvature depends on the mesh only, not on the view, and is half of an extraction's time:
-    orbiting one mesh (the GUI, the bench's views) reuses it. The key is a hash of the arrays.
-    """
+def _digest(a: np.ndarray) -> str:
+    """Hash of an array's contents (a :func:`_per_mesh` key)."""
     import hashlib
 
+    return hashlib.sha1(np.ascontiguousarray(a).tobytes()).hexdigest()
+
+
+def _per_mesh(name: str, digests: tuple, compute):
+    """``compute()`` for the mesh arrays with these :func:`_digest` values, cached for the last few meshes.
+
+    Curvature, normals and topology depend on the mesh only, not on the view; orbiting one mesh (the
+    GUI, the bench's views, a refinement's before and after) reuses them.
+    """
+    key = (name,) + tuple(digests)
+    if key not in _MESH_CACHE:
+        value = compute()
+        for a in value if isinstance(value, tuple) else (value,):
+            if isinstance(a, np.ndarray):
+                a.setflags(write=False)
+        if len(_MESH_CACHE) >= 16:
+            _MESH_CACHE.pop(next(iter(_MESH_CACHE)))
+        _MESH_CACHE[key] = value
+    return _MESH_CACHE[key]
+
+
+def _principal_curvature(V: np.ndarray, F: np.ndarray, radius: int, digests: tuple | None = None) -> tuple:
+    """``(k1, k2, d1)`` of a mesh (see :attr:`Scene.curvature`), cached (:func:`_per_mesh`)."""
     import igl
 
-    key = (hashlib.sha1(np.ascontiguousarray(V).tobytes()).hexdigest(),
-           hashlib.sha1(np.ascontiguousarray(F).tobytes()).hexdigest(), int(radius))
-    if key not in _CURVATURE_CACHE:
+    def compute():
         out = igl.principal_curvature(V, F, radius=radius)
         d1, _d2, k1, k2 = (np.asarray(x, dtype=np.float64) for x in out[:4])
         k1, k2 = k1.copy(), k2.copy()
@@ -466,12 +483,19 @@ def _principal_curvature(V: np.ndarray, F: np.ndarray, radius: int) -> tuple:
         if bad.size:
             k1[bad] = np.nan
             k2[bad] = np.nan
-        if len(_CURVATURE_CACHE) >= 4:
-            _CURVATURE_CACHE.pop(next(iter(_CURVATURE_CACHE)))
-        for a in (k1, k2, d1):
-            a.setflags(write=False)
-        _CURVATURE_CACHE[key] = (k1, k2, d1)
-    return _CURVATURE_CACHE[key]
+        return k1, k2, d1
+
+    return _per_mesh(f"curvature{int(radius)}", digests or (_digest(V), _digest(F)), compute)
+
+
+def _near_keys(F: np.ndarray, n: int, digest: str) -> np.ndarray:
+    """Sorted keys ``a * n + b`` of vertex pairs that are equal or joined by an edge (cached per ``F``)."""
+    def compute():
+        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        keys = np.concatenate([E[:, 0] * n + E[:, 1], E[:, 1] * n + E[:, 0], np.arange(n) * (n + 1)])
+        return np.unique(keys)
+
+    return _per_mesh(f"near{n}", (digest,), compute)
 
 
 class Scene:
@@ -520,7 +544,9 @@ class Scene:
         self.uv = cam.project(self.V)
         self.zr = X[:, 2] + self.depth_offset
         self.tol = depth_tol * self.diag
-        self.normals = _normalize(np.asarray(igl.per_vertex_normals(self.V, self.F), dtype=np.float64))
+        self._digests = (_digest(self.V), _digest(self.F))
+        self.normals = _per_mesh("normals", self._digests, lambda: _normalize(
+            np.asarray(igl.per_vertex_normals(self.V, self.F), dtype=np.float64)))
         a, b, c = (self.V[self.F[:, k]] for k in range(3))
         cr = np.cross(b - a, c - a)
         self.double_area = np.linalg.norm(cr, axis=1)
@@ -530,7 +556,9 @@ class Scene:
 
     @cached_property
     def raster(self) -> Raster:
-        return rasterize(self.uv, self.zr, self.F, self.cam.width, self.cam.height, bbox="mesh")
+        """The mesh rasterized; with the ``"ray"`` test only its coverage is read (the mask), so no z-buffer."""
+        return rasterize(self.uv, self.zr, self.F, self.cam.width, self.cam.height, bbox="mesh",
+                         depth_test=self.visibility == "zbuffer")
 
     @cached_property
     def mask(self) -> np.ndarray:
@@ -547,14 +575,22 @@ class Scene:
         """
         import cv2
 
-        empty = ~self.mask
-        n, lab, stats, _ = cv2.connectedComponentsWithStats(empty.astype(np.uint8), connectivity=4)
-        h, w = empty.shape
-        x, y, bw, bh, area = (stats[:, k] for k in range(5))
-        border = (x == 0) | (y == 0) | (x + bw == w) | (y + bh == h)
-        keep = border | (area >= self.min_hole_fraction * w * h)
-        keep[0] = False  # label 0: the zeros of the input, i.e. the mask
-        return keep[lab] & empty
+        # Only the raster's box, grown by one empty pixel, needs labelling: everything outside it is empty
+        # and reaches the image border, so an empty region of the box that touches the grown edge is background.
+        r = self.raster
+        bh, bw = r.triangle.shape
+        empty = np.ones((bh + 2, bw + 2), np.uint8)
+        empty[1:-1, 1:-1] = ~r.mask
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(empty, connectivity=4)
+        x, y, sw, sh, area = (stats[:, k] for k in range(5))
+        border = (x == 0) | (y == 0) | (x + sw == bw + 2) | (y + sh == bh + 2)
+        keep = border | (area >= self.min_hole_fraction * self.cam.width * self.cam.height)
+        keep[0] = True  # label 0: the zeros of the input, i.e. the mask (cleared below)
+        out = empty.astype(bool)
+        for k in np.flatnonzero(~keep):  # the few small holes, each within its own box
+            box = (slice(y[k], y[k] + sh[k]), slice(x[k], x[k] + sw[k]))
+            out[box][lab[box] == k] = False
+        return r.full(out[1:-1, 1:-1], True)
 
     def depth_of(self, P: np.ndarray) -> np.ndarray:
         """Raster depth (camera Z, plus the orthographic offset) of model points."""
@@ -577,13 +613,10 @@ class Scene:
 
     # -- topology ----------------------------------------------------------------------------------------------
 
-    @cached_property
+    @property
     def _near_keys(self) -> np.ndarray:
         """Sorted keys ``a * N + b`` of vertex pairs that are equal or joined by an edge."""
-        n = len(self.V)
-        E = np.concatenate([self.F[:, [0, 1]], self.F[:, [1, 2]], self.F[:, [2, 0]]])
-        keys = np.concatenate([E[:, 0] * n + E[:, 1], E[:, 1] * n + E[:, 0], np.arange(n) * (n + 1)])
-        return np.unique(keys)
+        return _near_keys(self.F, len(self.V), self._digests[1])
 
     def same_patch(self, fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
         """Whether faces ``fb`` are in the patches of faces ``fa`` (a vertex equal or adjacent to one of theirs)."""
@@ -625,7 +658,7 @@ class Scene:
 
         Vertices libigl flags as bad get NaN.
         """
-        return _principal_curvature(self.V, self.F, self.curvature_radius)
+        return _principal_curvature(self.V, self.F, self.curvature_radius, self._digests)
 
     # -- visibility --------------------------------------------------------------------------------------------
 
@@ -633,10 +666,13 @@ class Scene:
     def _vertex_adjacency(self) -> tuple:
         """CSR ``(indptr, indices)`` of each vertex's neighbours, the vertex itself included."""
         n = len(self.V)
-        keys = self._near_keys
-        a, b = keys // n, keys % n
-        indptr = np.searchsorted(a, np.arange(n + 1)).astype(np.int64)
-        return indptr, b.astype(np.int64)
+
+        def compute():
+            keys = self._near_keys
+            a, b = keys // n, keys % n
+            return np.searchsorted(a, np.arange(n + 1)).astype(np.int64), b.astype(np.int64)
+
+        return _per_mesh(f"adjacency{n}", self._digests[1:], compute)
 
     @cached_property
     def _grid(self) -> tuple:
@@ -1001,12 +1037,17 @@ def suggestive_contours(V: np.ndarray, F: np.ndarray, cam: Camera, *, threshold:
     return _clean(_from_chains(sc, _zero_crossing_chains(sc, kr, keep), "suggestive", step_px, hidden))
 
 
-def boundary_chains(F: np.ndarray) -> list:
+def boundary_chains(F: np.ndarray, digest: str | None = None) -> list:
     """Boundary loops of a mesh: list of (vertex ids (m,), face of each boundary edge (m - 1,)).
 
-    Closed loops end at their first vertex.
+    Closed loops end at their first vertex. Cached per ``F`` (:func:`_per_mesh`; ``digest``: its
+    :func:`_digest` if known).
     """
     F = np.asarray(F, dtype=np.int64)
+    return list(_per_mesh("boundary", (digest or _digest(F),), lambda: tuple(_boundary_chains(F))))
+
+
+def _boundary_chains(F: np.ndarray) -> list:
     E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     fid = np.tile(np.arange(len(F)), 3)
     key = np.minimum(E[:, 0], E[:, 1]) * (F.max() + 1) + np.maximum(E[:, 0], E[:, 1])
@@ -1021,7 +1062,7 @@ def mesh_boundaries(V: np.ndarray, F: np.ndarray, cam: Camera, *, hidden: bool =
                     scene: Scene | None = None) -> list[Polyline]:
     """The mesh's boundary loops (edges with a single face) as polylines, hidden parts removed."""
     sc = _scene(V, F, cam, scene)
-    chains = [(sc.V[nodes], faces) for nodes, faces in boundary_chains(sc.F)]
+    chains = [(sc.V[nodes], faces) for nodes, faces in boundary_chains(sc.F, sc._digests[1])]
     return _clean(_from_chains(sc, chains, "boundary", step_px, hidden))
 
 
@@ -1193,12 +1234,16 @@ def _trace_outline(scene: Scene, lines: list, flags: list, reach_px: float) -> l
     import cv2
     from scipy.spatial import cKDTree
 
-    src = [(li, k) for li, f in enumerate(flags) for k in np.nonzero(f)[0]]
-    if not src:
+    index_of = [np.flatnonzero(f) for f in flags]
+    if not sum(len(k) for k in index_of):
         return []
-    line_of = np.array([a for a, _ in src], dtype=np.int64)
-    index_of = np.array([b for _, b in src], dtype=np.int64)
-    tree = cKDTree(np.array([lines[a].points2d[b] for a, b in src]))
+    line_of = np.concatenate([np.full(len(k), li, dtype=np.int64) for li, k in enumerate(index_of)])
+    tree = cKDTree(np.concatenate([p.points2d[k] for p, k in zip(lines, index_of)]))
+    index_of = np.concatenate(index_of).astype(np.int64)
+    # all lines' points end to end, so a (line, index) pair is the row start[line] + index
+    start = np.cumsum([0] + [len(p) for p in lines])
+    every = {attr: np.concatenate([getattr(p, attr) for p in lines])
+             for attr in ("points3d", "points2d", "faces", "bary")}
     # closed lines (last point = first) have cyclic indices modulo ``period``
     period = [len(p) - 1 if _is_closed(p.points3d) else 0 for p in lines]
 
@@ -1209,8 +1254,13 @@ def _trace_outline(scene: Scene, lines: list, flags: list, reach_px: float) -> l
             d = (d + n // 2) % n - n // 2
         return d
 
-    loops, _ = cv2.findContours((~scene.background).astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
-    kq = min(8, len(src))
+    # The mask lies in the raster's box: trace there, with a one-pixel empty margin, and shift back.
+    r = scene.raster
+    (ys, xs), (bh, bw) = r.slices, r.triangle.shape
+    box = np.zeros((bh + 2, bw + 2), np.uint8)
+    box[1:-1, 1:-1] = ~scene.background[ys, xs]
+    loops, _ = cv2.findContours(box, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE, offset=(r.x0 - 1, r.y0 - 1))
+    kq = min(8, len(line_of))
     out = []
     for loop in loops:
         B = loop[:, 0, :].astype(np.float64)  # border pixel centres (x, y), in order
@@ -1238,18 +1288,18 @@ def _trace_outline(scene: Scene, lines: list, flags: list, reach_px: float) -> l
             else:
                 runs.append([li, k, 0, k])
         for runs in pieces:
-            pts = []
+            rows = []
             for li, k0, span, _ in runs:
                 sgn = 1 if span >= 0 else -1
                 ks = k0 + sgn * np.arange(abs(span) + 1)
                 if period[li]:
                     ks %= period[li]
-                pts += [(li, int(k)) for k in ks]
-            if len(pts) < 2:
+                rows.append(start[li] + ks)
+            rows = np.concatenate(rows)
+            if len(rows) < 2:
                 continue
-            poly = Polyline("silhouette", *(np.array([getattr(lines[a], attr)[b] for a, b in pts])
-                                            for attr in ("points3d", "points2d", "faces", "bary")))
-            if closed and len(pts) > 2:
+            poly = Polyline("silhouette", *(every[attr][rows] for attr in ("points3d", "points2d", "faces", "bary")))
+            if closed and len(rows) > 2:
                 poly = _concat(poly, poly.take(slice(0, 1)), "silhouette")
             out.append(poly)
     return out

@@ -115,7 +115,7 @@ def _top_left(ex: float, ey: float) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
-def _rasterize_kernel(uv, depth, F, x0, y0, cull, tri_out, bary_out, depth_out):
+def _rasterize_kernel(uv, depth, F, x0, y0, cull, depth_test, tri_out, bary_out, depth_out):
     h, w = tri_out.shape
     xmax_box, ymax_box = x0 + w - 1, y0 + h - 1
     idx = np.empty(3, np.int64)
@@ -159,6 +159,9 @@ def _rasterize_kernel(uv, depth, F, x0, y0, cull, tri_out, bary_out, depth_out):
                 if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
                     continue
                 if (w0 == 0.0 and not tl_bc) or (w1 == 0.0 and not tl_ca) or (w2 == 0.0 and not tl_ab):
+                    continue
+                if not depth_test:
+                    tri_out[y - y0, x - x0] = f
                     continue
                 qa, qb, qc = w0 * inv_area * iza, w1 * inv_area * izb, w2 * inv_area * izc
                 s = qa + qb + qc
@@ -206,6 +209,7 @@ def rasterize(
     *,
     bbox=None,
     cull_backfaces: bool = False,
+    depth_test: bool = True,
 ) -> Raster:
     """Rasterize a triangle mesh with a z-buffer.
 
@@ -230,6 +234,10 @@ def rasterize(
         Draw only front-facing triangles, i.e. those counter-clockwise seen
         from the camera in the model frame (negative signed area in pixel
         coordinates with y down). Default: draw all.
+    depth_test : bool
+        False: coverage only, about twice as fast. ``triangle`` is then the
+        last triangle (in ``F``'s order) covering each pixel, not the nearest,
+        and ``bary`` and ``depth`` are left empty (0 and inf); ``mask`` is exact.
 
     Returns
     -------
@@ -262,5 +270,5 @@ def rasterize(
     bary = np.zeros((h, w, 3), dtype=np.float32)
     zbuf = np.full((h, w), np.inf, dtype=np.float32)
     if h > 0 and w > 0 and F.shape[0] > 0:
-        _rasterize_kernel(uv, depth, F, x0, y0, bool(cull_backfaces), tri, bary, zbuf)
+        _rasterize_kernel(uv, depth, F, x0, y0, bool(cull_backfaces), bool(depth_test), tri, bary, zbuf)
     return Raster(tri, bary, zbuf, x0, y0, width, height)
