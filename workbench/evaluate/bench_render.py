@@ -194,17 +194,9 @@ def run(args) -> int:
     fit_rows = {r["height"]: r for r in fit_speed(model, None, n_frames=60)}
     rows = speed(perf, edit, demo_video(), model)
     # One transfer solve after factorisation, measured here (the per-frame share of deformation transfer).
-    from workbench.transfer.solvers import Constraints, DeformationTransfer
+    from workbench.evaluate.bench_transfer import solve_times
 
-    dt = DeformationTransfer()
-    dt.prepare(edit.identity_vertices, edit.triangles, Constraints(edit.constraint_faces, edit.constraint_bary),
-               edit.fixed_vertices)
-    solves = []
-    for _ in range(20):
-        t0 = time.perf_counter()
-        dt.solve(edit.targets)
-        solves.append(time.perf_counter() - t0)
-    transfer_ms = 1000 * float(np.median(solves))
+    transfer_ms = 1000 * float(np.median(solve_times(edit, 20)[0]))
     print("\n== speed, ms per frame (d18 scaled and padded to 16:9; the bench sketch) ==")
     print(f"{'size':>10s} {'render':>7s} {'paper':>6s} {'bg':>6s} {'paper':>6s} {'2D MLS':>7s} "
           f"{'fit':>6s} {'FPS':>6s} {'paper':>6s} {'FPS+bg':>7s} {'paper':>6s}")

@@ -33,6 +33,25 @@ def demo_edit(perf, t0: int = 40):
     return map_sketch(L, Sketch(t0, (w, h), tuple(Stroke(s) for s in strokes)))
 
 
+def solve_times(edit, repeats: int = 50, method: str = "dt"):
+    """Seconds (repeats,) of repeated solves for an edit's constraints after one preparation; and the solver.
+
+    The per-frame share of deformation transfer ("one solve"): assembly and factorisation are done
+    once per edit, a new set of targets costs one solve.
+    """
+    from workbench.transfer.solvers import Constraints, make_solver
+
+    solver = make_solver(method)
+    solver.prepare(edit.identity_vertices, edit.triangles, Constraints(edit.constraint_faces, edit.constraint_bary),
+                   edit.fixed_vertices)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        solver.solve(edit.targets)
+        times.append(time.perf_counter() - t0)
+    return np.array(times), solver
+
+
 def smoothness(I: np.ndarray, Ih: np.ndarray, F: np.ndarray) -> tuple[float, float]:
     """Dirichlet energy of the displacement (mm^2) and mean |Q_i - Q_j|_F over adjacent triangles."""
     import igl
@@ -54,7 +73,7 @@ def run(args) -> int:
     from workbench.fitting.pipeline import fit_file
     from workbench.model.sfm import load_model
     from workbench.transfer.edit import reprojection_residual, transfer_edit
-    from workbench.transfer.solvers import METHODS, Constraints, make_solver
+    from workbench.transfer.solvers import METHODS
 
     t_start = time.perf_counter()
     model = load_model()
@@ -77,13 +96,7 @@ def run(args) -> int:
         n1 = np.cross(Ih[F[:, 1]] - Ih[F[:, 0]], Ih[F[:, 2]] - Ih[F[:, 0]])
         flips = int((np.einsum("ij,ij->i", n0, n1) <= 0).sum())
         # Solve time: the median of repeated solves for the same constraints (after one preparation).
-        solver = make_solver(method)
-        solver.prepare(I, F, Constraints(edit.constraint_faces, edit.constraint_bary), edit.fixed_vertices)
-        times = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            solver.solve(edit.targets)
-            times.append(time.perf_counter() - t0)
+        times, solver = solve_times(edit, args.repeats, method)
         tm = solver.timings
         prep = 1000 * (tm.assemble + tm.factorise + tm.extra.get("response", 0.0))
         print(f"{method:11s} {res[sel].mean():9.3f} {bres:9.1e} {dirichlet:10.2f} {dq:8.4f} {flips:6d} "

@@ -33,6 +33,12 @@ def _bench_contours(args) -> int:
     return run(args)
 
 
+def _bench_runtime(args) -> int:
+    from workbench.evaluate.bench_runtime import run
+
+    return run(args)
+
+
 def add_commands(sub) -> None:
     """Register ``synth`` and ``bench`` on the ``workbench`` sub-parser ``sub``."""
     from workbench.evaluate import synth
@@ -63,3 +69,16 @@ def add_commands(sub) -> None:
     c.add_argument("--size", type=int, default=800)
     c.add_argument("--repeats", type=int, default=5)
     c.set_defaults(func=_bench_contours)
+    rt = bsub.add_parser("runtime", help="the paper's runtime table (Table 2): per-step ms and FPS at 360p-1080p, "
+                                         "streaming pipeline, floors and peers")
+    rt.add_argument("-o", "--output", default="out/bench_runtime", help="folder for runtime.json, runtime.png, clips")
+    rt.add_argument("--json", help="write the table here (default OUTPUT/runtime.json)")
+    rt.add_argument("--frames", type=int, default=90, help="frames per video and resolution (default 90)")
+    rt.add_argument("--repeats", type=int, default=3, help="runs of each measurement (default 3)")
+    rt.add_argument("--heights", type=int, nargs="+", default=[360, 480, 720, 1080])
+    rt.add_argument("--videos", nargs="+", default=["liveportrait_d13.mp4", "liveportrait_d18.mp4"],
+                    help="videos in ../shared/data/videos")
+    rt.add_argument("--no-eos", action="store_true", help="leave the eos-py peer out")
+    rt.add_argument("--long-minutes", type=float, default=0,
+                    help="also stream this many minutes of 1080p (d13 looped) and report resident memory")
+    rt.set_defaults(func=_bench_runtime)

@@ -1,0 +1,482 @@
+"""``workbench bench runtime``: the paper's Table 2 (sec. 9.1) on real footage, ours beside the paper's.
+
+For each video (d13, d18) the bench fits it (one identity), maps the bench
+sketch on its most frontal frame (:func:`workbench.evaluate.bench_transfer.demo_edit`:
+bigger mouth, raised brow, wider jaw) and transfers it, as a user would
+before streaming. Then, at 360p, 480p, 720p and 1080p (the first frames
+scaled to each height and padded to 16:9, :func:`bench_render.scaled_frame`):
+
+* **the per-frame pipeline as it streams** (:class:`workbench.stream.pipeline.StreamEditor`
+  run by :func:`workbench.stream.pipeline.run_stream`, frames from memory, no
+  output): per-step medians of *model fitting* (landmark tracking + the
+  per-frame fit with the identity known), *rendering* and *BG opt.* (the
+  background warp), and the FPS achieved, without and with the background
+  warp, ``--repeats`` times;
+* *sketch matching* (:func:`bench_sketch.sketch_time`, 6 strokes mapped and
+  deformed) and *deformation transfer* (one solve after factorisation,
+  :func:`bench_transfer.solve_times`), which a stream does once per edit but
+  the paper's FPS counts per frame; "FPS, paper's accounting" is
+  1000 / (fitting + sketch + transfer + rendering [+ BG]), as in the paper;
+* the practical floor: H.264 decode of the same scaled clip alone, and one
+  ``cv2.remap`` of a full frame;
+* the end-to-end stream: H.264 file in, H.264 file out, decode and encode in
+  their own threads (and ffmpeg's process), on this machine's cores;
+* peers in the same run: eos-py's ``fit_shape_and_pose`` per frame on the
+  landmarks the stream tracked (speed and landmark error beside ours), and
+  the 2D MLS baseline's warp (:func:`bench_render.speed`, which also gives the
+  offline renderer's render and background times as a cross-check).
+
+Every cell is the median over the runs of both videos, with the spread
+(min-max); the JSON (``--json``) keeps each video's numbers too. Peak
+resident memory is printed; ``--long-minutes M`` also streams an M-minute
+1080p H.264 video made by looping d13 and reports the resident memory
+minute by minute.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from workbench.evaluate.bench_fit import PAPER_FIT_MS
+from workbench.evaluate.bench_render import PAPER_BG_MS, PAPER_FPS, PAPER_FPS_BG, PAPER_RENDER_MS
+from workbench.evaluate.bench_transfer import PAPER_MS as PAPER_TRANSFER_MS
+
+PAPER_SKETCH_MS = {360: 1.4, 480: 1.4, 720: 1.8, 1080: 2.1}
+HEIGHTS = (360, 480, 720, 1080)
+VIDEOS = ("liveportrait_d13.mp4", "liveportrait_d18.mp4")
+#: ../shared/docs/targets.md: per-step ms and FPS targets at 720p and 1080p.
+TARGETS = {
+    720: {"model fitting": 8, "sketch matching": 1, "deformation transfer": 2, "rendering": 8, "BG opt.": 10,
+          "fps": 40, "fps_bg": 25},
+    1080: {"model fitting": 9, "sketch matching": 1, "deformation transfer": 2, "rendering": 14, "BG opt.": 14,
+           "fps": 25, "fps_bg": 16},
+}
+STEPS = ("model fitting", "sketch matching", "deformation transfer", "rendering", "BG opt.")
+PAPER = {"model fitting": PAPER_FIT_MS, "sketch matching": PAPER_SKETCH_MS,
+         "deformation transfer": PAPER_TRANSFER_MS, "rendering": PAPER_RENDER_MS, "BG opt.": PAPER_BG_MS}
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    model_name = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    model_name = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import numba
+
+    return {"cpu": model_name, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "opencv": cv2.__version__, "numba": numba.__version__,
+            "date": time.strftime("%Y-%m-%d %H:%M"), "load_average_start": list(os.getloadavg()),
+            "paper": "Intel Core i7-6700K, 4.0 GHz, 4 cores (Zhao et al. 2019, Table 2)"}
+
+
+def _spread(values) -> dict:
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    if not v.size:
+        return {"median": float("nan"), "min": float("nan"), "max": float("nan"), "n": 0}
+    return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max()), "n": int(v.size)}
+
+
+def prepare_video(name: str, model) -> dict:
+    """Fit one video, map the bench sketch on its most frontal frame and transfer it (once per edit)."""
+    from workbench.core.camera import head_angles
+    from workbench.core.paths import shared_dir
+    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.fitting.pipeline import fit_file
+    from workbench.transfer.edit import transfer_edit
+
+    video = shared_dir() / "data" / "videos" / name
+    perf = fit_file(video, model=model)[0].performance
+    ang = np.abs(head_angles(perf.rotation))
+    t0 = int(np.argmin(np.where(perf.valid, ang[:, 0] + ang[:, 1], np.inf)))
+    sk = demo_edit(perf, t0)
+    edit = transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    return {"name": name, "video": video, "perf": perf, "edit": edit, "t0": t0}
+
+
+def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> dict:
+    """Stream the scaled frames through the per-frame pipeline, without and with the background warp."""
+    from workbench.model.landmarks import normalised_error
+    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.sources import ArrayStream
+
+    perf, edit = v["perf"], v["edit"]
+    focal = perf.focal * h / int(perf.image_size[1])  # the video's camera, scaled with the frames
+    size = frames[0].shape[1::-1]
+    out = {"fit_ms": [], "landmarks_ms": [], "solve_ms": [], "render_ms": [], "bg_ms": [], "fps": [], "fps_bg": [],
+           "pipeline_ms": [], "pipeline_bg_ms": []}
+    tracked, fitted = [], []
+    for rep in range(repeats):
+        for bg in ("none", "warp"):
+            ed = StreamEditor(model, edit, size, StreamSettings(background=bg, focal=focal, report_every=0))
+
+            def keep(i, res, ed=ed):
+                if rep == 0 and bg == "none" and res.face and len(tracked) < 30 and i % 3 == 0:
+                    tracked.append(ed.tracker.previous.copy())
+                    fitted.append(ed.last_fit.fitted_landmarks.copy())
+
+            s = run_stream(ArrayStream(frames), ed, None, report=None, on_frame=keep)
+            if bg == "none":
+                out["landmarks_ms"].append(s.ms.get("landmarks", np.nan))
+                out["solve_ms"].append(s.ms.get("fit", np.nan))
+                out["fit_ms"].append(s.ms.get("landmarks", np.nan) + s.ms.get("fit", np.nan))
+                out["render_ms"].append(s.ms.get("render", np.nan))
+                out["fps"].append(s.fps)
+                out["pipeline_ms"].append(s.ms.get("pipeline", np.nan))
+            else:
+                out["bg_ms"].append(s.ms.get("background", np.nan))
+                out["fps_bg"].append(s.fps)
+                out["pipeline_bg_ms"].append(s.ms.get("pipeline", np.nan))
+    L = np.array(tracked)
+    out["ours_nme"] = float(np.nanmean(normalised_error(np.array(fitted), L, model.inner_landmarks)))
+    if peer is not None:
+        fits = [peer.fit(l, tuple(size)) for l in L]
+        out["eos_ms"] = [1000 * f.seconds for f in fits]
+        out["eos_nme"] = float(np.mean([normalised_error(f.fitted_landmarks, l, model.inner_landmarks)
+                                        for f, l in zip(fits, L)]))
+    return out
+
+
+def _scaled_clip(v: dict, frames: list, h: int, out_dir: Path) -> Path:
+    """The scaled frames as an H.264 file (what a 16:9 source of that size would deliver)."""
+    from workbench.video.encode import VideoEncoder
+
+    path = out_dir / f"{Path(v['name']).stem}_{h}p.mp4"
+    if not path.exists():
+        with VideoEncoder(path, 30.0, frames[0].shape[1::-1]) as enc:
+            for f in frames:
+                enc.write(f)
+    return path
+
+
+def decode_ms(path: Path) -> float:
+    """Median ms per frame to decode an H.264 file with OpenCV (the floor under any streaming)."""
+    cap = cv2.VideoCapture(str(path))
+    times = []
+    while True:
+        t0 = time.perf_counter()
+        ok, _ = cap.read()
+        if not ok:
+            break
+        times.append(time.perf_counter() - t0)
+    cap.release()
+    return 1000 * float(np.median(times[2:] if len(times) > 4 else times))
+
+
+def remap_ms(frame: np.ndarray, repeats: int = 20) -> float:
+    """Median ms of one bilinear ``cv2.remap`` of a whole frame (a dense warp's floor)."""
+    h, w = frame.shape[:2]
+    mx, my = np.meshgrid(np.arange(w, dtype=np.float32) + 0.3, np.arange(h, dtype=np.float32) + 0.2)
+    cv2.remap(frame, mx, my, cv2.INTER_LINEAR)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        cv2.remap(frame, mx, my, cv2.INTER_LINEAR)
+        times.append(time.perf_counter() - t0)
+    return 1000 * float(np.median(times))
+
+
+def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: str) -> dict:
+    """H.264 in, H.264 out: the whole stream with decode and encode in their own threads."""
+    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.sources import FileStream
+    from workbench.video.encode import VideoEncoder
+
+    perf = v["perf"]
+    focal = perf.focal * h / int(perf.image_size[1])
+    src = FileStream(clip)
+    ed = StreamEditor(model, v["edit"], (src.width, src.height),
+                      StreamSettings(background=background, focal=focal, report_every=0))
+    out = out_dir / f"{clip.stem}_stream_{background}.mp4"
+    with VideoEncoder(out, src.fps, (src.width, src.height)) as enc:
+        s = run_stream(src, ed, enc, report=None)
+    wall = max(s.seconds, 1e-9)
+    return {"fps": s.fps, "decode_ms": s.ms.get("decode"), "encode_ms": s.ms.get("encode"),
+            "cpu_s": s.cpu, "cores_busy": (s.cpu.get("total", 0) + s.cpu.get("encoder_process", 0)) / wall,
+            "frames": s.frames_out, "dropped": s.dropped}
+
+
+def measure(model, *, heights=HEIGHTS, videos=VIDEOS, n_frames: int = 90, repeats: int = 3, peer=None,
+            out_dir: Path = Path("out/bench_runtime"), log=print) -> dict:
+    """All measurements of the runtime table (see the module docstring); the JSON document."""
+    from workbench.evaluate.bench_render import scale_points, scaled_frame
+    from workbench.evaluate.bench_render import speed as render_speed
+    from workbench.evaluate.bench_sketch import sketch_time
+    from workbench.evaluate.bench_transfer import solve_times
+    from workbench.stream.pipeline import peak_rss_mb
+    from workbench.video.io import open_frames
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    doc = {"machine": machine(), "settings": {"frames": n_frames, "repeats": repeats, "videos": list(videos),
+                                              "heights": list(heights)}, "videos": {}}
+    for name in videos:
+        t_v = time.perf_counter()
+        v = prepare_video(name, model)
+        perf, edit = v["perf"], v["edit"]
+        raw = [f for _, f in open_frames(v["video"]).frames(0, n_frames)]
+        size = tuple(int(x) for x in perf.image_size)
+        solve = 1000 * solve_times(edit, 50)[0]
+        offline = {r["height"]: r for r in render_speed(perf, edit, v["video"], model, heights=heights,
+                                                        n_frames=min(30, n_frames))}
+        per_h = {}
+        for h in heights:
+            frames = [scaled_frame(f, h) for f in raw]
+            r = _pipeline_runs(v, frames, h, model, repeats, peer)
+            lm = scale_points(perf.landmarks[v["t0"]], h, size)
+            r["sketch_ms"] = [sketch_time(lm, repeats=100, seed=k) for k in range(repeats)]
+            r["transfer_ms"] = [float(np.median(solve))]
+            r["baseline_2d_ms"] = offline[h]["baseline_2d_ms"]
+            r["offline_render_ms"] = offline[h]["render_ms"]
+            r["offline_bg_ms"] = offline[h]["background_ms"]
+            clip = _scaled_clip(v, frames, h, out_dir)
+            r["decode_ms"] = [decode_ms(clip) for _ in range(repeats)]
+            r["remap_ms"] = [remap_ms(frames[0]) for _ in range(repeats)]
+            r["stream"] = end_to_end(v, clip, h, model, out_dir, "none")
+            r["stream_bg"] = end_to_end(v, clip, h, model, out_dir, "warp")
+            r["width"] = int(frames[0].shape[1])
+            per_h[h] = r
+            log(f"  {name} {r['width']}x{h}: fit {np.median(r['fit_ms']):.2f} render {np.median(r['render_ms']):.2f} "
+                f"bg {np.median(r['bg_ms']):.2f} ms, FPS {np.median(r['fps']):.1f} / {np.median(r['fps_bg']):.1f} "
+                f"w/ BG, end to end {r['stream']['fps']:.1f} / {r['stream_bg']['fps']:.1f}")
+        doc["videos"][name] = {"t0": v["t0"], "focal": float(perf.focal), "size": list(size),
+                               "heights": {str(h): r for h, r in per_h.items()},
+                               "seconds": time.perf_counter() - t_v}
+    doc["peak_rss_mb"] = peak_rss_mb()
+    doc["machine"]["load_average_end"] = list(os.getloadavg())
+    _summarise(doc, heights)
+    return doc
+
+
+def _summarise(doc: dict, heights) -> None:
+    """Rows, FPS, floors and peers over both videos (median and spread of every run)."""
+    vids = list(doc["videos"].values())
+
+    def pool(h, key):
+        vals = []
+        for v in vids:
+            x = v["heights"][str(h)].get(key, [])
+            vals += list(x) if isinstance(x, (list, tuple)) else [x]
+        return _spread(vals)
+
+    keys = {"model fitting": "fit_ms", "sketch matching": "sketch_ms", "deformation transfer": "transfer_ms",
+            "rendering": "render_ms", "BG opt.": "bg_ms"}
+    rows, fps, floors, peers = [], {}, {}, {}
+    for h in heights:
+        res = f"{h}p"
+        cells = {}
+        for step in STEPS:
+            s = pool(h, keys[step])
+            cells[step] = s["median"]
+            rows.append({"step": step, "resolution": res, "ours_ms": s["median"], "min_ms": s["min"],
+                         "max_ms": s["max"], "runs": s["n"], "paper_ms": PAPER[step][h],
+                         "ratio": s["median"] / PAPER[step][h],
+                         "target_ms": TARGETS.get(h, {}).get(step),
+                         "per_video": {v_name: float(np.nanmedian(v["heights"][str(h)][keys[step]]))
+                                       for v_name, v in doc["videos"].items()}})
+        f, fb = pool(h, "fps"), pool(h, "fps_bg")
+        per_frame = cells["model fitting"] + cells["sketch matching"] + cells["deformation transfer"] + cells["rendering"]
+        e2e = _spread([v["heights"][str(h)]["stream"]["fps"] for v in vids])
+        e2e_bg = _spread([v["heights"][str(h)]["stream_bg"]["fps"] for v in vids])
+        fps[res] = {"ours": f["median"], "ours_min": f["min"], "ours_max": f["max"],
+                    "ours_bg": fb["median"], "ours_bg_min": fb["min"], "ours_bg_max": fb["max"],
+                    "paper": PAPER_FPS[h], "paper_bg": PAPER_FPS_BG[h],
+                    "ours_paper_accounting": 1000 / per_frame,
+                    "ours_bg_paper_accounting": 1000 / (per_frame + cells["BG opt."]),
+                    "stream_end_to_end": e2e["median"], "stream_end_to_end_bg": e2e_bg["median"],
+                    "target": TARGETS.get(h, {}).get("fps"), "target_bg": TARGETS.get(h, {}).get("fps_bg")}
+        floors[res] = {"decode_ms": pool(h, "decode_ms")["median"], "remap_full_frame_ms": pool(h, "remap_ms")["median"]}
+        peers[res] = {"eos_fit_ms": pool(h, "eos_ms")["median"],
+                      "eos_nme": _spread([v["heights"][str(h)].get("eos_nme", np.nan) for v in vids])["median"],
+                      "ours_nme": _spread([v["heights"][str(h)]["ours_nme"] for v in vids])["median"],
+                      "mls_2d_warp_ms": pool(h, "baseline_2d_ms")["median"],
+                      "offline_render_ms": pool(h, "offline_render_ms")["median"],
+                      "offline_bg_ms": pool(h, "offline_bg_ms")["median"]}
+    doc["rows"], doc["fps"], doc["floors"], doc["peers"] = rows, fps, floors, peers
+
+
+def format_table(doc: dict) -> str:
+    """The printed table: each cell ours (paper, ratio ours/paper), then floors, peers, memory."""
+    heights = [int(h) for h in doc["settings"]["heights"]]
+    res = [f"{h}p" for h in heights]
+    W = 27
+    lines = [f"{'ms per frame, ours (paper, ours/paper)':38s}" + "".join(f"{r:>{W}s}" for r in res)]
+    by = {(r["step"], r["resolution"]): r for r in doc["rows"]}
+    for step in STEPS:
+        cells = []
+        for r in res:
+            x = by[(step, r)]
+            spread = f"{x['min_ms']:.1f}-{x['max_ms']:.1f}"
+            cells.append(f"{x['ours_ms']:6.2f} [{spread}] ({x['paper_ms']:.1f}, {x['ratio']:.2f})")
+        lines.append(f"{step:38s}" + "".join(f"{c:>{W}s}" for c in cells))
+    for key, label, pk in (("ours", "FPS (pipeline measured)", "paper"),
+                           ("ours_bg", "FPS w/ BG opt. (pipeline measured)", "paper_bg")):
+        cells = []
+        for r in res:
+            f = doc["fps"][r]
+            spread = f"{f[key + '_min']:.0f}-{f[key + '_max']:.0f}"
+            cells.append(f"{f[key]:6.1f} [{spread}] ({f[pk]:.1f}, {f[key] / f[pk]:.1f}x)")
+        lines.append(f"{label:38s}" + "".join(f"{c:>{W}s}" for c in cells))
+    for key, label in (("ours_paper_accounting", "FPS, paper's accounting"),
+                       ("ours_bg_paper_accounting", "FPS w/ BG, paper's accounting"),
+                       ("stream_end_to_end", "stream FPS, H.264 in+out (e2e)"),
+                       ("stream_end_to_end_bg", "stream FPS w/ BG, H.264 in+out")):
+        lines.append(f"{label:38s}" + "".join(f"{doc['fps'][r][key]:>{W}.1f}" for r in res))
+    lines.append("floors and peers (ms per frame)")
+    for key, label, src in (("decode_ms", "  H.264 decode only", "floors"),
+                            ("remap_full_frame_ms", "  cv2.remap, full frame", "floors"),
+                            ("eos_fit_ms", "  eos fit_shape_and_pose", "peers"),
+                            ("mls_2d_warp_ms", "  2D MLS baseline warp", "peers"),
+                            ("offline_render_ms", "  offline renderer: render", "peers"),
+                            ("offline_bg_ms", "  offline renderer: BG", "peers")):
+        vals = [doc[src][r][key] for r in res]
+        lines.append(f"{label:38s}" + "".join(f"{x:>{W}.2f}" if np.isfinite(x) else f"{'missing':>{W}s}"
+                                              for x in vals))
+    vals = [(doc["peers"][r]["ours_nme"], doc["peers"][r]["eos_nme"]) for r in res]
+    lines.append(f"{'  landmark NME ours / eos':38s}" + "".join(
+        f"{f'{a:.4f} / {b:.4f}' if np.isfinite(b) else f'{a:.4f} / missing':>{W}s}" for a, b in vals))
+    t = []
+    for h in (720, 1080):
+        if f"{h}p" in doc["fps"]:
+            f = doc["fps"][f"{h}p"]
+            ok = "met" if f["ours"] >= f["target"] else "MISSED"
+            okb = "met" if f["ours_bg"] >= f["target_bg"] else "MISSED"
+            t.append(f"{h}p FPS {f['ours']:.1f} (target >= {f['target']}, {ok}), w/ BG {f['ours_bg']:.1f} "
+                     f"(target >= {f['target_bg']}, {okb})")
+    lines.append("targets: " + "; ".join(t))
+    m = doc["machine"]
+    lines.append(f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average_start'][0]:.1f} at "
+                 f"start, {m['load_average_end'][0]:.1f} at the end (a shared machine: other jobs inflate times)")
+    lines.append(f"peak RSS of the bench process: {doc['peak_rss_mb']:.0f} MiB")
+    if "memory" in doc:
+        mem = doc["memory"]
+        lines.append(f"long stream: {mem['minutes']} min of 1080p ({mem['frames']} frames, {mem['fps']:.1f} FPS): "
+                     f"RSS {mem['rss_first_minute_mb']:.0f} MiB after 1 min, {mem['rss_end_mb']:.0f} MiB at the end, "
+                     f"slope {mem['slope_mb_per_min']:+.2f} MiB/min, peak {mem['peak_rss_mb']:.0f} MiB")
+    return "\n".join(lines)
+
+
+def chart(doc: dict, path: Path) -> None:
+    """A PNG bar chart (OpenCV): per-step ms ours vs paper at each resolution, and FPS ours vs paper."""
+    heights = [f"{h}p" for h in doc["settings"]["heights"]]
+    W, H = 1500, 620
+    img = np.full((H, W, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    colours = [(180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148)]
+    by = {(r["step"], r["resolution"]): r for r in doc["rows"]}
+
+    def panel(x0, x1, title, groups, bars, vmax, unit):
+        y0, y1 = 60, H - 90
+        cv2.putText(img, title, (x0, 35), font, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.line(img, (x0, y1), (x1, y1), (0, 0, 0), 1)
+        for k in range(5):
+            v = vmax * k / 4
+            y = int(y1 - (y1 - y0) * k / 4)
+            cv2.line(img, (x0, y), (x1, y), (220, 220, 220), 1)
+            cv2.putText(img, f"{v:.0f}{unit}", (x0 - 50, y + 4), font, 0.4, (80, 80, 80), 1, cv2.LINE_AA)
+        gw = (x1 - x0) / len(groups)
+        for g, name in enumerate(groups):
+            n = len(bars[g])
+            bw = gw * 0.8 / n
+            for b, (value, colour, hatched) in enumerate(bars[g]):
+                bx = int(x0 + g * gw + gw * 0.1 + b * bw)
+                by_ = int(y1 - (y1 - y0) * min(value, vmax) / vmax) if np.isfinite(value) else y1
+                if hatched:
+                    cv2.rectangle(img, (bx, by_), (int(bx + bw) - 1, y1), colour, 1)
+                else:
+                    cv2.rectangle(img, (bx, by_), (int(bx + bw) - 1, y1), colour, -1)
+            cv2.putText(img, name, (int(x0 + g * gw + gw * 0.35), y1 + 20), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+
+    vmax = max(max(r["paper_ms"], r["ours_ms"]) for r in doc["rows"]) * 1.05
+    bars = [[(v, colours[k], hatched) for k, step in enumerate(STEPS)
+             for v, hatched in ((by[(step, h)]["ours_ms"], False), (by[(step, h)]["paper_ms"], True))]
+            for h in heights]
+    panel(70, 930, "ms per frame: filled = ours (median), outline = paper (i7-6700K)", heights, bars, vmax, "")
+    for k, step in enumerate(STEPS):
+        cv2.rectangle(img, (70 + k * 170, H - 45), (85 + k * 170, H - 30), colours[k], -1)
+        cv2.putText(img, step, (90 + k * 170, H - 32), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    fmax = max(max(f["ours"], f["ours_bg"], f["paper"]) for f in doc["fps"].values()) * 1.05
+    fbars = [[(doc["fps"][h]["ours"], colours[0], False), (doc["fps"][h]["paper"], colours[0], True),
+              (doc["fps"][h]["ours_bg"], colours[3], False), (doc["fps"][h]["paper_bg"], colours[3], True)]
+             for h in heights]
+    panel(1020, W - 20, "FPS: blue w/o BG, red w/ BG; filled ours, outline paper", heights, fbars, fmax, "")
+    cv2.putText(img, f"{doc['machine']['cpu']}, {doc['machine']['cores']} cores, {doc['machine']['date']}",
+                (1020, H - 32), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), img)
+
+
+def long_run(model, minutes: float, out_dir: Path, log=print) -> dict:
+    """Stream an M-minute 1080p H.264 video (d13 looped, scaled and padded) with the bench edit; RSS per minute."""
+    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.sources import FileStream
+    from workbench.video.encode import VideoEncoder, ffmpeg_exe
+
+    v = prepare_video(VIDEOS[0], model)
+    src_path = out_dir / f"long_{minutes:g}min_1080p.mp4"
+    if not src_path.exists():
+        tmp = src_path.with_suffix(".part.mp4")
+        cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-stream_loop", "-1", "-i", str(v["video"]),
+               "-t", str(60 * minutes), "-an", "-vf", "scale=-2:1080,pad=1920:1080:(ow-iw)/2:0:color=gray",
+               "-c:v", "libx264", "-preset", "ultrafast", "-crf", "23", "-pix_fmt", "yuv420p", str(tmp)]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True)
+        tmp.rename(src_path)
+        log(f"  made {src_path} in {time.perf_counter() - t0:.0f} s")
+    src = FileStream(src_path)
+    focal = v["perf"].focal * 1080 / int(v["perf"].image_size[1])
+    ed = StreamEditor(model, v["edit"], (src.width, src.height), StreamSettings(focal=focal, report_every=10.0))
+    with VideoEncoder(out_dir / "long_1080p_edited.mp4", src.fps, (src.width, src.height)) as enc:
+        s = run_stream(src, ed, enc, report=lambda line: log("  " + line.splitlines()[0]))
+    t = np.array([x[0] for x in s.rss_mb])
+    r = np.array([x[1] for x in s.rss_mb])
+    after = t >= min(60.0, t[-1] / 2)
+    slope = float(np.polyfit(t[after] / 60, r[after], 1)[0]) if after.sum() >= 2 else float("nan")
+    per_min = [float(r[np.argmin(np.abs(t - 60 * k))]) for k in range(int(t[-1] // 60) + 1)]
+    return {"minutes": minutes, "frames": s.frames_out, "fps": s.fps, "rss_start_mb": float(r[0]),
+            "rss_first_minute_mb": float(r[np.argmin(np.abs(t - 60))]), "rss_end_mb": float(r[-1]),
+            "rss_per_minute_mb": per_min, "slope_mb_per_min": slope, "peak_rss_mb": s.peak_rss_mb,
+            "cpu_s": s.cpu, "ms": s.ms}
+
+
+def run(args) -> int:
+    from workbench.evaluate.bench_fit import _eos
+    from workbench.model.sfm import load_model
+
+    t_start = time.perf_counter()
+    out_dir = Path(args.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model = load_model()
+    peer = None if args.no_eos else _eos(model)
+    if peer is None:
+        print("eos-py not installed (pip install -e .[bench]) or --no-eos: the eos peer column is marked missing")
+    print(f"measuring: {', '.join(args.videos)} at {', '.join(f'{h}p' for h in args.heights)}, "
+          f"{args.frames} frames, {args.repeats} repeats")
+    doc = measure(model, heights=tuple(args.heights), videos=tuple(args.videos), n_frames=args.frames,
+                  repeats=args.repeats, peer=peer, out_dir=out_dir)
+    if args.long_minutes:
+        print(f"long stream: {args.long_minutes} min of 1080p")
+        doc["memory"] = long_run(model, args.long_minutes, out_dir)
+        doc["peak_rss_mb"] = max(doc["peak_rss_mb"], doc["memory"]["peak_rss_mb"])
+    doc["seconds"] = time.perf_counter() - t_start
+    print("\n== runtime per frame (paper's Table 2), d13 and d18 scaled and padded to 16:9; ours [min-max] "
+          "(paper, ours/paper) ==")
+    print(format_table(doc))
+    json_path = Path(args.json) if args.json else out_dir / "runtime.json"
+    with open(json_path, "w") as fh:
+        json.dump(doc, fh, indent=1, default=float)
+    chart(doc, out_dir / "runtime.png")
+    print(f"wrote {json_path} and {out_dir / 'runtime.png'}")
+    print(f"(bench took {doc['seconds']:.0f} s)")
+    return 0
