@@ -30,7 +30,7 @@ SMALL_FRAMES = (0, 60)
 SKETCH_FRAME = 40
 
 
-def example_args(name: str, doc: str, *, performance: bool = True) -> argparse.Namespace:
+def example_args(name: str, doc: str, *, performance: bool = True, options=None) -> argparse.Namespace:
     """Parse the example's command line; ``args.out`` is a created :class:`pathlib.Path`.
 
     Parameters
@@ -41,6 +41,8 @@ def example_args(name: str, doc: str, *, performance: bool = True) -> argparse.N
         The example's docstring (the ``--help`` text).
     performance : bool
         Offer ``--performance FILE`` (examples that use a fit of d18).
+    options : callable, optional
+        Called with the :class:`argparse.ArgumentParser` to add the example's own options.
     """
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("out/examples") / name, help="output folder")
@@ -48,6 +50,8 @@ def example_args(name: str, doc: str, *, performance: bool = True) -> argparse.N
                                                         f"{SMALL_FRAMES[1] - 1}")
     if performance:
         p.add_argument("--performance", type=Path, help="reuse this fit of d18 (from `workbench fit`)")
+    if options is not None:
+        options(p)
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     return args
