@@ -96,6 +96,7 @@ import numba
 import numpy as np
 
 from workbench.core.camera import R_FRONTAL
+from workbench.core.cache import digest, per_mesh
 from workbench.render.raster import Raster, rasterize
 
 #: The kinds of line (the order of :func:`extract_contours`'s output).
@@ -443,36 +444,8 @@ def _occluder_depth(q, faces, uv, zr, F, cs, gw, gh, start, items, indptr, nbr, 
 # Scene: everything the extractors share for one mesh and camera
 
 
-_MESH_CACHE: dict = {}
-
-
-def _digest(a: np.ndarray) -> str:
-    """Hash of an array's contents (a :func:`_per_mesh` key)."""
-    import hashlib
-
-    return hashlib.sha1(np.ascontiguousarray(a).tobytes()).hexdigest()
-
-
-def _per_mesh(name: str, digests: tuple, compute):
-    """``compute()`` for the mesh arrays with these :func:`_digest` values, cached for the last few meshes.
-
-    Curvature, normals and topology depend on the mesh only, not on the view; orbiting one mesh (the
-    GUI, the bench's views, a refinement's before and after) reuses them.
-    """
-    key = (name,) + tuple(digests)
-    if key not in _MESH_CACHE:
-        value = compute()
-        for a in value if isinstance(value, tuple) else (value,):
-            if isinstance(a, np.ndarray):
-                a.setflags(write=False)
-        if len(_MESH_CACHE) >= 16:
-            _MESH_CACHE.pop(next(iter(_MESH_CACHE)))
-        _MESH_CACHE[key] = value
-    return _MESH_CACHE[key]
-
-
 def _principal_curvature(V: np.ndarray, F: np.ndarray, radius: int, digests: tuple | None = None) -> tuple:
-    """``(k1, k2, d1)`` of a mesh (see :attr:`Scene.curvature`), cached (:func:`_per_mesh`)."""
+    """``(k1, k2, d1)`` of a mesh (see :attr:`Scene.curvature`), cached (:func:`workbench.core.cache.per_mesh`)."""
     import igl
 
     def compute():
@@ -485,17 +458,17 @@ def _principal_curvature(V: np.ndarray, F: np.ndarray, radius: int, digests: tup
             k2[bad] = np.nan
         return k1, k2, d1
 
-    return _per_mesh(f"curvature{int(radius)}", digests or (_digest(V), _digest(F)), compute)
+    return per_mesh(f"curvature{int(radius)}", digests or (digest(V), digest(F)), compute)
 
 
-def _near_keys(F: np.ndarray, n: int, digest: str) -> np.ndarray:
+def _near_keys(F: np.ndarray, n: int, key: str) -> np.ndarray:
     """Sorted keys ``a * n + b`` of vertex pairs that are equal or joined by an edge (cached per ``F``)."""
     def compute():
         E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
         keys = np.concatenate([E[:, 0] * n + E[:, 1], E[:, 1] * n + E[:, 0], np.arange(n) * (n + 1)])
         return np.unique(keys)
 
-    return _per_mesh(f"near{n}", (digest,), compute)
+    return per_mesh(f"near{n}", (key,), compute)
 
 
 class Scene:
@@ -544,8 +517,8 @@ class Scene:
         self.uv = cam.project(self.V)
         self.zr = X[:, 2] + self.depth_offset
         self.tol = depth_tol * self.diag
-        self._digests = (_digest(self.V), _digest(self.F))
-        self.normals = _per_mesh("normals", self._digests, lambda: _normalize(
+        self._digests = (digest(self.V), digest(self.F))
+        self.normals = per_mesh("normals", self._digests, lambda: _normalize(
             np.asarray(igl.per_vertex_normals(self.V, self.F), dtype=np.float64)))
         a, b, c = (self.V[self.F[:, k]] for k in range(3))
         cr = np.cross(b - a, c - a)
@@ -672,7 +645,7 @@ class Scene:
             a, b = keys // n, keys % n
             return np.searchsorted(a, np.arange(n + 1)).astype(np.int64), b.astype(np.int64)
 
-        return _per_mesh(f"adjacency{n}", self._digests[1:], compute)
+        return per_mesh(f"adjacency{n}", self._digests[1:], compute)
 
     @cached_property
     def _grid(self) -> tuple:
@@ -1037,14 +1010,14 @@ def suggestive_contours(V: np.ndarray, F: np.ndarray, cam: Camera, *, threshold:
     return _clean(_from_chains(sc, _zero_crossing_chains(sc, kr, keep), "suggestive", step_px, hidden))
 
 
-def boundary_chains(F: np.ndarray, digest: str | None = None) -> list:
+def boundary_chains(F: np.ndarray, key: str | None = None) -> list:
     """Boundary loops of a mesh: list of (vertex ids (m,), face of each boundary edge (m - 1,)).
 
-    Closed loops end at their first vertex. Cached per ``F`` (:func:`_per_mesh`; ``digest``: its
-    :func:`_digest` if known).
+    Closed loops end at their first vertex. Cached per ``F`` (:func:`workbench.core.cache.per_mesh`; ``key``: its
+    :func:`workbench.core.cache.digest` if known).
     """
     F = np.asarray(F, dtype=np.int64)
-    return list(_per_mesh("boundary", (digest or _digest(F),), lambda: tuple(_boundary_chains(F))))
+    return list(per_mesh("boundary", (key or digest(F),), lambda: tuple(_boundary_chains(F))))
 
 
 def _boundary_chains(F: np.ndarray) -> list:

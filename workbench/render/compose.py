@@ -29,7 +29,7 @@ import cv2
 import numba
 import numpy as np
 
-from workbench.render.isomap import extract_isomap, texture_pixels
+from workbench.render.isomap import extract_isomap, texture_pixels, texture_raster
 from workbench.render.raster import rasterize
 
 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-raster")
@@ -107,9 +107,9 @@ def facing_weight(X: np.ndarray, F: np.ndarray, texcoords: np.ndarray, size: int
     n = np.cross(B - A, C - A)
     c = (A + B + C) / 3
     cos = -np.einsum("ij,ij->i", n, c) / np.maximum(np.linalg.norm(n, axis=1) * np.linalg.norm(c, axis=1), 1e-12)
-    tex = rasterize(texture_pixels(texcoords, size), np.ones(len(texcoords)), F, size, size)
+    tri, _, cov = texture_raster(texcoords, F, size)
     w = np.zeros((size, size))
-    w[tex.mask] = np.maximum(cos[tex.triangle[tex.mask]], 0.0)
+    w[cov] = np.maximum(cos[tri], 0.0)
     return w
 
 

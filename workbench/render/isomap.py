@@ -21,6 +21,32 @@ def texture_pixels(texcoords: np.ndarray, size: int) -> np.ndarray:
     return np.asarray(texcoords, dtype=np.float64) * size - 0.5
 
 
+def texture_raster(texcoords: np.ndarray, F: np.ndarray, size: int):
+    """The mesh rasterized in texture space at ``size`` texels (a :class:`Raster`), cached per layout.
+
+    It depends on the texture layout only, so one raster serves every frame of a video.
+
+    Returns
+    -------
+    triangle : (n,) int
+        Triangle of each covered texel, in row-major texel order.
+    bary : (n, 3) float64
+        Its (affine) barycentric coordinates.
+    mask : (size, size) bool
+        The covered texels.
+    """
+    from workbench.core.cache import digest, per_mesh
+
+    F = np.asarray(F, dtype=np.int64)
+
+    def compute():
+        tex = rasterize(texture_pixels(texcoords, size), np.ones(len(texcoords)), F, size, size)
+        cov = tex.mask
+        return tex.triangle[cov].astype(np.int64), tex.bary[cov].astype(np.float64), cov
+
+    return per_mesh(f"texture{int(size)}", (digest(np.asarray(texcoords, np.float64)), digest(F)), compute)
+
+
 def _screen_bary(b: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Screen-space barycentrics of a surface point with 3D barycentrics ``b`` (..., 3), vertex depths ``z``.
 
@@ -83,10 +109,7 @@ def extract_isomap(
     uv = np.asarray(uv, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     h, w = frame.shape[:2]
-    tex = rasterize(texture_pixels(texcoords, size), np.ones(len(texcoords)), F, size, size)
-    cov = tex.mask
-    tri = tex.triangle[cov]
-    b = tex.bary[cov].astype(np.float64)  # affine in texture space = affine on the 3D triangle
+    tri, b, cov = texture_raster(texcoords, F, size)  # b: affine in texture space = affine on the 3D triangle
     P = np.einsum("nk,nkc->nc", b, X_cam[F[tri]])  # (n, 3) surface points
     l = _screen_bary(b, X_cam[F[tri], 2])
     p = np.einsum("nk,nkc->nc", l, uv[F[tri]])  # (n, 2) their pixel positions
