@@ -5,7 +5,7 @@ fills the texels a frame cannot see (turned away, occluded) from the video's mea
 
     python examples/isomaps.py [--out DIR] [--small] [--performance FILE]
 
-writes DIR/isomaps.jpg (four 256x256 panels) for frame 140 (frame 40 with --small).
+writes DIR/isomaps.jpg (four 256x256 panels) for frame 140 (frame 59 with --small).
 """
 
 import cv2
@@ -25,7 +25,7 @@ perf = d18_performance(args, model)
 src = open_frames(demo_video())
 mean, seen = mean_isomap(src, perf, model.texcoords, 256)  # from up to 60 frames spread over the fit
 
-t = 40 if args.small else 140
+t = min(140, perf.n_frames - 1)  # mouth wide open (the last frame of a --small fit)
 first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
 X = perf.camera_vertices(t)  # frame t's mesh in camera space (mm)
 iso, mask = extract_isomap(src.read(first + t), X, perf.project(X), perf.triangles, model.texcoords, 256)

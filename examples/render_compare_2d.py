@@ -46,7 +46,7 @@ streams = [original.frames(first + start, first + stop)] + [open_frames(args.out
                                                               for n in renders]
 labels = ("original", "ours (3D)", "2D MLS baseline")
 EVERY = 4  # content distance on every 4th frame: a face embedding takes about 0.1 s
-stills = {SKETCH_FRAME, stop - 1 if args.small else 140}
+stills = {SKETCH_FRAME, min(140, stop - 1)}  # the sketched frame and one with the mouth wide open
 rows, panels = [], {label: [] for label in labels}
 with VideoEncoder(args.out / "compare.mp4", original.fps, (3 * original.width, original.height)) as enc:
     for t, frames in zip(range(start, stop), zip(*streams)):

@@ -1,4 +1,4 @@
-"""Sketch an edit on frame 40 of d18 from a stroke file, transfer it to the identity, draw both.
+"""Sketch an edit on a frame of d18 from a stroke file, transfer it to the identity, draw both.
 
 The library calls behind ``workbench sketch`` and ``workbench edit``: the strokes are matched
 to landmark groups (the HMM of sec. 5), the matched groups deformed (eq. 7), and the landmark
@@ -6,15 +6,18 @@ edit lifted to 3D and transferred to the identity mesh (sec. 6).
 
     python examples/sketch_edit.py [--strokes FILE.json] [--out DIR] [--small] [--performance FILE]
 
-writes DIR/sketch_40.png (the strokes in their group's colour, landmarks before in green and
-after in red | the edited mesh on frame 40 | the edited mesh on a later frame) and
+The default stroke file is the demo's, drawn on frame 40 (docs/formats.md describes the format).
+Writes DIR/sketch_<frame>.png (the strokes in their group's colour, landmarks before in green
+and after in red | the edited mesh on that frame | the edited mesh on a later frame) and
 DIR/identity_edit.npz, the file `workbench render` and `workbench contours` take.
 """
+
+from pathlib import Path
 
 import cv2
 import numpy as np
 
-from _common import SKETCH_FRAME, d18_performance, example_args, wrote
+from _common import d18_performance, example_args, wrote
 from workbench.core.paths import demo_strokes, demo_video
 from workbench.model.landmarks import load_groups
 from workbench.model.sfm import load_model
@@ -25,11 +28,12 @@ from workbench.video.io import open_frames
 from workbench.viz.overlay import draw_overlay
 from workbench.viz.sketch_view import draw_sketch
 
-args = example_args("sketch_edit", __doc__)
+args = example_args("sketch_edit", __doc__, options=lambda p: p.add_argument(
+    "--strokes", type=Path, default=demo_strokes(), help="stroke file (default: the demo's, on frame 40)"))
 model = load_model()
 perf = d18_performance(args, model)
-t0 = SKETCH_FRAME
-strokes = load_sketch(demo_strokes())  # a stroke file as the GUI writes it (docs/formats.md)
+strokes = load_sketch(args.strokes)  # a stroke file as the GUI writes it
+t0 = strokes.frame  # the frame it was drawn on (a row of the Performance)
 
 # 1. Map: each stroke to a landmark group, then deform the matched groups towards their strokes.
 groups = load_groups()
@@ -50,7 +54,7 @@ wrote(args.out / "identity_edit.npz")
 #    moves with that frame's expression and head pose.
 src = open_frames(demo_video())
 first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
-later = perf.n_frames - 1 if args.small else 140
+later = min(140, perf.n_frames - 1)  # mouth wide open (the last frame of a --small fit)
 panels = [draw_sketch(src.read(first + t0), sketch.to_json(), groups.names)]
 for t in (t0, later):
     panel = draw_overlay(src.read(first + t), perf, t, identity_vertices=edit.edited_identity_vertices)
