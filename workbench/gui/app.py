@@ -36,6 +36,9 @@ from workbench.gui.workers import Job, JobRunner
 
 CONTOUR_KINDS = ("silhouette", "occluding", "suggestive", "boundary", "feature")
 MESH_MODES = ("original", "edited", "both")
+#: While the frame changes fast (playing, dragging), the mesh view renders at most this often: its
+#: software-OpenGL render would otherwise halve the frame view's rate on a small machine.
+MESH_INTERVAL_S = 0.1
 VIDEO_FILTER = "Videos and projects (*.mp4 *.avi *.mov *.mkv *.webm *.wbproj *.png *.jpg);;All files (*)"
 
 
@@ -129,6 +132,10 @@ class MainWindow(QMainWindow):
         self._refresh_timer.setSingleShot(True)
         self._refresh_timer.setInterval(0)
         self._refresh_timer.timeout.connect(self._refresh)
+        self._mesh_timer = QTimer(self)
+        self._mesh_timer.setSingleShot(True)
+        self._mesh_timer.timeout.connect(self._refresh)
+        self._last_mesh = 0.0
         self._play_timer = QTimer(self)
         self._play_timer.timeout.connect(self._play_step)
         self._contour_timer = QTimer(self)  # contours wait until the mesh stops changing for a moment
@@ -172,6 +179,7 @@ class MainWindow(QMainWindow):
         # -- the three views
         self.frame_view = FrameView()
         self.frame_view.strokeDrawn.connect(self._stroke_drawn)
+        self.frame_view.resized.connect(lambda: self._mark("frame"))  # the preview is made at the view's size
         self.chk_landmarks = self._check("Landmarks", True, self._overlay_toggled, "detected landmarks (L)")
         self.chk_wireframe = self._check("Wireframe", True, self._overlay_toggled, "fitted mesh wireframe (W)")
         self.chk_strokes = self._check("Strokes", True, self._overlay_toggled, "strokes, coloured by group (S)")
@@ -193,6 +201,7 @@ class MainWindow(QMainWindow):
 
         self.contour_view = ContourView()
         self.contour_view.eraseDrawn.connect(self._erase_drawn)
+        self.contour_view.resized.connect(self._schedule_contours)
         self.contour_view.redrawDrawn.connect(lambda pts: self._update_enabled())
         self.kind_checks = {}
         for k in CONTOUR_KINDS:
@@ -647,9 +656,10 @@ class MainWindow(QMainWindow):
     def refresh_now(self) -> None:
         """Update every dirty view at once (tests and screenshots call it instead of waiting)."""
         self._refresh_timer.stop()
-        self._refresh()
+        self._mesh_timer.stop()
+        self._refresh(force=True)
 
-    def _refresh(self) -> None:
+    def _refresh(self, force: bool = False) -> None:
         s = self.session
         if s is None:
             return
@@ -660,19 +670,27 @@ class MainWindow(QMainWindow):
         if "frame" in dirty or "strokes" in dirty:
             self._update_frame_view(t)
         if "mesh" in dirty:
-            self._update_mesh_view(t)
+            wait = self._last_mesh + MESH_INTERVAL_S - time.monotonic()
+            if wait > 0 and not force:
+                self._dirty.add("mesh")
+                self._mesh_timer.start(int(1000 * wait) + 1)
+            else:
+                self._update_mesh_view(t)
+                self._last_mesh = time.monotonic()
         self.lbl_frame.setText(f"frame {t} / {s.perf.n_frames - 1}   fit: {s.frame_status(t)}")
         self._update_enabled()
 
     def _update_frame_view(self, t: int) -> None:
         s, fv = self.session, self.frame_view
+        ratio = fv.devicePixelRatioF()
+        scale = self.composer.display_scale(int(fv.width() * ratio), int(fv.height() * ratio))
         try:
             img, rendered = self.composer.compose(t, edited=self.chk_edit.isChecked(),
-                                                  wireframe=self.chk_wireframe.isChecked())
+                                                  wireframe=self.chk_wireframe.isChecked(), scale=scale)
         except WorkbenchError as exc:
             self.status(str(exc))
             return
-        fv.set_image(img)
+        fv.set_image(img, size=(s.source.width, s.source.height))
         fv.landmarks = s.perf.landmarks[t] if s.perf.valid[t] else None
         fv.residual = (s.perf.fitted_landmarks[t], s.perf.landmarks[t]) if s.perf.valid[t] else None
         on_sketch = t == s.sketch.frame

@@ -72,34 +72,54 @@ class FrameCache:
             self._cap = None
 
 
-def front_edges(X: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Unique edges (M, 2) of the triangles of camera-space mesh ``X`` that face the camera."""
-    from workbench.viz.overlay import mesh_edges
-
+def front_faces(X: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(F,) bool: the triangles of camera-space mesh ``X`` that face the camera."""
     n = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
-    return mesh_edges(F[np.einsum("ij,ij->i", n, X[F[:, 0]]) < 0])
+    return np.einsum("ij,ij->i", n, X[F[:, 0]]) < 0
 
 
-def draw_wireframe(image: np.ndarray, uv: np.ndarray, edges: np.ndarray, colour=MESH, alpha: float = 0.35) -> None:
-    """Blend the edges of a projected mesh into ``image`` in place (only its bounding box is touched)."""
+def draw_wireframe(image: np.ndarray, uv: np.ndarray, triangles: np.ndarray, colour=MESH,
+                   alpha: float = 0.35) -> None:
+    """Blend the outlines of projected ``triangles`` (k, 3) into ``image`` in place (only their box is touched).
+
+    The triangles go to OpenCV as one (k, 3, 2) array: a list of per-edge arrays (as
+    :func:`workbench.viz.overlay.draw_overlay` builds) costs several times more at 720p, which
+    matters when scrubbing. Shared edges are drawn twice, on one layer, so they look the same.
+    """
     h, w = image.shape[:2]
-    ok = np.all(np.isfinite(uv), axis=1)
-    if not ok.any():
+    if not len(triangles):
         return
-    x0, y0 = np.clip(np.floor(uv[ok].min(0)).astype(int) - 2, 0, [w, h])
-    x1, y1 = np.clip(np.ceil(uv[ok].max(0)).astype(int) + 3, 0, [w, h])
+    P = uv[triangles]
+    if not np.all(np.isfinite(P)):
+        P = P[np.all(np.isfinite(P), axis=(1, 2))]
+    x0, y0 = np.clip(np.floor(P.reshape(-1, 2).min(0)).astype(int) - 2, 0, [w, h])
+    x1, y1 = np.clip(np.ceil(P.reshape(-1, 2).max(0)).astype(int) + 3, 0, [w, h])
     if x1 <= x0 or y1 <= y0:
         return
     box = image[y0:y1, x0:x1]
     layer = box.copy()
     sub = 4  # fixed-point sub-pixel bits of cv2's drawing
-    pts = np.round((uv[edges] - [x0, y0]) * (1 << sub)).astype(np.int32)
-    cv2.polylines(layer, list(pts), False, colour, 1, cv2.LINE_AA, sub)
+    cv2.polylines(layer, np.round((P - [x0, y0]) * (1 << sub)).astype(np.int32), True, colour, 1, cv2.LINE_AA, sub)
     cv2.addWeighted(layer, alpha, box, 1 - alpha, 0.0, dst=box)
+
+
+def scaled_performance(perf, k: float):
+    """A shallow copy of ``perf`` whose camera makes images ``k`` times the size (pixel centres at integers)."""
+    import copy
+
+    p = copy.copy(perf)
+    p.focal = perf.focal * k
+    p.principal_point = (np.asarray(perf.principal_point, float) + 0.5) * k - 0.5
+    p.image_size = np.round(np.asarray(perf.image_size) * k).astype(int)
+    return p
 
 
 class FrameComposer:
     """The picture of the frame view for a frame: the frame (or the edited frame) and the wireframe.
+
+    The picture can be made at a ``scale`` below 1 (the view's size): the edit is then rendered
+    into the downscaled frame with the camera scaled to match, which costs a fraction of a
+    full-resolution render (the frame view never shows more pixels than it has).
 
     Parameters
     ----------
@@ -114,6 +134,7 @@ class FrameComposer:
         self.stable = stabilised(session.perf, self.settings.stabilise_sigma)
         self._renderer: FaceRenderer | None = None
         self._renderer_key = None
+        self._scaled: dict = {}
 
     def frame(self, t: int) -> np.ndarray:
         return self.cache.get(self.session.first_frame + t)
@@ -130,29 +151,53 @@ class FrameComposer:
             self._renderer_key = key
         return self._renderer
 
-    def edited_frame(self, t: int) -> np.ndarray | None:
-        """Frame t with the edit rendered into it (no background warp); None if it cannot be yet."""
+    def display_scale(self, width: int, height: int) -> float:
+        """The scale (at most 1) at which the frame fits ``width`` x ``height`` pixels; exact in y."""
+        w, h = self.session.source.width, self.session.source.height
+        k = min(1.0, width / w, height / h)
+        return 1.0 if k >= 1.0 else max(round(k * h), 1) / h
+
+    def _perfs(self, k: float) -> tuple:
+        """(the stabilised, the raw Performance) with cameras for images at scale k."""
+        if k == 1.0:
+            return self.stable, self.session.perf
+        if k not in self._scaled:
+            self._scaled = {k: (scaled_performance(self.stable, k), scaled_performance(self.session.perf, k))}
+        return self._scaled[k]
+
+    def frame_at(self, t: int, k: float) -> np.ndarray:
+        """Frame t at scale k (read-only at k = 1: the cached frame itself)."""
+        frame = self.frame(t)
+        if k == 1.0:
+            return frame
+        h, w = frame.shape[:2]
+        return cv2.resize(frame, (int(round(w * k)), int(round(h * k))), interpolation=cv2.INTER_AREA)
+
+    def edited_frame(self, t: int, k: float = 1.0) -> np.ndarray | None:
+        """Frame t (at scale k) with the edit rendered into it (no background warp); None if it cannot be yet."""
         s, r = self.session, self.renderer()
         if s.edit is None or r is None or not s.perf.valid[t]:
             return None
-        p = self.stable
+        frame, p = self.frame_at(t, k), self._perfs(k)[0]
         X = p.camera_vertices(t)
         X_hat = p.camera_vertices(t, s.edit.edited_identity_vertices, s.edit.edited_expression_basis)
-        frame = self.frame(t)
         if self.settings.mode == "isomap":
             r.set_frame_isomap(frame, X, p.project(X))
         return r.render(frame, X, X_hat, p.focal, p.principal_point).image
 
-    def compose(self, t: int, *, edited: bool, wireframe: bool) -> tuple[np.ndarray, bool]:
-        """(BGR image, whether the edit is rendered in it) for frame t."""
+    def compose(self, t: int, *, edited: bool, wireframe: bool, scale: float = 1.0) -> tuple[np.ndarray, bool]:
+        """(BGR image at ``scale``, whether the edit is rendered in it) for frame t."""
         s = self.session
-        out = self.edited_frame(t) if edited else None
+        out = self.edited_frame(t, scale) if edited else None
         rendered = out is not None
+        if out is None:
+            out = self.frame_at(t, scale)
         if wireframe and s.perf.valid[t]:
-            if out is None:
-                out = self.frame(t).copy()
-            ident = s.edit.edited_identity_vertices if (edited and s.edit is not None) else None
-            basis = s.edit.edited_expression_basis if (edited and s.edit is not None) else None
-            X = s.perf.camera_vertices(t, ident, basis)
-            draw_wireframe(out, s.perf.project(X), front_edges(X, s.perf.triangles))
-        return (self.frame(t) if out is None else out), rendered
+            out = out if out.flags.writeable else out.copy()
+            e = s.edit if edited else None
+            p = self._perfs(scale)[1]
+            X = p.camera_vertices(t, None if e is None else e.edited_identity_vertices,
+                                  None if e is None else e.edited_expression_basis)
+            F = s.perf.triangles
+            draw_wireframe(out, p.project(X), F[front_faces(X, F)])
+        return out, rendered

@@ -52,6 +52,7 @@ class ImageView(QWidget):
     """
 
     strokeDrawn = Signal(object, object)
+    resized = Signal()
 
     def __init__(self, parent=None, *, background=(40, 40, 40)):
         super().__init__(parent)
@@ -60,6 +61,7 @@ class ImageView(QWidget):
         self.setMouseTracking(True)
         self._bg = QColor(*background)
         self._array: np.ndarray | None = None  # keeps the QImage's memory alive
+        self._size = (0, 0)
         self._qimage: QImage | None = None
         self.drawing_enabled = True
         self.pen_colour = QColor(255, 255, 255)
@@ -69,18 +71,24 @@ class ImageView(QWidget):
 
     # -- image -------------------------------------------------------------------------------------
 
-    def set_image(self, image: np.ndarray, *, bgr: bool = True) -> None:
-        """Show an (h, w, 3) uint8 image (BGR unless ``bgr`` is False); the widget repaints soon."""
+    def set_image(self, image: np.ndarray, *, bgr: bool = True, size: tuple | None = None) -> None:
+        """Show an (h, w, 3) uint8 image (BGR unless ``bgr`` is False); the widget repaints soon.
+
+        ``size`` (width, height): the pixel grid the image stands for, when it was made smaller
+        than that (a preview at the view's resolution); overlays and strokes stay in that grid.
+        """
         img = np.ascontiguousarray(image)
         h, w = img.shape[:2]
         fmt = QImage.Format.Format_BGR888 if bgr else QImage.Format.Format_RGB888
         self._array = img
+        self._size = (w, h) if size is None else (int(size[0]), int(size[1]))
         self._qimage = QImage(img.data, w, h, int(img.strides[0]), fmt)
         self.update()
 
     @property
     def image_size(self) -> tuple[int, int]:
-        return (0, 0) if self._array is None else (self._array.shape[1], self._array.shape[0])
+        """(width, height) of the image's pixel grid (see :meth:`set_image`)."""
+        return (0, 0) if self._array is None else self._size
 
     def image_rect(self) -> tuple[float, float, float]:
         """(offset x, offset y, scale) of the image in the widget."""
@@ -110,7 +118,7 @@ class ImageView(QWidget):
         if self._qimage is not None:
             ox, oy, s = self.image_rect()
             w, h = self.image_size
-            p.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, s < 1.0)
+            p.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, s * w < 0.99 * self._array.shape[1])
             p.drawImage(QRectF(ox, oy, w * s, h * s), self._qimage)
             p.setRenderHint(QPainter.RenderHint.Antialiasing, True)
             p.setTransform(self.image_transform())
@@ -123,6 +131,10 @@ class ImageView(QWidget):
 
     def paint_overlays(self, p: QPainter) -> None:
         """Draw overlays in image coordinates (subclasses)."""
+
+    def resizeEvent(self, event) -> None:  # noqa: N802
+        super().resizeEvent(event)
+        self.resized.emit()
 
     @staticmethod
     def _pen(colour: QColor, width: float, dashed: bool = False) -> QPen:
