@@ -35,19 +35,29 @@ def setup(d18_fit, model):
     return perf, sk, edit, cam, lines, sil, (a, b), stroke, px_per_mm, refined, erase
 
 
+def _to_lines(points: np.ndarray, lines: list) -> np.ndarray:
+    """Distance (n,) from each image point to the nearest segment of the polylines."""
+    a = np.vstack([ln.points2d[:-1] for ln in lines])
+    d = np.vstack([np.diff(ln.points2d, axis=0) for ln in lines])
+    t = np.clip(np.einsum("psk,sk->ps", points[:, None] - a[None], d) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+    return np.linalg.norm(points[:, None] - (a[None] + t[..., None] * d[None]), axis=2).min(axis=1)
+
+
 def test_redrawn_contour_follows_the_stroke(setup):
     perf, sk, edit, cam, lines, sil, (a, b), stroke, px_per_mm, refined, _ = setup
-    new = extract_contours(refined.edited_identity_vertices, refined.triangles, cam)
-    pts = np.vstack([ln.points2d for ln in new if ln.kind in ("silhouette", "occluding")])
-    d = np.linalg.norm(stroke[:, None, :] - pts[None], axis=2).min(axis=1) / px_per_mm
+    new = [ln for ln in extract_contours(refined.edited_identity_vertices, refined.triangles, cam)
+           if ln.kind in ("silhouette", "occluding")]
+    d = _to_lines(stroke, new) / px_per_mm
     print(f"redrawn stroke to the re-extracted contour: mean {d.mean():.3f} mm, max {d.max():.3f} mm")
     assert d.mean() < 0.5
-    # Parts of the outline not erased (away from the edited run) stay put: < 0.3 mm.
-    far = np.linalg.norm(sil.points2d[:, None, :] - sil.points2d[None, a:b], axis=2).min(axis=1) > 60
-    keep = sil.points2d[far]
-    e = np.linalg.norm(keep[:, None, :] - pts[None], axis=2).min(axis=1) / px_per_mm
-    print(f"outline away from the edit moved {np.percentile(e, 95):.3f} mm (95th percentile)")
-    assert np.percentile(e, 95) < 0.3
+    # The parts of the line not erased stay put (< 0.3 mm) beyond 10 mm from the erased run
+    # (closer, the line bends from its held part to the redrawn one).
+    far = np.linalg.norm(sil.points2d[:, None, :] - sil.points2d[None, a:b], axis=2).min(axis=1) > 10 * px_per_mm
+    e = _to_lines(sil.points2d[far], new) / px_per_mm
+    print(f"outline 10 mm or more from the erased run moved at most {e.max():.3f} mm "
+          f"(mean {e.mean():.3f} mm, {far.sum()} points)")
+    assert e.max() < 0.3
+    assert refined.meta["refinements"][0]["held"] > 50
 
 
 def test_sketch_constraints_still_hold_and_undo(setup):

@@ -90,8 +90,27 @@ def select_run(polylines: list, erase: dict) -> tuple:
     return best
 
 
+#: The redrawn line's points farther than this (view pixels) from the erased run hold their place.
+HOLD_GAP_PX = 30.0
+#: Every this many of them becomes a constraint (the points are about 2 px apart).
+HOLD_EVERY = 4
+
+
+def held_points(line, a: int, b: int, gap_px: float = HOLD_GAP_PX, every: int = HOLD_EVERY) -> np.ndarray:
+    """Indices of the points of ``line`` outside the erased run ``a:b`` that are held in place.
+
+    Those farther than ``gap_px`` from every erased point, one in ``every``; the
+    gap lets the line bend from its held part to the redrawn one smoothly.
+    """
+    q = line.points2d
+    d = np.linalg.norm(q[:, None, :] - q[None, a:b, :], axis=2).min(axis=1)
+    far = np.flatnonzero(d > gap_px)
+    return far[::max(int(every), 1)]
+
+
 def refine(edit: IdentityEdit, cam, polylines: list, erase: dict, stroke: np.ndarray, *,
-           weights: TransferWeights = REFINE_WEIGHTS, shape_weight: float = 0.05) -> IdentityEdit:
+           weights: TransferWeights = REFINE_WEIGHTS, shape_weight: float = 0.05,
+           hold_gap_px: float | None = HOLD_GAP_PX) -> IdentityEdit:
     """One refinement: the erased run redrawn along ``stroke`` (m, 2) view pixels, the identity re-solved.
 
     Parameters
@@ -105,6 +124,9 @@ def refine(edit: IdentityEdit, cam, polylines: list, erase: dict, stroke: np.nda
         See :func:`select_run`.
     stroke : (m, 2) float
         The redrawn line (at least two points).
+    hold_gap_px : float or None
+        The rest of the redrawn line, beyond this distance from the erased run, is held where it is
+        (:func:`held_points`), so that what the user did not erase does not move. None: not held.
 
     Returns
     -------
@@ -135,12 +157,19 @@ def refine(edit: IdentityEdit, cam, polylines: list, erase: dict, stroke: np.nda
     else:
         Xh = np.column_stack([(fitted - cam.c) * X[:, 2:3] / cam.f, X[:, 2]])
     targets = (Xh - cam.t) @ cam.R
-    faces = np.r_[edit.constraint_faces, line.faces[a:b]]
-    bary = np.r_[edit.constraint_bary, line.bary[a:b]]
+    new_faces, new_bary = line.faces[a:b], line.bary[a:b]
+    held = held_points(line, a, b, hold_gap_px) if hold_gap_px is not None else np.zeros(0, np.int64)
+    if len(held):  # their surface points now, in identity space
+        new_faces, new_bary = np.r_[new_faces, line.faces[held]], np.r_[new_bary, line.bary[held]]
+        targets = np.r_[targets, np.einsum("nk,nkd->nd", line.bary[held],
+                                           edit.edited_identity_vertices[F[line.faces[held]]])]
+    faces = np.r_[edit.constraint_faces, new_faces]
+    bary = np.r_[edit.constraint_bary, new_bary]
     all_targets = np.r_[edit.targets, targets]
     meta = dict(edit.meta)
     meta["refinements"] = list(meta.get("refinements", [])) + [
-        {"constraints": int(n), "kind": line.kind, "view": cam.to_dict(), "weights": weights.__dict__}]
+        {"constraints": int(len(new_faces)), "redrawn": int(n), "held": int(len(held)), "kind": line.kind,
+         "view": cam.to_dict(), "weights": weights.__dict__}]
     return _solve(edit, faces, bary, all_targets, weights, meta)
 
 
