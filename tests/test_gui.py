@@ -277,6 +277,18 @@ def test_errors_are_shown_and_the_window_keeps_working(qtbot, d18_dir, tmp_path)
     assert "bad_strokes.json" in w.last_error and "image_size" in w.last_error
     w.apply()  # nothing drawn: a dialog, not a crash
     assert "draw strokes" in w.last_error
+    # A fit that fails (no face in the video) reports the library's message; the open session stays.
+    import cv2
+
+    blank = tmp_path / "blank.avi"
+    vw = cv2.VideoWriter(str(blank), cv2.VideoWriter_fourcc(*"MJPG"), 10, (96, 96))
+    for _ in range(6):
+        vw.write(np.full((96, 96, 3), 128, np.uint8))
+    vw.release()
+    w.start_fit(video=blank)
+    qtbot.waitUntil(lambda: not w.jobs.busy, timeout=30000)
+    assert "blank.avi" in w.last_error and "no face" in w.last_error
+    assert w.session is not None and w.session.video.name == D18.name
 
 
 def test_fit_and_render_in_workers_with_cancel(qtbot, tmp_path):

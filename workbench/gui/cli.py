@@ -16,32 +16,44 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _virtual_display(size: tuple[int, int]):
-    """Start a virtual X screen (Xvfb through pyvirtualdisplay) when there is no screen; None if not needed."""
-    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform in ("win32", "darwin"):
-        return None
+def _has_screen() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("win32", "darwin")
+
+
+def _on_virtual_screen(argv: list, size: tuple[int, int]) -> int:
+    """Run ``workbench gui ARGV`` in a child process on a virtual X screen (Xvfb via pyvirtualdisplay).
+
+    A child, because Qt and VTK keep their X connection until the interpreter exits: stopping the
+    screen under them in the same process ends it with an X I/O error.
+    """
+    import subprocess
+
+    from workbench.core.errors import WorkbenchError
+
     try:
         from pyvirtualdisplay import Display
     except ImportError:
-        return None
-    disp = Display(visible=False, size=(size[0] + 100, size[1] + 100), color_depth=24)
-    disp.start()
-    return disp
+        raise WorkbenchError("no screen (DISPLAY is not set): --screenshot then needs Xvfb and pyvirtualdisplay "
+                             "(pip install pyvirtualdisplay; apt-get install xvfb), or run it under xvfb-run") from None
+    with Display(visible=False, size=(size[0] + 100, size[1] + 100), color_depth=24) as disp:
+        env = dict(os.environ, DISPLAY=disp.new_display_var)
+        return subprocess.call([sys.executable, "-m", "workbench.cli", "gui", *argv], env=env)
 
 
 def cmd_gui(args) -> int:
     from workbench.core.errors import WorkbenchError
 
-    display = _virtual_display(args.size) if args.screenshot else None
+    if not _has_screen():
+        if not args.screenshot:
+            raise WorkbenchError("no screen (DISPLAY is not set): run the window on a desktop, or use "
+                                 "--screenshot PNG to render it on a virtual screen")
+        argv = ["--screenshot", args.screenshot, "--size", f"{args.size[0]}x{args.size[1]}"]
+        return _on_virtual_screen(argv + ([args.input] if args.input else []), args.size)
     try:
-        try:
-            from workbench.gui.app import run
-        except ImportError as exc:
-            raise WorkbenchError(f"the window needs the gui extra (pip install -e \".[gui]\"): {exc}") from None
-        return run(args.input, screenshot=args.screenshot, size=args.size)
-    finally:
-        if display is not None:
-            display.stop()
+        from workbench.gui.app import run
+    except ImportError as exc:
+        raise WorkbenchError(f"the window needs the gui extra (pip install -e \".[gui]\"): {exc}") from None
+    return run(args.input, screenshot=args.screenshot, size=args.size)
 
 
 def add_gui_command(sub) -> None:
