@@ -229,3 +229,27 @@ def test_photo_is_rendered_to_an_image(tmp_path, model):
     with pytest.raises(InputFileError, match="image file"):
         render_video(open_frames(IMAGE_0010), perf, tmp_path / "x.mp4", texcoords=model.texcoords,
                      boundary=model.boundary_loop, edit=edit)
+
+
+@pytest.mark.parametrize("method", ["2d-mls", "2d-tps"])
+def test_2d_warper_plugins_render_the_edit(tmp_path, d18, model, d18_edit, method):
+    """`render --method NAME` takes any installed 2D warper: the lip corners move by the edit (optical flow)."""
+    import cv2
+
+    _, frames = _render(tmp_path, d18, model, f"{method}.mp4", edit=d18_edit, method=method, frames=(40, 41))
+    original = cv2.cvtColor(open_frames(D18).read(40), cv2.COLOR_BGR2GRAY)
+    flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(
+        original, cv2.cvtColor(frames[0], cv2.COLOR_BGR2GRAY), None)
+    L, want = d18_edit.landmarks, d18_edit.edited_landmarks - d18_edit.landmarks
+    got = np.array([flow[int(round(L[k, 1])), int(round(L[k, 0]))] for k in (48, 54)])
+    err = np.linalg.norm(got - want[[48, 54]], axis=1).mean()
+    print(f"{method}: lip corners {err:.2f} px from the drawn {np.linalg.norm(want[[48, 54]], axis=1).mean():.1f} px")
+    assert err < 3.0  # a baseline: MLS on 68 landmarks misses the corners by about 2 px
+
+
+def test_unknown_render_method_names_the_installed_ones(tmp_path, d18, model, d18_edit):
+    from workbench.core.errors import WorkbenchError
+
+    with pytest.raises(WorkbenchError, match="2d-mls"):
+        _render(tmp_path, d18, model, "x.mp4", edit=d18_edit, method="2d-nope", frames=(40, 41))
+    assert not (tmp_path / "x.mp4").exists()

@@ -488,7 +488,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", required=True, help=".mp4 (H.264) or a folder (PNG sequence)")
     r.add_argument("--mode", default="direct", choices=("direct", "isomap"))
     r.add_argument("--background", default="warp", choices=("warp", "none"))
-    r.add_argument("--method", default="3d", choices=("3d", "2d-mls"), help="3d (ours) or the 2D MLS baseline")
+    r.add_argument("--method", default="3d",
+                   help="3d (ours, default) or a 2D warper plugin: 2d-mls (the paper's 2D baseline), 2d-tps")
     r.add_argument("--lossless", action="store_true", help="bit-exact output (large files)")
     r.set_defaults(func=cmd_render)
 

@@ -189,8 +189,9 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         None renders the fit itself (a round trip).
     settings : RenderSettings
     background : {"warp", "none"}
-    method : {"3d", "2d-mls"}
-        "2d-mls": the paper's 2D baseline (MLS warp from the landmarks to the edited landmarks).
+    method : str
+        "3d" (ours), or the name of a 2D warper plugin (``workbench.warpers_2d``), e.g. "2d-mls", the
+        paper's 2D baseline (MLS warp from the landmarks to the edited landmarks), or "2d-tps".
     lossless : bool
     frames : (start, stop), optional
         Render only these rows of the Performance (default all).
@@ -207,16 +208,14 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     if method == "3d":
         mean, _ = mean_isomap(src, perf, texcoords, size)
         renderer = FaceRenderer(perf.triangles, texcoords, mean, settings)
-    elif method == "2d-mls":
+    else:
         from workbench.plugins import load
 
         from workbench_plugins.warp2d import propagate_edit
 
-        warper = load("workbench.warpers_2d", "2d-mls", Warper2D)
+        warper = load("workbench.warpers_2d", method, Warper2D)  # names the installed ones if unknown
         if edit is None:
-            raise InputFileError(output, "the 2D baseline needs an edit")
-    else:
-        raise ValueError(f"unknown render method {method!r}")
+            raise InputFileError(output, f"the 2D warp {method!r} needs an edit")
     I_hat = None if edit is None else edit.edited_identity_vertices
     B_hat = None if edit is None else edit.edited_expression_basis
     hidden = covered = 0
@@ -234,7 +233,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
             elif not perf.valid[t]:
                 summary.passed_through[t] = perf.meta.get("reasons", {}).get(str(t), "no fit")
                 out = frame
-            elif method == "2d-mls":
+            elif warper is not None:
                 target = propagate_edit(edit.landmarks, edit.edited_landmarks, perf.landmarks[t])
                 t1 = time.perf_counter()
                 out = warper.warp(frame, perf.landmarks[t], target)
