@@ -54,7 +54,7 @@ def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
 
         def keep(i, res, ed=ed, got=got, masks=masks):
             got.append(res.image)
-            X, Xh = ed.meshes(ed.last_fit)
+            X, Xh = ed.meshes(res.fit)
             from workbench.render.pipeline import face_hull_mask
 
             masks.append(face_hull_mask(ed._project(Xh), res.image.shape) | face_hull_mask(ed._project(X),

@@ -123,10 +123,10 @@ def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> 
         for bg in ("none", "warp"):
             ed = StreamEditor(model, edit, size, StreamSettings(background=bg, focal=focal, report_every=0))
 
-            def keep(i, res, ed=ed):
+            def keep(i, res):
                 if rep == 0 and bg == "none" and res.face and len(tracked) < 30 and i % 3 == 0:
-                    tracked.append(ed.tracker.previous.copy())
-                    fitted.append(ed.last_fit.fitted_landmarks.copy())
+                    tracked.append(res.landmarks.copy())
+                    fitted.append(res.fit.fitted_landmarks.copy())
 
             s = run_stream(ArrayStream(frames), ed, None, report=None, on_frame=keep)
             if bg == "none":
@@ -361,11 +361,16 @@ def format_table(doc: dict) -> str:
                  f"start, {m['load_average_end'][0]:.1f} at the end (a shared machine: other jobs inflate times)")
     lines.append(f"peak RSS of the bench process: {doc['peak_rss_mb']:.0f} MiB")
     if "memory" in doc:
-        mem = doc["memory"]
-        lines.append(f"long stream: {mem['minutes']} min of 1080p ({mem['frames']} frames, {mem['fps']:.1f} FPS): "
-                     f"RSS {mem['rss_first_minute_mb']:.0f} MiB after 1 min, {mem['rss_end_mb']:.0f} MiB at the end, "
-                     f"slope {mem['slope_mb_per_min']:+.2f} MiB/min, peak {mem['peak_rss_mb']:.0f} MiB")
+        lines.append(format_memory(doc["memory"]))
     return "\n".join(lines)
+
+
+def format_memory(mem: dict) -> str:
+    """One line on the long stream's resident memory."""
+    per_min = ", ".join(f"{x:.0f}" for x in mem["rss_per_minute_mb"])
+    return (f"long stream: {mem['minutes']:g} min of 1080p ({mem['frames']} frames, {mem['fps']:.1f} FPS end to end): "
+            f"RSS {mem['rss_first_minute_mb']:.0f} MiB after 1 min, {mem['rss_end_mb']:.0f} MiB at the end "
+            f"(per minute: {per_min}), slope {mem['slope_mb_per_min']:+.2f} MiB/min, peak {mem['peak_rss_mb']:.0f} MiB")
 
 
 def chart(doc: dict, path: Path) -> None:
@@ -461,6 +466,14 @@ def run(args) -> int:
     peer = None if args.no_eos else _eos(model)
     if peer is None:
         print("eos-py not installed (pip install -e .[bench]) or --no-eos: the eos peer column is marked missing")
+    if args.memory_only:
+        mem = long_run(model, args.long_minutes or 10, out_dir)
+        print(format_memory(mem))
+        path = Path(args.json) if args.json else out_dir / "memory.json"
+        with open(path, "w") as fh:
+            json.dump(mem, fh, indent=1, default=float)
+        print(f"wrote {path}")
+        return 0
     print(f"measuring: {', '.join(args.videos)} at {', '.join(f'{h}p' for h in args.heights)}, "
           f"{args.frames} frames, {args.repeats} repeats")
     doc = measure(model, heights=tuple(args.heights), videos=tuple(args.videos), n_frames=args.frames,
@@ -468,7 +481,6 @@ def run(args) -> int:
     if args.long_minutes:
         print(f"long stream: {args.long_minutes} min of 1080p")
         doc["memory"] = long_run(model, args.long_minutes, out_dir)
-        doc["peak_rss_mb"] = max(doc["peak_rss_mb"], doc["memory"]["peak_rss_mb"])
     doc["seconds"] = time.perf_counter() - t_start
     print("\n== runtime per frame (paper's Table 2), d13 and d18 scaled and padded to 16:9; ours [min-max] "
           "(paper, ours/paper) ==")

@@ -81,4 +81,6 @@ def add_commands(sub) -> None:
     rt.add_argument("--no-eos", action="store_true", help="leave the eos-py peer out")
     rt.add_argument("--long-minutes", type=float, default=0,
                     help="also stream this many minutes of 1080p (d13 looped) and report resident memory")
+    rt.add_argument("--memory-only", action="store_true",
+                    help="only the long stream (--long-minutes, default 10): OUTPUT/memory.json")
     rt.set_defaults(func=_bench_runtime)

@@ -124,12 +124,18 @@ class FrameResult:
         Milliseconds per step (keys of :data:`STEPS` that ran).
     reason : str
         Why the frame passed through unedited (empty when ``face``).
+    fit : FrameFit or None
+        The frame's pose and expression.
+    landmarks : (68, 2) float or None
+        The tracked landmarks.
     """
 
     image: np.ndarray
     face: bool
     ms: dict
     reason: str = ""
+    fit: object = None
+    landmarks: np.ndarray | None = None
 
 
 class StreamEditor:
@@ -195,7 +201,6 @@ class StreamEditor:
         self.anchors = None
         self.frames = 0
         self.edited = 0
-        self.last_fit = None
 
     def meshes(self, fit) -> tuple[np.ndarray, np.ndarray]:
         """Camera-space original and edited meshes (N, 3) of a :class:`FrameFit`."""
@@ -254,11 +259,8 @@ class StreamEditor:
             self._worker.shutdown(wait=True)
             self._worker = None
 
-    def process(self, frame: np.ndarray) -> FrameResult:
-        """Edit one ``(h, w, 3) uint8`` frame."""
-        from workbench.render.background import BackgroundAnchors, warp_background
-        from workbench.render.pipeline import face_hull_mask
-
+    def analyse(self, frame: np.ndarray) -> "FrameAnalysis":
+        """Stage 1 of a frame: landmarks and the fit (tracker and fitter state; one thread at a time)."""
         if frame.shape[:2] != (self.height, self.width):
             raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]}, the stream is {self.width}x{self.height}")
         self.frames += 1
@@ -270,13 +272,22 @@ class StreamEditor:
         ms["landmarks"] = 1000 * (t1 - t0)
         if tr.points is None:
             self.fitter.reset()
-            self.last_fit = None
-            return FrameResult(frame, False, ms, tr.reason)
+            return FrameAnalysis(frame, gray, None, None, None, None, ms, tr.reason)
         fit = self.fitter.fit(tr.points)
-        self.last_fit = fit
         X, X_hat = self.meshes(fit)
+        ms["fit"] = 1000 * (time.perf_counter() - t1)
+        return FrameAnalysis(frame, gray, tr.points, fit, X, X_hat, ms)
+
+    def compose(self, a: "FrameAnalysis") -> FrameResult:
+        """Stage 2 of a frame: mean isomap upkeep, background warp, rendering (renderer and anchor state)."""
+        from workbench.render.background import BackgroundAnchors, warp_background
+        from workbench.render.pipeline import face_hull_mask
+
+        ms = dict(a.ms)
+        if a.fit is None:
+            return FrameResult(a.frame, False, ms, a.reason)
+        frame, X, X_hat = a.frame, a.X, a.X_hat
         t2 = time.perf_counter()
-        ms["fit"] = 1000 * (t2 - t1)
         self._faces += 1
         if self._maintain_mean(frame, X):
             t3 = time.perf_counter()
@@ -287,8 +298,8 @@ class StreamEditor:
             uv = self._project(X)
             face = face_hull_mask(uv, frame.shape)
             if self.anchors is None:
-                self.anchors = BackgroundAnchors(gray, face)
-            pts = self.anchors.update(gray, face)
+                self.anchors = BackgroundAnchors(a.gray, face)
+            pts = self.anchors.update(a.gray, face)
             uv_hat = self._project(X_hat)
             base, _ = warp_background(frame, pts, uv[self.boundary], uv_hat[self.boundary],
                                       face_hull_mask(uv_hat, frame.shape))
@@ -298,7 +309,40 @@ class StreamEditor:
         res = self.renderer.render(base, X, X_hat, self.focal, self.c)
         ms["render"] = 1000 * (time.perf_counter() - t2)
         self.edited += 1
-        return FrameResult(res.image, True, ms)
+        return FrameResult(res.image, True, ms, fit=a.fit, landmarks=a.landmarks)
+
+    def process(self, frame: np.ndarray) -> FrameResult:
+        """Edit one ``(h, w, 3) uint8`` frame (both stages in this thread)."""
+        return self.compose(self.analyse(frame))
+
+
+@dataclass
+class FrameAnalysis:
+    """Stage 1's result for one frame (:meth:`StreamEditor.analyse`).
+
+    Attributes
+    ----------
+    frame : (h, w, 3) uint8
+    gray : (h, w) uint8
+    landmarks : (68, 2) float or None
+        Tracked landmarks; None without a face.
+    fit : FrameFit or None
+    X, X_hat : (N, 3) float or None
+        Camera-space original and edited meshes.
+    ms : dict
+        ``landmarks`` and ``fit`` milliseconds.
+    reason : str
+        Why there is no face.
+    """
+
+    frame: np.ndarray
+    gray: np.ndarray
+    landmarks: np.ndarray | None
+    fit: object
+    X: np.ndarray | None
+    X_hat: np.ndarray | None
+    ms: dict
+    reason: str = ""
 
 
 # ------------------------------------------------------------------------------------------ running
@@ -362,12 +406,15 @@ class StreamSummary:
         Frames out per second over the run after the first ``warmup`` frames.
     ms : dict
         Step -> median milliseconds per frame over the frames after ``warmup`` (the steps of
-        :data:`STEPS`, ``pipeline`` (all steps of a frame), ``decode`` and ``encode``).
+        :data:`STEPS`, ``pipeline`` (the sum of a frame's steps; with two pipeline threads the
+        frame rate can exceed 1000 / pipeline), ``decode`` and ``encode``).
     ms_p90 : dict
         Same keys, 90th percentiles.
     cpu : dict
-        CPU seconds: ``decode``, ``pipeline`` (main thread), ``encode`` (the writer thread),
-        ``encoder_process`` (ffmpeg), ``other`` (render helper thread, numba, ...), ``total``.
+        CPU seconds: ``decode`` (reader thread), ``landmarks+fit`` (stage-1 thread), ``render+bg``
+        (the calling thread), ``encode`` (writer thread), ``encoder_process`` (ffmpeg),
+        ``other`` (the renderer's helper thread, numba workers, the mean-isomap worker), ``total``
+        (this process).
     rss_mb : list of (float, float)
         (seconds since start, resident MiB) sampled at every report and at the end.
     peak_rss_mb : float
@@ -402,8 +449,14 @@ class _Reservoir:
 
 
 def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings: StreamSettings | None = None,
-               report: Callable[[str], None] | None = print, warmup: int = 5, on_frame=None) -> StreamSummary:
-    """Stream ``source`` through ``editor`` into ``sink``: decode, pipeline and encode in three threads.
+               report: Callable[[str], None] | None = print, warmup: int = 5, on_frame=None,
+               overlap: bool = True) -> StreamSummary:
+    """Stream ``source`` through ``editor`` into ``sink``: decode, pipeline and encode in their own threads.
+
+    With ``overlap`` the pipeline itself is two threads: landmarks and fit of frame t+1
+    (:meth:`StreamEditor.analyse`, mostly Python holding the GIL) run while frame t is background
+    warped and rendered (:meth:`StreamEditor.compose`, numba and OpenCV kernels that release it),
+    so both cores stay busy.
 
     Parameters
     ----------
@@ -421,6 +474,8 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
         Frames left out of the medians and the FPS (numba compilation, the SIFT anchors).
     on_frame : callable, optional
         Called as ``on_frame(index, FrameResult)`` in the pipeline thread.
+    overlap : bool
+        Run the two pipeline stages in two threads (default); False: one after the other.
 
     Returns
     -------
@@ -430,11 +485,12 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
     qsize = max(1, int(settings.queue_size))
     q_in: queue.Queue = queue.Queue(maxsize=qsize)
     q_out: queue.Queue = queue.Queue(maxsize=qsize)
+    q_mid: queue.Queue = queue.Queue(maxsize=2)
     summary = StreamSummary()
     times = {k: _Reservoir() for k in (*STEPS, "pipeline", "decode", "encode")}
     lock = threading.Lock()
     state = {"in": 0, "dropped": 0, "out": 0, "error": None, "t_warm": None, "n_warm": 0, "t_last": None}
-    tids = {}
+    tids = {"render": threading.get_native_id()}
     cpu_end = {}
     stop = threading.Event()
 
@@ -476,6 +532,24 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
             cpu_end["decode"] = time.thread_time()
             q_in.put(_END)  # never dropped: the pipeline drains the queue
 
+    def analyser():
+        tids["fit"] = threading.get_native_id()
+        try:
+            while True:
+                item = q_in.get()
+                if item is _END:
+                    break
+                if state["error"] is None and not stop.is_set():
+                    q_mid.put(editor.analyse(item))
+        except BaseException as exc:  # noqa: BLE001
+            state["error"] = state["error"] or exc
+            stop.set()
+            while q_in.get() is not _END:  # let the reader finish
+                pass
+        finally:
+            cpu_end["fit"] = time.thread_time()
+            q_mid.put(_END)
+
     def writer():
         tids["encode"] = threading.get_native_id()
         try:
@@ -514,6 +588,9 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
     main_cpu0 = time.thread_time()
     threads = [threading.Thread(target=reader, name="workbench-decode", daemon=True),
                threading.Thread(target=writer, name="workbench-encode", daemon=True)]
+    if overlap:
+        threads.append(threading.Thread(target=analyser, name="workbench-fit", daemon=True))
+    q_work = q_mid if overlap else q_in
     for t in threads:
         t.start()
     last_report = t_start
@@ -522,12 +599,11 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
     index = 0
     try:
         while True:
-            item = q_in.get()
+            item = q_work.get()
             if item is _END or state["error"] is not None:
                 break
-            t0 = time.perf_counter()
-            res = editor.process(item)
-            dt = 1000 * (time.perf_counter() - t0)
+            res = editor.compose(item) if overlap else editor.process(item)
+            dt = sum(res.ms.values())
             index += 1
             if res.face:
                 summary.edited += 1
@@ -554,12 +630,13 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
         raise
     finally:
         stop.set()
-        # Drain so that the reader can post its end marker, then end the writer.
-        while threads[0].is_alive():
-            try:
-                q_in.get(timeout=0.05)
-            except queue.Empty:
-                pass
+        # Drain so that the reader (and the analyser) can post their end markers, then end the writer.
+        while threads[0].is_alive() or (overlap and threads[2].is_alive()):
+            for q in ((q_in, q_mid) if overlap else (q_in,)):
+                try:
+                    q.get(timeout=0.02)
+                except queue.Empty:
+                    pass
         q_out.put(_END)
         for t in threads:
             t.join()
@@ -581,10 +658,10 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
             summary.ms_p90[k] = float(np.percentile(v, 90))
     total = _cpu_seconds("/proc/self/stat") - cpu0
     main = time.thread_time() - main_cpu0
-    dec, enc = cpu_end.get("decode", 0.0), cpu_end.get("encode", 0.0)
-    summary.cpu = {"decode": dec, "pipeline": main, "encode": enc,
+    dec, enc, fit = cpu_end.get("decode", 0.0), cpu_end.get("encode", 0.0), cpu_end.get("fit", 0.0)
+    summary.cpu = {"decode": dec, "landmarks+fit": fit, "render+bg": main, "encode": enc,
                    "encoder_process": (_cpu_seconds(f"/proc/{pid}/stat") - ff0) if pid else 0.0,
-                   "other": max(total - dec - main - enc, 0.0), "total": total}
+                   "other": max(total - dec - main - enc - fit, 0.0), "total": total}
     summary.rss_mb.append((t_end - t_start, rss_mb()))
     summary.peak_rss_mb = peak_rss_mb()
     if report is not None:
@@ -601,12 +678,12 @@ def _line(t, fps, state, times, qlen, qsize, rss, tids, pid) -> str:
         return f"{np.median(recent):5.1f}"
 
     cpu = {k: _cpu_seconds(f"/proc/self/task/{tid}/stat") for k, tid in tids.items()}
-    ff = f" ffmpeg {_cpu_seconds(f'/proc/{pid}/stat'):.1f}s" if pid else ""
+    ff = f" ffmpeg {_cpu_seconds(f'/proc/{pid}/stat'):.1f}" if pid else ""
     return (f"[{t:6.1f}s] {fps:5.1f} FPS | in {state['in']} out {state['out']} dropped {state['dropped']} "
             f"queue {qlen}/{qsize} | ms landmarks {last('landmarks')} fit {last('fit')} bg {last('background')} "
             f"render {last('render')} = pipeline {last('pipeline')} | decode {last('decode')} encode "
-            f"{last('encode')} (own threads) | CPU decode {cpu.get('decode', 0):.1f}s encode "
-            f"{cpu.get('encode', 0):.1f}s{ff} | RSS {rss:.0f} MiB")
+            f"{last('encode')} (own threads) | CPU s: decode {cpu.get('decode', 0):.1f} fit {cpu.get('fit', 0):.1f} "
+            f"encode {cpu.get('encode', 0):.1f}{ff} | RSS {rss:.0f} MiB")
 
 
 def final_report(s: StreamSummary) -> str:
