@@ -80,8 +80,9 @@ def test_edit_moves_the_image_where_it_was_drawn(tmp_path, d18, model, d18_edit)
     Measured two ways. Dense optical flow (OpenCV DIS) from the original to the rendered frame, read at
     the detected landmarks (end points of the lips, the brow, the jaw, the chin: points whose drawn
     displacement has no sliding along the contour), must agree with the drawn displacement within 2 px.
-    dlib, re-run on the rendered frame (same detector box), must see the raised brow within 2.5 px; it
-    reports only about a third of the widened mouth (its shape prior), which is printed, not asserted.
+    dlib, re-run on the rendered frame (same detector box), must see the raised brow within 2.5 px. Of
+    the widened mouth it reports only about a third (its shape prior): as much as on a control warp that
+    is exact at the landmarks, which is asserted instead.
     """
     import cv2
 
@@ -107,9 +108,17 @@ def test_edit_moves_the_image_where_it_was_drawn(tmp_path, d18, model, d18_edit)
     brow = np.r_[17:22]
     err_brow = np.linalg.norm((after - before)[brow] - want[brow], axis=1).mean()
     width = lambda P: np.linalg.norm(P[54] - P[48])  # noqa: E731
-    print(f"t0 dlib re-detection: brow {err_brow:.2f} px off; mouth wider by {width(after) - width(before):.1f} px "
-          f"(drawn {width(d18_edit.edited_landmarks) - width(L):.1f} px)")
+    # Control: a thin-plate-spline warp that is exact at the landmarks (0.3 px, optical flow) shows dlib
+    # what a perfect 2D edit looks like; it sees the same fraction of the widening there.
+    from workbench.plugins import load
+
+    exact = load("workbench.warpers_2d", "2d-tps").warp(open_frames(D18).read(40), L, d18_edit.edited_landmarks)
+    control = det.landmarks(cv2.cvtColor(exact, cv2.COLOR_BGR2GRAY), box)
+    ours, ctl = width(after) - width(before), width(control) - width(before)
+    print(f"t0 dlib re-detection: brow {err_brow:.2f} px off; mouth wider by {ours:.1f} px "
+          f"(drawn {width(d18_edit.edited_landmarks) - width(L):.1f} px; on the exact TPS warp dlib sees {ctl:.1f} px)")
     assert err_brow < 2.5
+    assert abs(ours - ctl) < 1.5
 
 
 def test_invalid_frames_pass_through_and_mismatch_is_refused(tmp_path, d18, model):
