@@ -117,7 +117,7 @@ def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> 
     focal = perf.focal * h / int(perf.image_size[1])  # the video's camera, scaled with the frames
     size = frames[0].shape[1::-1]
     out = {"fit_ms": [], "landmarks_ms": [], "solve_ms": [], "render_ms": [], "bg_ms": [], "fps": [], "fps_bg": [],
-           "pipeline_ms": [], "pipeline_bg_ms": []}
+           "pipeline_ms": [], "pipeline_bg_ms": [], "cpu_ms": [], "cpu_bg_ms": [], "load": []}
     tracked, fitted = [], []
     for rep in range(repeats):
         for bg in ("none", "warp"):
@@ -129,7 +129,10 @@ def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> 
                     fitted.append(res.fit.fitted_landmarks.copy())
 
             s = run_stream(ArrayStream(frames), ed, None, report=None, on_frame=keep)
+            cpu = 1000 * s.cpu.get("total", np.nan) / max(s.frames_out, 1)  # all threads, per frame
+            out["load"].append(os.getloadavg()[0])
             if bg == "none":
+                out["cpu_ms"].append(cpu)
                 out["landmarks_ms"].append(s.ms.get("landmarks", np.nan))
                 out["solve_ms"].append(s.ms.get("fit", np.nan))
                 out["fit_ms"].append(s.ms.get("landmarks", np.nan) + s.ms.get("fit", np.nan))
@@ -137,6 +140,7 @@ def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> 
                 out["fps"].append(s.fps)
                 out["pipeline_ms"].append(s.ms.get("pipeline", np.nan))
             else:
+                out["cpu_bg_ms"].append(cpu)
                 out["bg_ms"].append(s.ms.get("background", np.nan))
                 out["fps_bg"].append(s.fps)
                 out["pipeline_bg_ms"].append(s.ms.get("pipeline", np.nan))
@@ -296,6 +300,8 @@ def _summarise(doc: dict, heights) -> None:
                     "ours_paper_accounting": 1000 / per_frame,
                     "ours_bg_paper_accounting": 1000 / (per_frame + cells["BG opt."]),
                     "stream_end_to_end": e2e["median"], "stream_end_to_end_bg": e2e_bg["median"],
+                    "cpu_ms_per_frame": pool(h, "cpu_ms")["median"], "cpu_ms_per_frame_bg": pool(h, "cpu_bg_ms")["median"],
+                    "load_average": pool(h, "load")["median"],
                     "target": TARGETS.get(h, {}).get("fps"), "target_bg": TARGETS.get(h, {}).get("fps_bg")}
         floors[res] = {"decode_ms": pool(h, "decode_ms")["median"], "remap_full_frame_ms": pool(h, "remap_ms")["median"]}
         peers[res] = {"eos_fit_ms": pool(h, "eos_ms")["median"],
@@ -332,7 +338,10 @@ def format_table(doc: dict) -> str:
     for key, label in (("ours_paper_accounting", "FPS, paper's accounting"),
                        ("ours_bg_paper_accounting", "FPS w/ BG, paper's accounting"),
                        ("stream_end_to_end", "stream FPS, H.264 in+out (e2e)"),
-                       ("stream_end_to_end_bg", "stream FPS w/ BG, H.264 in+out")):
+                       ("stream_end_to_end_bg", "stream FPS w/ BG, H.264 in+out"),
+                       ("cpu_ms_per_frame", "CPU ms per frame, all threads"),
+                       ("cpu_ms_per_frame_bg", "CPU ms per frame w/ BG, all threads"),
+                       ("load_average", "load average during the runs")):
         lines.append(f"{label:38s}" + "".join(f"{doc['fps'][r][key]:>{W}.1f}" for r in res))
     lines.append("floors and peers (ms per frame)")
     for key, label, src in (("decode_ms", "  H.264 decode only", "floors"),

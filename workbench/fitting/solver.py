@@ -237,7 +237,7 @@ def gauss_newton(
             sel = np.flatnonzero(s.lm_index >= 0)
             ci = s.lm_index[sel]
             X = lmodel.positions(uu, s.e, ci) @ s.R.T + s.t
-            scale = f / np.median(X[:, 2])  # px per mm at the face
+            scale = f / _median(X[:, 2])  # px per mm at the face
             w = np.sqrt(lm_w[sel])[:, None] / scale
             # Jaw points count only across the outline: residual and Jacobian projected on n n^T.
             n_ = s.lm_normal[sel]
@@ -344,6 +344,14 @@ def gauss_newton(
         if step_max < 1e-5:
             break
     return states, u, cost, f
+
+
+def _median(z: np.ndarray) -> float:
+    """``np.median`` of a short 1-D array, exactly, without its generic overhead (the per-frame fit calls it
+    a dozen times per frame)."""
+    z = np.sort(z)
+    m = z.shape[0]
+    return 0.5 * (z[(m - 1) // 2] + z[m // 2])
 
 
 def _rotvec(R: np.ndarray) -> np.ndarray:

@@ -439,7 +439,7 @@ _END = object()
 
 
 class _Reservoir:
-    """Per-step times kept for medians: all of the first ``keep`` values, then a ring buffer (bounded)."""
+    """Per-step times kept for medians: the latest ``keep`` values (bounded, whatever the stream's length)."""
 
     def __init__(self, keep: int = 4096):
         self.values = deque(maxlen=keep)
