@@ -187,7 +187,8 @@ def undo_refinement(edit: IdentityEdit, weights: TransferWeights | None = None) 
 def _solve(edit: IdentityEdit, faces, bary, targets, weights: TransferWeights, meta: dict) -> IdentityEdit:
     cons = Constraints(np.asarray(faces, np.int64), np.asarray(bary, float))
     solver = make_solver("dt", weights)
-    solver.prepare(edit.identity_vertices, edit.triangles, cons, edit.fixed_vertices)
+    # solved once: no response matrix (it would cost one back-substitution per constraint)
+    solver.prepare(edit.identity_vertices, edit.triangles, cons, edit.fixed_vertices, response=False)
     I_hat = solver.solve(np.asarray(targets, float))
     meta["constraint_residual_mm"] = float(np.linalg.norm(cons.points(I_hat, edit.triangles) - targets,
                                                           axis=1).mean())

@@ -152,8 +152,13 @@ class DeformationTransfer:
         self.weights = weights
         self.timings = Timings()
 
-    def prepare(self, V: np.ndarray, F: np.ndarray, constraints: Constraints, fixed: np.ndarray) -> None:
-        """Assemble and factorise for mesh (V, F), ``constraints`` and ``fixed`` vertex indices."""
+    def prepare(self, V: np.ndarray, F: np.ndarray, constraints: Constraints, fixed: np.ndarray, *,
+                response: bool = True) -> None:
+        """Assemble and factorise for mesh (V, F), ``constraints`` and ``fixed`` vertex indices.
+
+        ``response=False`` skips the response matrix K (one back-substitution per constraint): for a
+        system solved once, such as a refinement's, :meth:`solve` then back-substitutes instead.
+        """
         t0 = time.perf_counter()
         w = self.weights
         N, nF = len(V), len(F)
@@ -195,12 +200,12 @@ class DeformationTransfer:
         self.timings.factorise = time.perf_counter() - t1
         t2 = time.perf_counter()
         C = lu.solve(np.asarray(rhs0[free] - Mfk @ x_fixed))
-        K = lu.solve(np.asarray(wl * St[free].toarray()))
+        K = lu.solve(np.asarray(wl * St[free].toarray())) if response else np.zeros((len(free), 0))
         if not (np.all(np.isfinite(C)) and np.all(np.isfinite(K))):
             raise WorkbenchError("the transfer system is singular (non-finite solution)")
         is_vertex = free < N
         self._vertex_rows = free[is_vertex]
-        self._C, self._K = C[is_vertex], K[is_vertex]
+        self._C, self._K = C[is_vertex], (K[is_vertex] if response else None)
         self._lu, self._free, self._rhs0, self._Mfk, self._St = lu, free, rhs0, Mfk, St
         self._fixed, self._x_fixed, self._N = fixed, x_fixed, N
         self.timings.extra["response"] = time.perf_counter() - t2
@@ -208,8 +213,13 @@ class DeformationTransfer:
         self.timings.extra["nnz_L+U"] = int(lu.L.nnz + lu.U.nnz)
 
     def solve(self, targets: np.ndarray) -> np.ndarray:
-        """Deformed vertices (N, 3) for constraint targets (m, 3): a dense product."""
+        """Deformed vertices (N, 3) for constraint targets (m, 3): a dense product (or a back-substitution
+        when :meth:`prepare` skipped the response matrix)."""
         t0 = time.perf_counter()
+        if self._K is None:
+            out = self.backsubstitute(targets)
+            self.timings.solve = time.perf_counter() - t0
+            return out
         out = np.empty((self._N, 3))
         out[self._fixed[self._fixed < self._N]] = self._x_fixed[self._fixed < self._N]
         out[self._vertex_rows] = self._C + self._K @ targets
