@@ -210,7 +210,7 @@ def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: st
     wall = max(s.seconds, 1e-9)
     return {"fps": s.fps, "decode_ms": s.ms.get("decode"), "encode_ms": s.ms.get("encode"),
             "cpu_s": s.cpu, "cores_busy": (s.cpu.get("total", 0) + s.cpu.get("encoder_process", 0)) / wall,
-            "frames": s.frames_out, "dropped": s.dropped}
+            "frames": s.frames_out, "dropped": s.dropped, "rss_start_mb": s.rss_mb[0][1], "rss_end_mb": s.rss_mb[-1][1]}
 
 
 def measure(model, *, heights=HEIGHTS, videos=VIDEOS, n_frames: int = 90, repeats: int = 3, peer=None,
@@ -368,7 +368,11 @@ def format_table(doc: dict) -> str:
     m = doc["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average_start'][0]:.1f} at "
                  f"start, {m['load_average_end'][0]:.1f} at the end (a shared machine: other jobs inflate times)")
-    lines.append(f"peak RSS of the bench process: {doc['peak_rss_mb']:.0f} MiB")
+    growth = [v["heights"][str(h)][k]["rss_end_mb"] - v["heights"][str(h)][k]["rss_start_mb"]
+              for v in doc["videos"].values() for h in heights for k in ("stream", "stream_bg")]
+    lines.append(f"memory: peak RSS of the bench process {doc['peak_rss_mb']:.0f} MiB (it holds the scaled test frames); "
+                 f"RSS change over each end-to-end stream {min(growth):+.0f} to {max(growth):+.0f} MiB "
+                 f"(--long-minutes 10: a 10-minute 1080p stream)")
     if "memory" in doc:
         lines.append(format_memory(doc["memory"]))
     return "\n".join(lines)

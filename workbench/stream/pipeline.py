@@ -731,18 +731,20 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
 
     edit = load_identity_edit(edit_path)
     model = model or load_model()
+    sinks = [_Preview(str(input_spec))] if preview else []  # fails early without a GUI
     source = open_stream(input_spec, realtime=realtime, max_frames=max_frames)
     try:
         editor = StreamEditor(model, edit, (source.width, source.height), settings, edit_path=edit_path)
     except BaseException:
         source.close()
         raise
-    sinks = []
-    if preview:
-        sinks.append(_Preview(source.name))
     enc = None
     if output is not None:
-        enc = VideoEncoder(output, source.fps, (source.width, source.height))
+        try:
+            enc = VideoEncoder(output, source.fps, (source.width, source.height))
+        except BaseException:
+            source.close()
+            raise
         sinks.append(enc)
     sink = sinks[0] if len(sinks) == 1 else (_Tee(sinks) if sinks else None)
     if report is not None:
