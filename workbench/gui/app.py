@@ -452,8 +452,12 @@ class MainWindow(QMainWindow):
         self.stop()
         if self.composer is not None:
             self.composer.cache.close()
+        old = self.jobs.running("prefetch")
+        if old is not None:
+            old.cancel()
         self.session = session
         self.composer = FrameComposer(session)
+        self._prefetch()
         self._features = None
         self._contour_key = None
         perf = session.perf
@@ -469,6 +473,22 @@ class MainWindow(QMainWindow):
         self.contour_view.clear_refinement()
         self._mark("all")
         self.sessionChanged.emit()
+
+    def _prefetch(self) -> None:
+        """Decode the video into the frame cache in a worker (scrubbing then never waits for a seek)."""
+        from workbench.gui.frames import decode_frames
+
+        s, cache = self.session, self.composer.cache
+        if s.source.is_image:
+            return
+
+        def keep(item, cache=cache):
+            i, frame = item
+            cache.put(i, frame)
+
+        self.jobs.start(Job("prefetch", decode_frames, s.video, s.first_frame, s.first_frame + s.perf.n_frames,
+                            cache.budget, wants_progress=True), on_partial=keep,
+                        on_error=lambda msg: self.status(f"prefetch: {msg.splitlines()[0]}"))
 
     def _set_params_widgets(self, params: proj.Parameters) -> None:
         for name, w in self.param_widgets.items():

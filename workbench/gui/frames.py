@@ -4,7 +4,9 @@ Scrubbing asks for frames in any order, and decoding by index means a seek
 (about 30 ms for 480p H.264 here). :class:`FrameCache` keeps one decoder open
 and reads on without seeking when the next frame is asked for (playing,
 dragging the slider forward), and keeps recently shown frames in memory up
-to a byte budget.
+to a byte budget; :func:`decode_frames`, run in a worker when a video is
+opened, fills that memory ahead of time (:meth:`FrameCache.put`), so that
+scrubbing backwards or jumping does not seek either.
 """
 
 from __future__ import annotations
@@ -66,10 +68,52 @@ class FrameCache:
             raise InputFileError(self.source.path, f"frame {index} cannot be decoded")
         return frame
 
+    @property
+    def full(self) -> bool:
+        return self._bytes >= self.budget
+
+    def put(self, index: int, frame: np.ndarray) -> bool:
+        """Keep a frame decoded elsewhere (the prefetch); False once the budget is used up."""
+        if index in self._frames:
+            return True
+        if self._bytes + frame.nbytes > self.budget:
+            return False
+        frame.setflags(write=False)
+        self._frames[index] = frame
+        self._frames.move_to_end(index, last=False)  # prefetched: the first to go when memory is needed
+        self._bytes += frame.nbytes
+        return True
+
+    def clear(self) -> None:
+        """Forget the decoded frames (the decoder stays open)."""
+        self._frames.clear()
+        self._bytes = 0
+
     def close(self) -> None:
+        self.clear()
         if self._cap is not None:
             self._cap.release()
             self._cap = None
+
+
+def decode_frames(path, start: int, stop: int, budget_bytes: int, *, progress) -> int:
+    """Decode frames start..stop-1 in order and hand each to the GUI thread (``progress.deliver``).
+
+    Stops when ``budget_bytes`` of frames were delivered (what the cache can keep). Returns the
+    number delivered. Runs in a worker with its own decoder.
+    """
+    from workbench.video.io import open_frames
+
+    n, used = 0, 0
+    for i, frame in open_frames(path).frames_tolerant(start, stop):
+        if frame is None:
+            continue
+        if used + frame.nbytes > budget_bytes:
+            break
+        progress.deliver((i, frame))
+        used += frame.nbytes
+        n += 1
+    return n
 
 
 def front_faces(X: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -171,7 +215,8 @@ class FrameComposer:
         if k == 1.0:
             return frame
         h, w = frame.shape[:2]
-        return cv2.resize(frame, (int(round(w * k)), int(round(h * k))), interpolation=cv2.INTER_AREA)
+        # bilinear: a preview, and several times cheaper than INTER_AREA at non-integer scales
+        return cv2.resize(frame, (int(round(w * k)), int(round(h * k))), interpolation=cv2.INTER_LINEAR)
 
     def edited_frame(self, t: int, k: float = 1.0) -> np.ndarray | None:
         """Frame t (at scale k) with the edit rendered into it (no background warp); None if it cannot be yet."""

@@ -5,9 +5,10 @@ d18 is scaled to 720 lines and padded to 1280x720 (the render benchmark's
 scaled to match, and the demo sketch applied. Then the timeline is moved
 frame by frame, as a slider drag does, and each step waits until the frame
 view has painted the new frame (the edit rendered into it, wireframe and
-landmarks on) and the mesh view has rendered. Reported: frames shown per
-second, forwards (the decoder reads on) and in random order (a seek per
-frame), and where the time goes. Run it under a screen or ``xvfb-run``.
+landmarks on); the mesh view renders at most every 0.1 s meanwhile. Reported:
+frames shown per second, forwards and in random order, with the frames the
+window prefetched on opening and without them (decoded on demand: forwards
+reads on, random order seeks), and where the time goes. Run it under a screen or ``xvfb-run``.
 """
 
 from __future__ import annotations
@@ -101,20 +102,28 @@ def main(argv=None) -> int:
         return 2
 
     def show(t: int) -> None:
+        if win.slider.value() == t:  # no change, nothing to paint
+            return
         n = win.frame_view.paint_count
         win.slider.setValue(t)
         while win.frame_view.paint_count == n:  # until the new frame is on screen
             app.processEvents()
 
     n = min(args.frames, s.perf.n_frames - 1)
+    for t in range(n, n + 10):  # warm up (the first renders at this size)
+        show(t)
     results = {}
-    for name, order in (("forwards", np.arange(1, n + 1)),
-                        ("random order", np.random.default_rng(1).permutation(s.perf.n_frames)[:n])):
-        show(0)
-        t0 = time.perf_counter()
-        for t in order:
-            show(int(t))
-        results[name] = n / (time.perf_counter() - t0)
+    rng = np.random.default_rng(1)
+    for cold in (False, True):
+        for name, order in (("forwards", np.arange(1, n + 1)),
+                            ("random order", rng.permutation(np.arange(1, s.perf.n_frames))[:n])):
+            show(0)
+            if cold:  # without the prefetched frames: every frame decoded on demand
+                win.composer.cache.clear()
+            t0 = time.perf_counter()
+            for t in order:
+                show(int(t))
+            results[f"{name}, {'decoded on demand' if cold else 'prefetched'}"] = n / (time.perf_counter() - t0)
     # where the time goes, per frame, outside the event loop
     fv = win.frame_view
     scale = win.composer.display_scale(fv.width(), fv.height())
@@ -135,7 +144,7 @@ def main(argv=None) -> int:
     print(f"scrubbing {w}x{h} with the edit rendered on the fly (window 1600x900, frame view "
           f"{fv.width()}x{fv.height()}, preview scale {scale:.3f}, {n} frames):")
     for k, v in results.items():
-        print(f"  {k:14s} {v:6.1f} frames/s")
+        print(f"  {k:34s} {v:6.1f} frames/s")
     for k, v in ms.items():
         print(f"  {k:48s} {v:6.1f} ms")
     if args.screenshot:

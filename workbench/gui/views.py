@@ -400,10 +400,10 @@ class MeshView(QWidget):
         self._normals.SplittingOff()
         self.surface_actor = p.add_mesh(self._normals, scalars="displacement mm", cmap="inferno", clim=(0, 1),
                                         show_scalar_bar=True, name="surface",
-                                        scalar_bar_args={"title": "displacement mm", "vertical": True,
+                                        scalar_bar_args={"title": "mm", "vertical": True,
                                                          "position_x": 0.85, "position_y": 0.1, "height": 0.6,
                                                          "width": 0.08})
-        self.scalar_bar = p.scalar_bars["displacement mm"]
+        self.scalar_bar = p.scalar_bars["mm"]
         self.original = pv.PolyData(np.asarray(V, float).copy(), faces)
         self.original_actor = p.add_mesh(self.original, style="wireframe", color=(0.55, 0.65, 0.95),
                                          line_width=1, name="original")

@@ -40,6 +40,12 @@ class Progress:
             self.total = int(total)
         self._job.progress.emit(self.done, self.total, text or "")
 
+    def deliver(self, item) -> None:
+        """Hand a partial result (any object) to the GUI thread now (the job's ``partial`` signal)."""
+        if self._job.cancel_event.is_set():
+            raise Cancelled()
+        self._job.partial.emit(item)
+
     @property
     def cancelled(self) -> bool:
         return self._job.cancel_event.is_set()
@@ -57,6 +63,7 @@ class Job(QObject):
     """
 
     progress = Signal(int, int, str)
+    partial = Signal(object)
     finished = Signal(object)
     failed = Signal(str)
     cancelled = Signal()
@@ -118,6 +125,10 @@ class _Relay(QObject):
     def on_progress(self, done: int, total: int, text: str) -> None:
         self._call("progress", done, total, text)
 
+    @Slot(object)
+    def on_partial(self, item) -> None:
+        self._call("partial", item)
+
     @Slot()
     def on_cancelled(self) -> None:
         self._call("cancel")
@@ -155,10 +166,11 @@ class JobRunner(QObject):
     def running(self, name: str) -> Job | None:
         return next((j for j in self.jobs if j.name == name), None)
 
-    def start(self, job: Job, *, on_done=None, on_error=None, on_progress=None, on_cancel=None) -> Job:
+    def start(self, job: Job, *, on_done=None, on_error=None, on_progress=None, on_cancel=None,
+              on_partial=None) -> Job:
         """Run ``job``; the callbacks run on the GUI thread."""
         relay = _Relay(self, job, {"done": on_done, "error": on_error, "progress": on_progress,
-                                   "cancel": on_cancel})
+                                   "cancel": on_cancel, "partial": on_partial})
         thread = QThread(self)
         job.thread = thread
         job.moveToThread(thread)
@@ -166,6 +178,7 @@ class JobRunner(QObject):
         job.failed.connect(relay.on_failed)
         job.progress.connect(relay.on_progress)
         job.cancelled.connect(relay.on_cancelled)
+        job.partial.connect(relay.on_partial)
         job.ended.connect(thread.quit)
         thread.finished.connect(relay.on_thread_finished)
         thread.started.connect(job.run)
