@@ -174,7 +174,8 @@ def test_open_stroke_apply_scrub_save_reopen(qtbot, d18_dir, mean_iso, tmp_path)
 
     # Save, close, reopen: the same state.
     state = dict(frame=s.frame, strokes=[st.points.copy() for st in s.sketch.strokes], labels=s.stroke_labels(),
-                 identity=s.edit.edited_identity_vertices.copy(), params=s.params, points=w.mesh_view.displayed_points(),
+                 identity=s.edit.edited_identity_vertices.copy(), params=s.params,
+                 points=w.mesh_view.displayed_points(),
                  camera=w.mesh_view.camera_pose(), mode=w.cmb_mesh.currentText())
     w.param_widgets["sigma"].setValue(0.12)  # a changed parameter must come back too
     state["params"] = s.params

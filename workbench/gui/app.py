@@ -16,7 +16,6 @@ of queueing every one it passed.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -24,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from qtpy.QtCore import Qt, QTimer, QUrl, Signal
 from qtpy.QtGui import QAction, QDesktopServices, QKeySequence
-from qtpy.QtWidgets import (QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QFrame,
+from qtpy.QtWidgets import (QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFrame,
                             QGridLayout, QGroupBox, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar,
                             QPushButton, QSlider, QSplitter, QToolButton, QVBoxLayout, QWidget)
 
@@ -183,7 +182,8 @@ class MainWindow(QMainWindow):
         self.chk_landmarks = self._check("Landmarks", True, self._overlay_toggled, "detected landmarks (L)")
         self.chk_wireframe = self._check("Wireframe", True, self._overlay_toggled, "fitted mesh wireframe (W)")
         self.chk_strokes = self._check("Strokes", True, self._overlay_toggled, "strokes, coloured by group (S)")
-        self.chk_edit = self._check("Edit", True, self._overlay_toggled, "show the edited frame, rendered on the fly (E)")
+        self.chk_edit = self._check("Edit", True, self._overlay_toggled,
+                                    "show the edited frame, rendered on the fly (E)")
         left = self._panel(self._header("Frame", self.chk_landmarks, self.chk_wireframe, self.chk_strokes,
                                         self.chk_edit), self.frame_view)
 
@@ -567,7 +567,8 @@ class MainWindow(QMainWindow):
             return
         self.status(f"rendering {output}")
         self._start(Job("render", render_edit, s.video, s.perf, output, s.edit, s.params, s.model.texcoords,
-                        s.model.boundary_loop, wants_progress=True), self._render_done, "Render failed")
+                        s.model.boundary_loop, wants_progress=True), self._for_session(self._render_done),
+                    "Render failed")
 
     def _render_done(self, result) -> None:
         path, summary = result
@@ -578,6 +579,26 @@ class MainWindow(QMainWindow):
     def open_result(self) -> None:
         if self.session is not None and self.session.rendered is not None:
             QDesktopServices.openUrl(QUrl.fromLocalFile(str(Path(self.session.rendered).resolve())))
+
+    def _for_session(self, fn, *, same_state: bool = False):
+        """``fn`` wrapped to run only if the session it was started for is still the open one.
+
+        With ``same_state``, also only if its edit state has not changed meanwhile (an undo, a new
+        stroke): a transfer or refinement result is made from that state and would undo the change.
+        """
+        session = self.session
+        state = session.state if session is not None else None
+
+        def call(*args):
+            if self.session is not session:
+                return
+            if same_state and session.state is not state:
+                self.status("the sketch or edit changed while it was computed: result dropped, apply again")
+                self._update_enabled()
+                return
+            fn(*args)
+
+        return call
 
     def _start(self, job: Job, on_done, error_title: str) -> Job:
         self.progress.setRange(0, 0)
@@ -618,9 +639,12 @@ class MainWindow(QMainWindow):
 
         size = RenderSettings().size_for(s.source.height)
         self._start(Job("mean isomap", proj.compute_mean_isomap, s.video, self.composer.stable, s.model.texcoords,
-                        size), self._mean_isomap_done, "Mean isomap failed")
+                        size), lambda r, s=s: self._mean_isomap_done(s, r), "Mean isomap failed")
 
-    def _mean_isomap_done(self, result) -> None:
+    def _mean_isomap_done(self, session, result) -> None:
+        if session is not self.session:  # made for a video closed meanwhile: start the open one's
+            QTimer.singleShot(0, self._ensure_mean_isomap)
+            return
         if self.session is not None:
             self.session.mean_isomap = result
             self._mark("frame")
@@ -761,7 +785,9 @@ class MainWindow(QMainWindow):
         lv = s.perf.landmark_vertices[t]
         lv = lv[lv >= 0]
         shown = V if (Ve is None or self.mesh_view.mode == "original") else Ve
-        text = f"frame {t}" + ("" if Ve is None else f"   largest displacement {np.linalg.norm(Ve - V, axis=1).max():.1f} mm")
+        text = f"frame {t}"
+        if Ve is not None:
+            text += f"   largest displacement {np.linalg.norm(Ve - V, axis=1).max():.1f} mm"
         self.mesh_view.update_mesh(V, Ve, shown[lv] if len(lv) else None, text)
         self._schedule_contours()
 
@@ -799,8 +825,14 @@ class MainWindow(QMainWindow):
             self._features = landmark_feature_chains(s.model)
         self._contour_key = key
         job = Job("contours", contour_lines, np.array(V), s.perf.triangles, cam, self._features)
-        self.jobs.start(job, on_done=lambda r, src=source: self._contours_done(r, src),
-                        on_error=lambda msg: self.status(f"contours: {msg.splitlines()[0]}"))
+        self.jobs.start(job, on_done=self._for_session(lambda r, src=source: self._contours_done(r, src)),
+                        on_error=self._contours_failed)
+
+    def _contours_failed(self, message: str) -> None:
+        self.status(f"contours: {message.splitlines()[0]}")
+        if self._contour_pending:
+            self._contour_pending = None
+            self._request_contours()
 
     def _contours_done(self, result, source) -> None:
         lines, cam, seconds = result
@@ -844,7 +876,8 @@ class MainWindow(QMainWindow):
             self.show_error("Apply", str(exc))
             return
         self.status("transferring the sketch to the identity...")
-        self.jobs.start(Job("transfer", proj.compute_apply, **inputs), on_done=self._apply_done,
+        self.jobs.start(Job("transfer", proj.compute_apply, **inputs),
+                        on_done=self._for_session(self._apply_done, same_state=True),
                         on_error=lambda msg: self.show_error("Apply failed", msg))
 
     def _apply_done(self, edit) -> None:
@@ -863,13 +896,13 @@ class MainWindow(QMainWindow):
         self._mark("all")
 
     def undo(self) -> None:
-        if self.session is not None and not self.jobs.running("transfer"):
+        if self.session is not None:
             label = self.session.undo()
             self.status(f"undid {label}" if label else "nothing to undo")
             self._edit_changed()
 
     def redo(self) -> None:
-        if self.session is not None and not self.jobs.running("transfer"):
+        if self.session is not None:
             label = self.session.redo()
             self.status(f"redid {label}" if label else "nothing to redo")
             self._edit_changed()
@@ -928,7 +961,8 @@ class MainWindow(QMainWindow):
         self.status("refining...")
         self.jobs.start(Job("refine", proj.compute_refine, s.edit, cv.camera, list(cv.lines), self._erase,
                             np.asarray(cv.redraw_stroke, float)),
-                        on_done=self._refine_done, on_error=lambda msg: self.show_error("Refinement failed", msg))
+                        on_done=self._for_session(self._refine_done, same_state=True),
+                        on_error=lambda msg: self.show_error("Refinement failed", msg))
 
     def _refine_done(self, edit) -> None:
         self.session.commit_edit(edit, "refinement")
@@ -972,7 +1006,7 @@ class MainWindow(QMainWindow):
             s = self.session
             start, stop = max(0, s.frame - 30), s.frame + 1
             self._start(Job("tracks", anchor_tracks, s.video, s.perf, s.first_frame, start, stop,
-                            wants_progress=True), self._tracks_done, "Background tracks failed")
+                            wants_progress=True), self._for_session(self._tracks_done), "Background tracks failed")
         self.frame_view.update()
 
     def _tracks_done(self, tracks) -> None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -243,7 +243,8 @@ class Session:
         """
         frame = self.frame if frame is None else int(frame)
         pts = np.asarray(points, float).reshape(-1, 2)
-        stroke = Stroke(pts, None if times is None else np.asarray(times, float), stroke_problem(pts, self.sketch.image_size))
+        times = None if times is None else np.asarray(times, float)
+        stroke = Stroke(pts, times, stroke_problem(pts, self.sketch.image_size))
         old = self.sketch.strokes if frame == self.sketch.frame else ()
         self._push(replace(self.state, sketch=Sketch(frame, self.sketch.image_size, old + (stroke,)),
                            label="stroke"))

@@ -27,7 +27,7 @@ def make_720p(out_dir: Path, height: int = 720) -> Path:
     import cv2
 
     from workbench.core.paths import demo_video
-    from workbench.evaluate.bench_render import scale_points, scaled_frame, scaled_performance
+    from workbench.evaluate.bench_render import scaled_frame, scaled_performance
     from workbench.fitting.performance import load_performance
     from workbench.gui.project import find_performance
     from workbench.video.io import open_frames
