@@ -11,7 +11,8 @@ scaled to each height and padded to 16:9, :func:`bench_render.scaled_frame`):
   output): per-step medians of *model fitting* (landmark tracking + the
   per-frame fit with the identity known), *rendering* and *BG opt.* (the
   background warp), and the FPS achieved, without and with the background
-  warp, ``--repeats`` times;
+  warp, ``--repeats`` times; in steady state (the mean isomap's refinements
+  on a worker thread in a stream's first minutes left out);
 * *sketch matching* (:func:`bench_sketch.sketch_time`, 6 strokes mapped and
   deformed) and *deformation transfer* (one solve after factorisation,
   :func:`bench_transfer.solve_times`), which a stream does once per edit but
@@ -121,7 +122,11 @@ def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> 
     tracked, fitted = [], []
     for rep in range(repeats):
         for bg in ("none", "warp"):
-            ed = StreamEditor(model, edit, size, StreamSettings(background=bg, focal=focal, report_every=0))
+            # Steady state: the mean isomap from the first frame only. A stream folds 11 more frames into it
+            # on a worker thread over its first minutes (about 130 ms of CPU each at 512x512, 0.5 ms per
+            # frame over the first 7 minutes); the end-to-end runs below include them.
+            ed = StreamEditor(model, edit, size, StreamSettings(background=bg, focal=focal, report_every=0,
+                                                                mean_frames=1))
 
             def keep(i, res):
                 if rep == 0 and bg == "none" and res.face and len(tracked) < 30 and i % 3 == 0:

@@ -229,21 +229,40 @@ def gauss_newton(
     mu = 1e-3
     cost = np.inf
 
+    # What depends only on a frame's landmark correspondence (which changes every
+    # ``correspondence_every`` iterations, not with each trial step): selected landmarks, their
+    # candidate vertices, weights, outline projectors and the basis rows; kept per frame while the
+    # state's ``lm_index``/``lm_normal`` arrays are the same objects.
+    corr = {}
+
+    def correspondence(i, s):
+        hit = corr.get(i)
+        if hit is not None and hit[0] is s.lm_index and hit[1] is s.lm_normal:
+            return hit[2]
+        sel = np.flatnonzero(s.lm_index >= 0)
+        ci = s.lm_index[sel]
+        n_ = s.lm_normal[sel]
+        across = np.any(n_ != 0, axis=1)
+        Pm = np.where(across[:, None, None], n_[:, :, None] * n_[:, None, :], np.eye(2))
+        data = (sel, ci, np.sqrt(lm_w[sel])[:, None], Pm, l_sel(i, sel), lmodel.exp_basis[:, ci],
+                lmodel.id_basis[:K, ci] if K else None)
+        corr[i] = (s.lm_index, s.lm_normal, data)
+        return data
+
+    def l_sel(i, sel):
+        return landmarks[i][sel]
+
     def residuals(sts, uu, f, linearise):
         """Stacked residual vector; and Jacobian blocks if ``linearise``."""
         rs, blocks = [], []
         total = 0.0
-        for i, (s, l) in enumerate(zip(sts, landmarks)):
-            sel = np.flatnonzero(s.lm_index >= 0)
-            ci = s.lm_index[sel]
-            X = lmodel.positions(uu, s.e, ci) @ s.R.T + s.t
+        for i, s in enumerate(sts):
+            sel, ci, sqrt_w, Pm, l_s, exp_b, id_b = correspondence(i, s)
+            X = (lmodel.identity_positions(uu)[ci] + np.einsum("e,eij->ij", s.e, exp_b)) @ s.R.T + s.t
             scale = f / _median(X[:, 2])  # px per mm at the face
-            w = np.sqrt(lm_w[sel])[:, None] / scale
+            w = sqrt_w / scale
             # Jaw points count only across the outline: residual and Jacobian projected on n n^T.
-            n_ = s.lm_normal[sel]
-            across = np.any(n_ != 0, axis=1)
-            Pm = np.where(across[:, None, None], n_[:, :, None] * n_[:, None, :], np.eye(2))
-            r = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - l[sel]) * w).ravel()
+            r = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - l_s) * w).ravel()
             total += r @ r + weights.expression * (s.e @ s.e)
             if prev is not None:
                 dr = _rotvec(s.R @ prev.R.T)
@@ -258,9 +277,9 @@ def gauss_newton(
                 J[:, :, 0:3] = -np.einsum("mij,mjk->mik", Jp, skew(X - s.t))
                 J[:, :, 3:6] = Jp
                 JR = Jp @ s.R  # (m, 2, 3)
-                J[:, :, 6:npf] = np.einsum("mij,emj->mie", JR, lmodel.exp_basis[:, ci])
+                J[:, :, 6:npf] = np.einsum("mij,emj->mie", JR, exp_b)
                 if K:
-                    J[:, :, npf:npf + K] = np.einsum("mij,kmj->mik", JR, lmodel.id_basis[:K, ci])
+                    J[:, :, npf:npf + K] = np.einsum("mij,kmj->mik", JR, id_b)
                 if fit_focal:  # d pi / d log f = pi - c
                     J[:, :, npf + K] = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - c) * w)
                 blocks.append(J.reshape(2 * m, npf + Ks))
