@@ -142,6 +142,10 @@ class MainWindow(QMainWindow):
         self._contour_timer.setInterval(150)
         self._contour_timer.timeout.connect(self._request_contours)
         self.teaching = None
+        self._transfer_key = None  # (EditState, Parameters) the last transfer job was made from
+        self._transfer_result = None
+        self._transfer_again = False
+        self._apply_requested = False
         self.frame_rendered = False  # whether the frame view shows the edit rendered into the frame
         self.contour_ms = float("nan")  # time of the last contour extraction
         self._build_ui()
@@ -460,6 +464,8 @@ class MainWindow(QMainWindow):
         self._prefetch()
         self._features = None
         self._contour_key = None
+        self._transfer_key = self._transfer_result = None
+        self._apply_requested = self._transfer_again = False
         perf = session.perf
         self.mesh_view.build(perf.identity_vertices, perf.triangles)
         self._set_params_widgets(session.params)
@@ -619,6 +625,9 @@ class MainWindow(QMainWindow):
         self.btn_cancel.setVisible(bool(long_jobs))
         if long_jobs:
             self.btn_cancel.setText(f"Cancel {long_jobs[0].name}")
+        if self._transfer_again and not self.jobs.running("transfer"):
+            self._transfer_again = False
+            self._speculate()
         self._update_enabled()
 
     def cancel_jobs(self) -> None:
@@ -711,6 +720,7 @@ class MainWindow(QMainWindow):
         t = s.frame
         if "strokes" in dirty:
             self._update_strokes()
+            self._speculate()
         if "frame" in dirty or "strokes" in dirty:
             self._update_frame_view(t)
         if "mesh" in dirty:
@@ -865,20 +875,71 @@ class MainWindow(QMainWindow):
             self.session.clear_strokes()
             self._mark("strokes", "frame")
 
-    def apply(self) -> None:
-        """Transfer the mapped sketch to the identity (worker); the middle view updates when done."""
+    # The transfer is started as soon as the mapped strokes (or the parameters) change, so that
+    # Apply usually finds its result ready: the factorisation alone takes most of a second.
+
+    def _transfer_is_for_now(self) -> bool:
+        s, key = self.session, self._transfer_key
+        return s is not None and key is not None and key[0] is s.state and key[1] == s.params
+
+    def _speculate(self) -> None:
+        """Start the transfer of the current mapping in the background (nothing is committed)."""
         s = self.session
-        if s is None or self.jobs.running("transfer"):
+        if s is None or s.mapping is None or not s.mapping.edited.any():
+            self._apply_requested = False
+            return
+        if self._transfer_is_for_now():
+            return
+        if self.jobs.running("transfer"):
+            self._transfer_again = True  # after the running one
+            return
+        self._start_transfer()
+
+    def _start_transfer(self) -> None:
+        s = self.session
+        inputs = s.apply_inputs()
+        key = (s.state, s.params)
+        self._transfer_key, self._transfer_result = key, None
+        self.jobs.start(Job("transfer", proj.compute_apply, **inputs),
+                        on_done=self._for_session(lambda edit, key=key: self._transfer_done(key, edit)),
+                        on_error=self._for_session(lambda msg, key=key: self._transfer_failed(key, msg)))
+
+    def _transfer_done(self, key, edit) -> None:
+        if key is self._transfer_key:
+            self._transfer_result = edit
+        if self._apply_requested and self._transfer_is_for_now():
+            self._apply_requested = False
+            self._apply_done(edit)
+        elif self._apply_requested:
+            self._transfer_again = True  # for the current state, once this job is gone (_jobs_changed)
+
+    def _transfer_failed(self, key, message: str) -> None:
+        if key is self._transfer_key:
+            self._transfer_key = None  # Apply tries again, and shows the error then
+        if self._apply_requested:
+            self._apply_requested = False
+            self.show_error("Apply failed", message)
+        else:
+            self.status(f"transfer: {message.splitlines()[0]}")
+
+    def apply(self) -> None:
+        """Commit the transfer of the mapped sketch (computed in a worker); the middle view updates."""
+        s = self.session
+        if s is None:
             return
         try:
-            inputs = s.apply_inputs()
+            s.apply_inputs()
         except WorkbenchError as exc:
             self.show_error("Apply", str(exc))
             return
+        if self._transfer_is_for_now() and self._transfer_result is not None:
+            self._apply_done(self._transfer_result)
+            return
+        self._apply_requested = True
         self.status("transferring the sketch to the identity...")
-        self.jobs.start(Job("transfer", proj.compute_apply, **inputs),
-                        on_done=self._for_session(self._apply_done, same_state=True),
-                        on_error=lambda msg: self.show_error("Apply failed", msg))
+        if not self._transfer_is_for_now():
+            self._speculate()
+        self._update_enabled()
 
     def _apply_done(self, edit) -> None:
         s = self.session
@@ -1141,7 +1202,7 @@ class MainWindow(QMainWindow):
         for b in (self.btn_frontal, self.btn_clear, self.btn_play):
             b.setEnabled(has)
         self.btn_apply.setEnabled(has and s.mapping is not None and bool(s.mapping.edited.any())
-                                  and not self.jobs.running("transfer"))
+                                  and not self._apply_requested)
         self.btn_undo.setEnabled(has and bool(s.undo_stack))
         self.btn_redo.setEnabled(has and bool(s.redo_stack))
         self.btn_render.setEnabled(has and not self.jobs.running("render"))
@@ -1153,7 +1214,9 @@ class MainWindow(QMainWindow):
 
     def closeEvent(self, event) -> None:  # noqa: N802
         self.stop()
-        self.jobs.cancel_all()
+        for timer in (self._refresh_timer, self._mesh_timer, self._contour_timer):
+            timer.stop()
+        self.jobs.shutdown()
         if self.composer is not None:
             self.composer.cache.close()
         self.mesh_view.plotter.close()

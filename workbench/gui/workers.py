@@ -154,6 +154,7 @@ class JobRunner(QObject):
     def __init__(self, parent=None):
         super().__init__(parent)
         self._relays: list[_Relay] = []
+        self.closed = False
 
     @property
     def jobs(self) -> list[Job]:
@@ -168,7 +169,9 @@ class JobRunner(QObject):
 
     def start(self, job: Job, *, on_done=None, on_error=None, on_progress=None, on_cancel=None,
               on_partial=None) -> Job:
-        """Run ``job``; the callbacks run on the GUI thread."""
+        """Run ``job``; the callbacks run on the GUI thread. After :meth:`shutdown` nothing starts."""
+        if self.closed:
+            return job
         relay = _Relay(self, job, {"done": on_done, "error": on_error, "progress": on_progress,
                                    "cancel": on_cancel, "partial": on_partial})
         thread = QThread(self)
@@ -198,8 +201,13 @@ class JobRunner(QObject):
         relay.deleteLater()
         self.changed.emit()
 
-    def cancel_all(self, wait_ms: int = 10000) -> None:
-        """Cancel every job and wait for their threads (on closing the window)."""
+    def shutdown(self, wait_ms: int = 10000) -> None:
+        """Start no more jobs, cancel the running ones and wait for their threads (closing the window).
+
+        A thread must not outlive the window that owns it (Qt aborts), and queued results could
+        otherwise start new jobs after the wait.
+        """
+        self.closed = True
         for j in self.jobs:
             j.cancel()
         for j in self.jobs:
