@@ -14,7 +14,7 @@ from __future__ import annotations
 import threading
 import traceback
 
-from qtpy.QtCore import QObject, QThread, Signal, Slot
+from qtpy.QtCore import QObject, Qt, QThread, Signal, Slot
 
 from workbench.core.errors import WorkbenchError
 
@@ -182,7 +182,9 @@ class JobRunner(QObject):
         job.progress.connect(relay.on_progress)
         job.cancelled.connect(relay.on_cancelled)
         job.partial.connect(relay.on_partial)
-        job.ended.connect(thread.quit)
+        # quit from the worker itself: a queued quit would wait for the GUI thread, which may be
+        # blocked in shutdown()'s wait
+        job.ended.connect(thread.quit, Qt.ConnectionType.DirectConnection)
         thread.finished.connect(relay.on_thread_finished)
         thread.started.connect(job.run)
         self._relays.append(relay)
