@@ -8,11 +8,14 @@ scaled to each height and padded to 16:9, :func:`bench_render.scaled_frame`):
 
 * **the per-frame pipeline as it streams** (:class:`workbench.stream.pipeline.StreamEditor`
   run by :func:`workbench.stream.pipeline.run_stream`, frames from memory, no
-  output): per-step medians of *model fitting* (landmark tracking + the
-  per-frame fit with the identity known), *rendering* and *BG opt.* (the
-  background warp), and the FPS achieved, without and with the background
-  warp, ``--repeats`` times; in steady state (the mean isomap's refinements
-  on a worker thread in a stream's first minutes left out);
+  output), ``--repeats`` times, without and with the background warp, in
+  steady state (the mean isomap's refinements on a worker thread in a
+  stream's first minutes left out): per-step medians of *model fitting*
+  (landmark tracking + the per-frame fit with the identity known),
+  *rendering* and *BG opt.* (the background warp) from a run with the
+  pipeline in one thread, and the FPS achieved both ways (one pipeline
+  thread; two, as ``workbench stream`` runs: landmarks and fit of the next
+  frame while this one is rendered);
 * *sketch matching* (:func:`bench_sketch.sketch_time`, 6 strokes mapped and
   deformed) and *deformation transfer* (one solve after factorisation,
   :func:`bench_transfer.solve_times`), which a stream does once per edit but
@@ -118,37 +121,42 @@ def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> 
     focal = perf.focal * h / int(perf.image_size[1])  # the video's camera, scaled with the frames
     size = frames[0].shape[1::-1]
     out = {"fit_ms": [], "landmarks_ms": [], "solve_ms": [], "render_ms": [], "bg_ms": [], "fps": [], "fps_bg": [],
-           "pipeline_ms": [], "pipeline_bg_ms": [], "cpu_ms": [], "cpu_bg_ms": [], "load": []}
+           "fps_serial": [], "fps_bg_serial": [], "pipeline_ms": [], "pipeline_bg_ms": [], "cpu_ms": [],
+           "cpu_bg_ms": [], "load": []}
     tracked, fitted = [], []
     for rep in range(repeats):
         for bg in ("none", "warp"):
-            # Steady state: the mean isomap from the first frame only. A stream folds 11 more frames into it
-            # on a worker thread over its first minutes (about 130 ms of CPU each at 512x512, 0.5 ms per
-            # frame over the first 7 minutes); the end-to-end runs below include them.
-            ed = StreamEditor(model, edit, size, StreamSettings(background=bg, focal=focal, report_every=0,
-                                                                mean_frames=1))
+            for overlap in (False, True):
+                # Steady state: the mean isomap from the first frame only. A stream folds 11 more frames into
+                # it on a worker thread over its first minutes (about 130 ms of CPU each at 512x512, 0.5 ms
+                # per frame over the first 7 minutes); the end-to-end runs below include them.
+                ed = StreamEditor(model, edit, size, StreamSettings(background=bg, focal=focal, report_every=0,
+                                                                    mean_frames=1))
 
-            def keep(i, res):
-                if rep == 0 and bg == "none" and res.face and len(tracked) < 30 and i % 3 == 0:
-                    tracked.append(res.landmarks.copy())
-                    fitted.append(res.fit.fitted_landmarks.copy())
+                def keep(i, res):
+                    if rep == 0 and bg == "none" and res.face and len(tracked) < 30 and i % 3 == 0:
+                        tracked.append(res.landmarks.copy())
+                        fitted.append(res.fit.fitted_landmarks.copy())
 
-            s = run_stream(ArrayStream(frames), ed, None, report=None, on_frame=keep)
-            cpu = 1000 * s.cpu.get("total", np.nan) / max(s.frames_out, 1)  # all threads, per frame
-            out["load"].append(os.getloadavg()[0])
-            if bg == "none":
-                out["cpu_ms"].append(cpu)
-                out["landmarks_ms"].append(s.ms.get("landmarks", np.nan))
-                out["solve_ms"].append(s.ms.get("fit", np.nan))
-                out["fit_ms"].append(s.ms.get("landmarks", np.nan) + s.ms.get("fit", np.nan))
-                out["render_ms"].append(s.ms.get("render", np.nan))
-                out["fps"].append(s.fps)
-                out["pipeline_ms"].append(s.ms.get("pipeline", np.nan))
-            else:
-                out["cpu_bg_ms"].append(cpu)
-                out["bg_ms"].append(s.ms.get("background", np.nan))
-                out["fps_bg"].append(s.fps)
-                out["pipeline_bg_ms"].append(s.ms.get("pipeline", np.nan))
+                s = run_stream(ArrayStream(frames), ed, None, report=None, on_frame=keep, overlap=overlap)
+                sfx = "" if overlap else "_serial"
+                if not overlap:
+                    # Per-step times from the one-thread run: with two pipeline threads each step's wall
+                    # time also holds the time it waits for the other (the frame rate is what overlaps).
+                    if bg == "none":
+                        out["landmarks_ms"].append(s.ms.get("landmarks", np.nan))
+                        out["solve_ms"].append(s.ms.get("fit", np.nan))
+                        out["fit_ms"].append(s.ms.get("landmarks", np.nan) + s.ms.get("fit", np.nan))
+                        out["render_ms"].append(s.ms.get("render", np.nan))
+                        out["pipeline_ms"].append(s.ms.get("pipeline", np.nan))
+                    else:
+                        out["bg_ms"].append(s.ms.get("background", np.nan))
+                        out["pipeline_bg_ms"].append(s.ms.get("pipeline", np.nan))
+                else:
+                    cpu = 1000 * s.cpu.get("total", np.nan) / max(s.frames_out, 1)  # all threads, per frame
+                    out["cpu_ms" if bg == "none" else "cpu_bg_ms"].append(cpu)
+                    out["load"].append(os.getloadavg()[0])
+                out[("fps" if bg == "none" else "fps_bg") + sfx].append(s.fps)
     L = np.array(tracked)
     out["ours_nme"] = float(np.nanmean(normalised_error(np.array(fitted), L, model.inner_landmarks)))
     if peer is not None:
@@ -301,6 +309,7 @@ def _summarise(doc: dict, heights) -> None:
         e2e_bg = _spread([v["heights"][str(h)]["stream_bg"]["fps"] for v in vids])
         fps[res] = {"ours": f["median"], "ours_min": f["min"], "ours_max": f["max"],
                     "ours_bg": fb["median"], "ours_bg_min": fb["min"], "ours_bg_max": fb["max"],
+                    "ours_one_thread": pool(h, "fps_serial")["median"], "ours_bg_one_thread": pool(h, "fps_bg_serial")["median"],
                     "paper": PAPER_FPS[h], "paper_bg": PAPER_FPS_BG[h],
                     "ours_paper_accounting": 1000 / per_frame,
                     "ours_bg_paper_accounting": 1000 / (per_frame + cells["BG opt."]),
@@ -332,15 +341,17 @@ def format_table(doc: dict) -> str:
             spread = f"{x['min_ms']:.1f}-{x['max_ms']:.1f}"
             cells.append(f"{x['ours_ms']:6.2f} [{spread}] ({x['paper_ms']:.1f}, {x['ratio']:.2f})")
         lines.append(f"{step:38s}" + "".join(f"{c:>{W}s}" for c in cells))
-    for key, label, pk in (("ours", "FPS (pipeline measured)", "paper"),
-                           ("ours_bg", "FPS w/ BG opt. (pipeline measured)", "paper_bg")):
+    for key, label, pk in (("ours", "FPS (measured, 2 pipeline threads)", "paper"),
+                           ("ours_bg", "FPS w/ BG opt. (measured, 2 threads)", "paper_bg")):
         cells = []
         for r in res:
             f = doc["fps"][r]
             spread = f"{f[key + '_min']:.0f}-{f[key + '_max']:.0f}"
             cells.append(f"{f[key]:6.1f} [{spread}] ({f[pk]:.1f}, {f[key] / f[pk]:.1f}x)")
         lines.append(f"{label:38s}" + "".join(f"{c:>{W}s}" for c in cells))
-    for key, label in (("ours_paper_accounting", "FPS, paper's accounting"),
+    for key, label in (("ours_one_thread", "FPS, one pipeline thread"),
+                       ("ours_bg_one_thread", "FPS w/ BG, one pipeline thread"),
+                       ("ours_paper_accounting", "FPS, paper's accounting"),
                        ("ours_bg_paper_accounting", "FPS w/ BG, paper's accounting"),
                        ("stream_end_to_end", "stream FPS, H.264 in+out (e2e)"),
                        ("stream_end_to_end_bg", "stream FPS w/ BG, H.264 in+out"),
