@@ -360,3 +360,27 @@ def test_screenshot_command(d18_dir, tmp_path, qapp):
 
     img = QImage(str(out))
     assert (img.width(), img.height()) == (1200, 700)
+
+
+def test_keyboard_controls(qtbot, d18_dir):
+    from workbench.gui.project import most_frontal_frame
+
+    w = make_window(qtbot, d18_dir / D18.name)
+    s = w.session
+    w.set_frame(100)
+    with qtbot.waitActive(w):  # shortcuts go to the active window
+        w.activateWindow()
+    w.frame_view.setFocus()
+    for key, check in ((Qt.Key.Key_Right, lambda: s.frame == 101), (Qt.Key.Key_Left, lambda: s.frame == 100),
+                       (Qt.Key.Key_F, lambda: s.frame == most_frontal_frame(s.perf)),
+                       (Qt.Key.Key_3, lambda: w.cmb_mesh.currentText() == "both"),
+                       (Qt.Key.Key_L, lambda: not w.chk_landmarks.isChecked()),
+                       (Qt.Key.Key_X, lambda: not w.chk_expr.isChecked()),
+                       (Qt.Key.Key_D, lambda: w.frame_view.show_residuals),
+                       (Qt.Key.Key_Space, lambda: w._play_timer.isActive())):
+        QTest.keyClick(w.frame_view, key)
+        assert check(), key
+    start = s.frame
+    qtbot.waitUntil(lambda: s.frame >= start + 3, timeout=5000)  # playing
+    QTest.keyClick(w.frame_view, Qt.Key.Key_Space)
+    assert not w._play_timer.isActive() and w.btn_play.text() == "Play"
