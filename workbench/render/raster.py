@@ -151,7 +151,20 @@ def _rasterize_kernel(uv, depth, F, x0, y0, cull, depth_test, tri_out, bary_out,
         inv_area = 1.0 / area
         for y in range(ya, yb + 1):
             py = float(y)
-            for x in range(xa, xb + 1):
+            # The row's span inside all three edges, widened by a pixel against rounding: only the
+            # pixels of the box that can be inside are tested (exactly) below.
+            lo, hi = float(xa), float(xb)
+            for ex0, ey0, ex1, ey1 in ((bx, by, cx, cy), (cx, cy, ax, ay), (ax, ay, bx, by)):
+                dy = ey1 - ey0
+                if dy != 0.0:
+                    root = ex0 + (ex1 - ex0) * (py - ey0) / dy
+                    if dy < 0.0:  # inside is x >= root
+                        lo = max(lo, root - 1.0)
+                    else:
+                        hi = min(hi, root + 1.0)
+            if lo > hi:
+                continue
+            for x in range(max(int(np.ceil(lo)), xa), min(int(np.floor(hi)), xb) + 1):
                 px = float(x)
                 w0 = (cx - bx) * (py - by) - (cy - by) * (px - bx)  # opposite a
                 w1 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx)  # opposite b
