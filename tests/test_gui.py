@@ -182,7 +182,7 @@ def test_open_stroke_apply_scrub_save_reopen(qtbot, d18_dir, mean_iso, tmp_path)
     project = w.save_project_to(tmp_path / "d18.wbproj")
     assert project.is_file() and (tmp_path / "d18.edit.npz").is_file() and (tmp_path / "d18.isomap.npz").is_file()
     doc = json.loads(project.read_text())
-    assert doc["format"] == "workbench.gui_project" and doc["version"] == 1
+    assert doc["format"] == "workbench.gui_project" and doc["version"] == 1 and doc["applied"] is False
     w.close()
 
     w2 = make_window(qtbot, project)
@@ -194,6 +194,7 @@ def test_open_stroke_apply_scrub_save_reopen(qtbot, d18_dir, mean_iso, tmp_path)
     assert s2.stroke_labels()[0] == state["labels"][0]
     np.testing.assert_allclose(s2.edit.edited_identity_vertices, state["identity"])
     assert s2.mean_isomap is not None  # the side file, not recomputed
+    assert not s2.is_applied and w2.btn_apply.isEnabled()  # sigma changed after the apply: apply again
     assert w2.cmb_mesh.currentText() == state["mode"] and not w2.chk_wireframe.isChecked()
     np.testing.assert_allclose(w2.mesh_view.displayed_points(), state["points"], atol=1e-5)
     np.testing.assert_allclose(w2.mesh_view.camera_pose()["position"], state["camera"]["position"], atol=1e-6)

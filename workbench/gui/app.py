@@ -500,7 +500,10 @@ class MainWindow(QMainWindow):
         for name, w in self.param_widgets.items():
             w.blockSignals(True)
             v = getattr(params, name)
-            w.setCurrentText(v) if isinstance(w, QComboBox) else w.setValue(v)
+            if isinstance(w, QComboBox):
+                w.setCurrentText(v)
+            else:
+                w.setValue(v)
             w.blockSignals(False)
 
     def _apply_view_settings(self, view: dict) -> None:
@@ -885,7 +888,7 @@ class MainWindow(QMainWindow):
     def _speculate(self) -> None:
         """Start the transfer of the current mapping in the background (nothing is committed)."""
         s = self.session
-        if s is None or s.mapping is None or not s.mapping.edited.any():
+        if s is None or s.mapping is None or not s.mapping.edited.any() or s.is_applied:
             self._apply_requested = False
             return
         if self._transfer_is_for_now():
@@ -909,7 +912,7 @@ class MainWindow(QMainWindow):
             self._transfer_result = edit
         if self._apply_requested and self._transfer_is_for_now():
             self._apply_requested = False
-            self._apply_done(edit)
+            self._apply_done(edit, key[1])
         elif self._apply_requested:
             self._transfer_again = True  # for the current state, once this job is gone (_jobs_changed)
 
@@ -932,8 +935,11 @@ class MainWindow(QMainWindow):
         except WorkbenchError as exc:
             self.show_error("Apply", str(exc))
             return
+        if s.is_applied:
+            self.status("already applied: draw, load or clear strokes, or change a parameter first")
+            return
         if self._transfer_is_for_now() and self._transfer_result is not None:
-            self._apply_done(self._transfer_result)
+            self._apply_done(self._transfer_result, self._transfer_key[1])
             return
         self._apply_requested = True
         self.status("transferring the sketch to the identity...")
@@ -941,9 +947,9 @@ class MainWindow(QMainWindow):
             self._speculate()
         self._update_enabled()
 
-    def _apply_done(self, edit) -> None:
+    def _apply_done(self, edit, params: proj.Parameters) -> None:
         s = self.session
-        s.commit_edit(edit, "apply")
+        s.commit_edit(edit, "apply", applied=params)
         tm = edit.meta.get("timings", {})
         self.status(f"applied: largest displacement {edit.displacement.max():.2f} mm, "
                     f"{edit.meta.get('n_constraints')} constraints, factorisation "
@@ -1202,7 +1208,7 @@ class MainWindow(QMainWindow):
         for b in (self.btn_frontal, self.btn_clear, self.btn_play):
             b.setEnabled(has)
         self.btn_apply.setEnabled(has and s.mapping is not None and bool(s.mapping.edited.any())
-                                  and not self._apply_requested)
+                                  and not self._apply_requested and not s.is_applied)
         self.btn_undo.setEnabled(has and bool(s.undo_stack))
         self.btn_redo.setEnabled(has and bool(s.redo_stack))
         self.btn_render.setEnabled(has and not self.jobs.running("render"))

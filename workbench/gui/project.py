@@ -92,11 +92,16 @@ class Parameters:
 
 @dataclass(frozen=True)
 class EditState:
-    """One step of the undo history: the strokes and the edit made so far."""
+    """One step of the undo history: the strokes and the edit made so far.
+
+    ``applied``: the parameters the edit was made with from exactly these strokes (None once the
+    strokes changed), so a repeated Apply knows it has nothing to do.
+    """
 
     sketch: Sketch
     edit: IdentityEdit | None = None
     label: str = ""
+    applied: Parameters | None = None
 
 
 def performance_candidates(video: str | os.PathLike) -> list[Path]:
@@ -246,11 +251,13 @@ class Session:
         times = None if times is None else np.asarray(times, float)
         stroke = Stroke(pts, times, stroke_problem(pts, self.sketch.image_size))
         old = self.sketch.strokes if frame == self.sketch.frame else ()
-        self._push(replace(self.state, sketch=Sketch(frame, self.sketch.image_size, old + (stroke,)),
-                           label="stroke"))
+        self._push_sketch(Sketch(frame, self.sketch.image_size, old + (stroke,)), "stroke")
+
+    def _push_sketch(self, sketch: Sketch, label: str) -> None:
+        self._push(replace(self.state, sketch=sketch, label=label, applied=None))
 
     def clear_strokes(self) -> None:
-        self._push(replace(self.state, sketch=Sketch(self.sketch.frame, self.sketch.image_size), label="clear strokes"))
+        self._push_sketch(Sketch(self.sketch.frame, self.sketch.image_size), "clear strokes")
 
     def set_sketch(self, sketch: Sketch) -> None:
         """Replace the strokes by a loaded stroke file (undoable)."""
@@ -260,7 +267,7 @@ class Session:
         if not 0 <= sketch.frame < self.perf.n_frames:
             raise WorkbenchError(f"the strokes were drawn on frame {sketch.frame}; the video has "
                                  f"{self.perf.n_frames}")
-        self._push(replace(self.state, sketch=sketch, label="load strokes"))
+        self._push_sketch(sketch, "load strokes")
 
     def set_params(self, params: Parameters) -> None:
         """New stage parameters (not part of the history); the strokes are mapped again."""
@@ -301,8 +308,14 @@ class Session:
                     previous=self.edit, meta={"performance_checksum": self.performance_checksum,
                                               "performance": str(self.performance_path.resolve()), "sketch": None})
 
-    def commit_edit(self, edit: IdentityEdit, label: str) -> None:
-        self._push(replace(self.state, edit=edit, label=label))
+    def commit_edit(self, edit: IdentityEdit, label: str, applied: Parameters | None = None) -> None:
+        """A new edit (undoable). ``applied``: the parameters of an Apply that made it from these strokes."""
+        self._push(replace(self.state, edit=edit, label=label, applied=applied or self.state.applied))
+
+    @property
+    def is_applied(self) -> bool:
+        """Whether the edit already comes from the current strokes with the current parameters."""
+        return self.state.applied is not None and self.state.applied == self.params
 
     # -- refinement ------------------------------------------------------------------------------
 
@@ -343,6 +356,7 @@ class Session:
             "strokes": self.sketch.to_json(),
             "parameters": asdict(self.params),
             "edit": side_edit.name if self.edit is not None else None,
+            "applied": self.is_applied,
             "mean_isomap": side_iso.name if self.mean_isomap is not None else None,
             "rendered": rel(self.rendered),
             "view": self.view,
@@ -405,7 +419,7 @@ def open_project(path: str | os.PathLike) -> Session:
     if doc.get("edit"):
         edit = load_identity_edit(doc["edit"], performance_checksum=s.performance_checksum)
     sketch = parse_sketch(doc["strokes"], path) if doc.get("strokes") else s.sketch
-    s.state = EditState(sketch, edit, "open")
+    s.state = EditState(sketch, edit, "open", s.params if (edit is not None and doc.get("applied")) else None)
     if doc.get("mean_isomap") and Path(doc["mean_isomap"]).is_file():
         s.mean_isomap = load_mean_isomap(doc["mean_isomap"], s.performance_checksum)
     s.frame = int(np.clip(int(doc.get("frame", s.frame)), 0, perf.n_frames - 1))
