@@ -6,7 +6,8 @@ barycentrics). Two ways to colour it:
 
 ``direct`` (default)
     the same surface point on the *original* mesh ``V_t`` projects somewhere
-    in the original frame: sample the frame there (bilinear). This is
+    in the original frame: sample the frame there (bilinear, one
+    ``cv2.remap`` of the face's box with the map a numba kernel computes). This is
     exact when nothing is edited and keeps the frame's full sharpness. Where
     that point was hidden in the original frame (z-buffer test), the refined
     isomap supplies the colour; for such texels the frame's own isomap has a
@@ -185,11 +186,19 @@ class FaceRenderer:
         box = out[r.slices]
         if direct:
             orig = pending.result()
+            bh, bw = r.triangle.shape
+            map_x, map_y = np.empty((bh, bw), np.float32), np.empty((bh, bw), np.float32)
+            hidden_mask = np.zeros((bh, bw), np.uint8)
             args = (r.triangle, r.bary, r.x0, r.y0, X, F, float(f), c[0], c[1], orig.depth, orig.x0, orig.y0,
-                    frame, self.mean, self.tex_px, float(self.settings.depth_tolerance), box)
-            half = r.triangle.shape[0] // 2  # the two halves of the rows on two threads
-            other = _POOL.submit(_direct_kernel, *args, half, r.triangle.shape[0])
-            hidden = _direct_kernel(*args, 0, half) + other.result()
+                    w, h, float(self.settings.depth_tolerance), map_x, map_y, hidden_mask)
+            half = bh // 2  # the two halves of the rows on two threads
+            other = _POOL.submit(_direct_maps, *args, half, bh)
+            hidden = _direct_maps(*args, 0, half) + other.result()
+            # One bilinear remap of the frame for the whole box (uncovered pixels map onto themselves and
+            # come back unchanged); then the hidden pixels from the mean isomap.
+            box[...] = cv2.remap(frame, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            if hidden:
+                _fill_hidden(r.triangle, r.bary, F, self.tex_px, self.mean, hidden_mask, box)
         else:
             hidden = 0
             cov = r.mask
@@ -221,18 +230,23 @@ def _bilinear(img, x, y, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _direct_kernel(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy0, frame, mean, tex_px, tol, box,
-                   row_a, row_b):
-    """Direct mode, per covered pixel: the surface point on the original mesh, its pixel, a visibility
-    test against the original z-buffer, then a bilinear sample of the frame (or of the mean isomap).
-    Rows ``row_a`` to ``row_b - 1`` of the box only (two calls share a frame between threads)."""
+def _direct_maps(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy0, fw, fh, tol,
+                 map_x, map_y, hidden_mask, row_a, row_b):
+    """Direct mode, per pixel of the box: where to sample the frame (``map_x``, ``map_y``, for cv2.remap).
+
+    A covered pixel shows a surface point; the same point on the original mesh projects to a pixel of
+    the original frame, where it is sampled if the original z-buffer shows it there (visible);
+    otherwise ``hidden_mask`` is set (the mean isomap colours it) and it maps onto itself, as uncovered
+    pixels do. Rows ``row_a`` to ``row_b - 1`` only (two calls share a frame between threads). Returns
+    the number of hidden pixels.
+    """
     h, w = tri_map.shape
     oh, ow = orig_depth.shape
-    fh, fw = frame.shape[0], frame.shape[1]
-    col = np.empty(3)
     hidden = 0
     for i in range(row_a, row_b):
         for j in range(w):
+            map_x[i, j] = x0 + j
+            map_y[i, j] = y0 + i
             t = tri_map[i, j]
             if t < 0:
                 continue
@@ -252,19 +266,33 @@ def _direct_kernel(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, 
                 else:
                     visible = False
             if visible:
-                _bilinear(frame, qx, qy, col)
+                map_x[i, j] = qx
+                map_y[i, j] = qy
             else:
+                hidden_mask[i, j] = 1
                 hidden += 1
-                tx = ty = 0.0
-                for k in range(3):
-                    v = F[t, k]
-                    b = bary_map[i, j, k]
-                    tx += b * tex_px[v, 0]
-                    ty += b * tex_px[v, 1]
-                _bilinear(mean, tx, ty, col)
+    return hidden
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_hidden(tri_map, bary_map, F, tex_px, mean, hidden_mask, box):
+    """Colour the hidden pixels of the box from the mean isomap (bilinear, at their texture position)."""
+    h, w = tri_map.shape
+    col = np.empty(3)
+    for i in range(h):
+        for j in range(w):
+            if not hidden_mask[i, j]:
+                continue
+            t = tri_map[i, j]
+            tx = ty = 0.0
+            for k in range(3):
+                v = F[t, k]
+                b = bary_map[i, j, k]
+                tx += b * tex_px[v, 0]
+                ty += b * tex_px[v, 1]
+            _bilinear(mean, tx, ty, col)
             for k in range(3):
                 box[i, j, k] = min(max(int(col[k] + 0.5), 0), 255)
-    return hidden
 
 
 def _sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:
