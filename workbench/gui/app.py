@@ -135,6 +135,8 @@ class MainWindow(QMainWindow):
         self._mesh_timer.setSingleShot(True)
         self._mesh_timer.timeout.connect(self._refresh)
         self._last_mesh = 0.0
+        self._play_origin = (0, 0.0)  # (frame, clock) when playing started
+        self._play_pos = 0  # the last frame shown while playing, counted from the start without wrapping
         self._play_timer = QTimer(self)
         self._play_timer.timeout.connect(self._play_step)
         self._contour_timer = QTimer(self)  # contours wait until the mesh stops changing for a moment
@@ -687,7 +689,10 @@ class MainWindow(QMainWindow):
 
     def _play_toggled(self, on: bool) -> None:
         if on and self.session is not None:
-            self._play_timer.start(int(round(1000.0 / self.session.fps)))
+            self._play_origin = (self.session.frame, time.monotonic())
+            self._play_pos = self.session.frame
+            # ticks at twice the frame rate, so clock jitter does not skip frames
+            self._play_timer.start(max(1, int(500.0 / self.session.fps)))
             self.btn_play.setText("Pause")
         else:
             self._play_timer.stop()
@@ -697,9 +702,15 @@ class MainWindow(QMainWindow):
         self.btn_play.setChecked(False)
 
     def _play_step(self) -> None:
+        # The frame follows the clock, so playback keeps the video's speed (skipping frames on a
+        # machine too slow to show them all) instead of slowing down.
         s = self.session
         if s is not None:
-            self.set_frame((s.frame + 1) % s.perf.n_frames)
+            t0, start = self._play_origin
+            t = t0 + int((time.monotonic() - start) * s.fps)  # frames since the start, not wrapped
+            if t > self._play_pos:
+                self._play_pos = t
+                self.set_frame(t % s.perf.n_frames)
 
     # ---------------------------------------------------------------------------------------------------
     # refresh (coalesced)
