@@ -58,9 +58,10 @@ class _PlotDialog(QDialog):
         lay = QVBoxLayout(self)
         self.caption = QLabel("")
         self.caption.setWordWrap(True)
+        self.caption.setMinimumHeight(40)  # two lines, whatever the figure asks for
         lay.addWidget(self.canvas, 1)
         lay.addWidget(self.caption)
-        self.resize(760, 480)
+        self.resize(780, 520)
 
 
 class TeachingViews:
