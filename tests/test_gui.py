@@ -279,6 +279,11 @@ def test_errors_are_shown_and_the_window_keeps_working(qtbot, d18_dir, tmp_path)
     assert "bad_strokes.json" in w.last_error and "image_size" in w.last_error
     w.apply()  # nothing drawn: a dialog, not a crash
     assert "draw strokes" in w.last_error
+    future = tmp_path / "future.wbproj"
+    future.write_text(json.dumps({"format": "workbench.gui_project", "version": 2, "video": "v.mp4",
+                                  "performance": "p.npz"}))
+    assert not w.open_path(future)
+    assert "future.wbproj" in w.last_error and "version 2" in w.last_error
     # A fit that fails (no face in the video) reports the library's message; the open session stays.
     import cv2
 
