@@ -99,11 +99,18 @@ def test_live_source_faster_than_pipeline_drops_and_counts(model, d18_edit):
     assert s.frames_in == 300
     assert s.dropped > 100
     assert s.frames_out == s.frames_in - s.dropped == len(depth)
-    # The same source read as a file (not live) waits for the pipeline: nothing dropped.
-    src = ArrayStream(frames, count=20, live=False)
+    # The same frames read as a file (not live) wait for the pipeline: nothing dropped. Two blank frames
+    # (no face) in the middle pass through unedited and are counted; tracking resumes after them.
+    blank = np.full_like(frames[0], 128)
+    seq = frames[:4] + [blank, blank] + frames[4:]
+    got = {}
+    src = ArrayStream(seq, live=False)
     s = run_stream(src, StreamEditor(model, edit, (480, 480), StreamSettings(queue_size=2, report_every=0)),
-                   None, report=None)
-    assert s.dropped == 0 and s.frames_out == 20
+                   None, report=None, on_frame=lambda i, r: got.setdefault(i, r))
+    assert s.dropped == 0 and s.frames_out == len(seq) == 10
+    assert s.passed_through == 2 and s.edited == 8
+    assert not got[4].face and got[4].reason and np.array_equal(got[4].image, blank)
+    assert got[6].face
 
 
 def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):

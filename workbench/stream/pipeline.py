@@ -500,7 +500,7 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
             while not stop.is_set():
                 t0 = time.perf_counter()
                 frame = source.read()
-                dt = time.perf_counter() - t0
+                dt = time.perf_counter() - t0 - getattr(source, "last_wait", 0.0)  # pacing is not decoding
                 if frame is None:
                     break
                 with lock:

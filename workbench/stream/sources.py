@@ -60,15 +60,18 @@ class _Pacer:
     def __init__(self, fps: float | None):
         self.period = 1.0 / fps if fps else 0.0
         self.due = None
+        self.slept = 0.0  # seconds slept in the last wait
 
     def wait(self) -> None:
+        self.slept = 0.0
         if not self.period:
             return
         now = time.perf_counter()
         if self.due is None:
             self.due = now
         elif now < self.due:
-            time.sleep(self.due - now)
+            self.slept = self.due - now
+            time.sleep(self.slept)
         # A late frame does not make the next ones come faster (no catch-up burst).
         self.due = max(self.due, now) + self.period
 
@@ -146,6 +149,11 @@ class FileStream:
         self._pacer.wait()
         self._n += 1
         return frame
+
+    @property
+    def last_wait(self) -> float:
+        """Seconds the last :meth:`read` slept to keep the frame rate (not decoding time)."""
+        return self._pacer.slept
 
     def close(self) -> None:
         self._cap.release()
@@ -226,6 +234,11 @@ class ArrayStream:
         frame = self.frames[self._n % len(self.frames)]
         self._n += 1
         return frame
+
+    @property
+    def last_wait(self) -> float:
+        """Seconds the last :meth:`read` slept to keep the frame rate."""
+        return self._pacer.slept
 
     def close(self) -> None:
         pass
