@@ -20,7 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from workbench.render.mls import grid_nodes, mls_displacement, remap, upsample
+from workbench.render.mls import grid_nodes, mls_displacement, upsample
 
 _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
 
@@ -414,15 +414,14 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
     jx0, jx1 = max(cols[0] - 1, 0), min(cols[-1] + 1, len(nx) - 1)
     x0, x1 = max(int(np.ceil(nx[jx0])), 0), min(int(np.floor(nx[jx1])), w - 1) + 1
     y0, y1 = max(int(np.ceil(ny[jy0])), 0), min(int(np.floor(ny[jy1])), h - 1) + 1
-    D = np.ascontiguousarray(disp[jy0:jy1 + 1, jx0:jx1 + 1], dtype=np.float32)
-    d = upsample(D, grid, x0 - jx0 * grid + offx, y0 - jy0 * grid + offy, x1 - x0, y1 - y0)
-    map_x = d[..., 0] + np.arange(x0, x1, dtype=np.float32)[None, :]
-    map_y = d[..., 1] + np.arange(y0, y1, dtype=np.float32)[:, None]
-    warped = remap(frame, map_x, map_y)
-    if keep_mask is not None:
-        free = np.logical_not(np.asarray(keep_mask, bool)[y0:y1, x0:x1]).view(np.uint8)
-        res = np.array(frame[y0:y1, x0:x1], copy=True, order="C")
-        cv2.copyTo(warped, free, res)  # in place: the warped pixels outside keep_mask
-        warped = res
+    # The nodes' source positions (node + displacement) upsampled bilinearly are the per-pixel map itself
+    # (bilinear interpolation reproduces the identity exactly): one two-channel map, no per-pixel sums.
+    sel = (slice(jy0, jy1 + 1), slice(jx0, jx1 + 1))
+    A = np.ascontiguousarray(np.stack([X[sel], Y[sel]], axis=2) + disp[sel], dtype=np.float32)
+    m = np.ascontiguousarray(upsample(A, grid, x0 - jx0 * grid + offx, y0 - jy0 * grid + offy, x1 - x0, y1 - y0))
+    warped = cv2.remap(frame, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    if keep_mask is not None:  # the re-rendered face's pixels back from the frame, in place
+        keep = np.asarray(keep_mask, bool)[y0:y1, x0:x1]
+        cv2.copyTo(frame[y0:y1, x0:x1], keep.view(np.uint8), warped)
     out[y0:y1, x0:x1] = warped
     return out, (x0, y0, x1, y1)
