@@ -244,10 +244,10 @@ def _textured(h, w, seed=0, sigma=2.0):
     return cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
 
 
-@pytest.mark.parametrize("k", [1, 3])  # 240x320, and 720x960 where the frame-to-frame tracks run at half size
+@pytest.mark.parametrize("k", [1, 3, 5])  # 240x320; 720x960 and 1200x1600, where tracks run at half size
 def test_anchors_split_static_and_dynamic_on_synthetic_motion(k):
     h, w = 240 * k, 320 * k
-    base = _textured(h, w, sigma=2.0 * k)
+    base = _textured(h, w, sigma=2.0 * min(k, 3))  # texture 6 px at most: at half size LK needs detail
     face = np.zeros((h, w), bool)
     face[80 * k:160 * k, 130 * k:190 * k] = True
     frames = []
@@ -258,7 +258,7 @@ def test_anchors_split_static_and_dynamic_on_synthetic_motion(k):
         f[:, 220 * k:] = moving[:, 220 * k:]
         frames.append(f)
     A = BackgroundAnchors(frames[0], face, max_points=150)
-    assert A.flow_scale == (0.5 if k == 3 else 1.0)
+    assert (A.flow_scale, A.ref_scale) == {1: (1.0, 1.0), 3: (0.5, 1.0), 5: (0.5, 0.5)}[k]
     ref = {i: r for i, r in zip(A.ids, A.reference)}
     assert len(A) >= 40
     for t in range(1, 12):

@@ -108,15 +108,19 @@ class BackgroundAnchors:
         points on plain walls too).
     win_size, levels : int
         LK window (px) and pyramid levels.
-    flow_scale : float, optional
-        Scale of the images the frame-to-frame tracks (previous to current and
-        back) run on. Only the track from the reference frame, which decides
-        where a static point is pinned, needs full resolution; the others check
-        it and follow moving points. OpenCV's Python binding rebuilds both image
-        pyramids in every call (about 1.2 ms each at 720p), so these two tracks
-        run on half-size images when the frame's short side is at least 720 px
-        (default), with the window and pyramid depth scaled to cover the same
-        area. 1.0: every track at full resolution.
+    flow_scale, ref_scale : float, optional
+        Scales of the images the tracks run on: ``flow_scale`` for the
+        frame-to-frame tracks (previous to current and back), ``ref_scale``
+        for the track from the reference frame, which decides whether a point
+        is still static (its anchor is its detected position either way).
+        OpenCV's Python binding rebuilds both image pyramids in every call
+        (about 1.2 ms each at 720p), so large frames are tracked smaller, with
+        the window and pyramid depth scaled to cover the same area. Defaults:
+        ``flow_scale`` 0.5 from 720 lines, ``ref_scale`` 0.5 from 1080 lines
+        (at least 540 lines left, as precise relative to the face as a 540-line
+        frame), 1.0 below. Halving only: ``cv2.resize`` by exactly one half is
+        cheap, while 0.75 at 720p cost more in resizing than it saved in
+        tracking. 1.0: full resolution.
 
     Attributes
     ----------
@@ -135,11 +139,13 @@ class BackgroundAnchors:
     def __init__(self, first_gray: np.ndarray, face_mask: np.ndarray, *, max_points: int = 200,
                  margin_px: float | None = None, min_distance: float | None = None, static_px: float = 0.5,
                  fb_max: float = 0.5, min_points: int | None = None, contrast_threshold: float = 0.02,
-                 win_size: int = 21, levels: int = 3, flow_scale: float | None = None):
+                 win_size: int = 21, levels: int = 3, flow_scale: float | None = None,
+                 ref_scale: float | None = None):
         first_gray = self._check(first_gray, face_mask)
         h, w = first_gray.shape
         self.shape = (h, w)
         self.flow_scale = float(flow_scale if flow_scale is not None else (0.5 if min(h, w) >= 720 else 1.0))
+        self.ref_scale = float(ref_scale if ref_scale is not None else (0.5 if min(h, w) >= 1080 else 1.0))
         self.max_points = int(max_points)
         if margin_px is None:
             box = _mask_bbox(face_mask)
@@ -150,9 +156,6 @@ class BackgroundAnchors:
         self.static_px, self.fb_max = float(static_px), float(fb_max)
         self.min_points = self.max_points // 2 if min_points is None else int(min_points)
         self._lk = dict(winSize=(int(win_size), int(win_size)), maxLevel=int(levels), criteria=_LK_CRITERIA)
-        small = max(int(round(win_size * self.flow_scale)) | 1, 9)
-        self._lk_small = dict(winSize=(small, small), maxLevel=max(int(levels) - int(round(-np.log2(self.flow_scale))), 1),
-                              criteria=_LK_CRITERIA)
         self._sift = cv2.SIFT_create(contrastThreshold=float(contrast_threshold))
         self._refs = {}  # generation -> reference gray frame
         self._next_id = 0
@@ -164,7 +167,7 @@ class BackgroundAnchors:
         self.reference = np.zeros((0, 2), np.float32)
         self._pos = np.zeros((0, 2), np.float32)  # tracked position (LK estimate) in the current frame
         self._generation = np.zeros(0, np.int64)
-        self._prev = self._small(first_gray)
+        self._prev = self._scaled(first_gray, self.flow_scale)
         self._add(first_gray, face_mask)
 
     @staticmethod
@@ -221,7 +224,7 @@ class BackgroundAnchors:
             return
         g = self._gen
         self._gen += 1
-        self._refs[g] = gray.copy()
+        self._refs[g] = self._scaled(gray, self.ref_scale)
         k = len(new)
         self.ids = np.concatenate([self.ids, np.arange(self._next_id, self._next_id + k)])
         self._next_id += k
@@ -232,28 +235,27 @@ class BackgroundAnchors:
 
     # -- tracking ------------------------------------------------------------------------------
 
-    def _small(self, gray: np.ndarray) -> np.ndarray:
-        """The frame at ``flow_scale`` (itself at 1)."""
-        if self.flow_scale == 1.0:
+    @staticmethod
+    def _scaled(gray: np.ndarray, scale: float) -> np.ndarray:
+        """A copy of the frame at ``scale``."""
+        if scale == 1.0:
             return gray.copy()
-        return cv2.resize(gray, None, fx=self.flow_scale, fy=self.flow_scale, interpolation=cv2.INTER_AREA)
+        return cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
 
-    def _lk_track(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray, guess: np.ndarray, *,
-                  small: bool = False) -> tuple:
-        """LK from image ``a`` to ``b`` (full-resolution coordinates in and out; ``small``: the images are
-        at ``flow_scale``)."""
+    def _lk_track(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray, guess: np.ndarray, scale: float) -> tuple:
+        """LK from image ``a`` to ``b``, both at ``scale``; full-resolution coordinates in and out."""
         if not len(pts):
             return pts.copy(), np.zeros(0, bool)
-        s = self.flow_scale if small else 1.0
-        # pixel centres at integers: x_small = (x + 0.5) s - 0.5
-        to = (lambda x: ((x + 0.5) * s - 0.5).astype(np.float32)) if s != 1.0 else (lambda x: x)
+        # pixel centres at integers: x_scaled = (x + 0.5) s - 0.5
+        def to(x):
+            return ((x + 0.5) * scale - 0.5).astype(np.float32)
+
+        win = max(int(round(self._lk["winSize"][0] * scale)) | 1, 9)
+        levels = max(self._lk["maxLevel"] - int(round(-np.log2(scale))), 1)
         out, st, _ = cv2.calcOpticalFlowPyrLK(a, b, to(pts).reshape(-1, 1, 2), to(guess).reshape(-1, 1, 2).copy(),
-                                              flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-                                              **(self._lk_small if small else self._lk))
-        out = out.reshape(-1, 2)
-        if s != 1.0:
-            out = (out + 0.5) / s - 0.5
-        return out, st.reshape(-1).astype(bool)
+                                              flags=cv2.OPTFLOW_USE_INITIAL_FLOW, winSize=(win, win),
+                                              maxLevel=levels, criteria=self._lk["criteria"])
+        return (out.reshape(-1, 2) + 0.5) / scale - 0.5, st.reshape(-1).astype(bool)
 
     def update(self, gray: np.ndarray, face_mask: np.ndarray) -> np.ndarray:
         """Track the points into the next frame and return its anchors (k, 2) float.
@@ -273,14 +275,15 @@ class BackgroundAnchors:
         keep = np.zeros(k, bool)
         new_pos = pos.copy()
         new_static = self.static.copy()
-        small = self._small(gray)
+        small = self._scaled(gray, self.flow_scale)
         if k:
-            fwd, ok_f = self._lk_track(self._prev, small, pos, pos, small=True)
+            fwd, ok_f = self._lk_track(self._prev, small, pos, pos, self.flow_scale)
+            cur_ref = small if self.ref_scale == self.flow_scale else self._scaled(gray, self.ref_scale)
             # static points: tracked directly from their reference frame, checked against fwd
             for g in np.unique(self._generation[self.static]):
                 sel = np.flatnonzero(self.static & (self._generation == g))
                 ref = self.reference[sel]
-                r, ok_r = self._lk_track(self._refs[g], gray, ref, ref)
+                r, ok_r = self._lk_track(self._refs[g], cur_ref, ref, ref, self.ref_scale)
                 agree = ok_r & ok_f[sel] & (np.linalg.norm(r - fwd[sel], axis=1) < self.fb_max)
                 still = agree & (np.linalg.norm(r - ref, axis=1) < self.static_px)
                 keep[sel] = agree
@@ -289,7 +292,7 @@ class BackgroundAnchors:
             # dynamic points: forward-backward check
             dyn = np.flatnonzero(~self.static & ok_f)
             if len(dyn):
-                back, ok_b = self._lk_track(small, self._prev, fwd[dyn], pos[dyn], small=True)
+                back, ok_b = self._lk_track(small, self._prev, fwd[dyn], pos[dyn], self.flow_scale)
                 good = ok_b & (np.linalg.norm(back - pos[dyn], axis=1) < self.fb_max)
                 keep[dyn] = good
                 new_pos[dyn] = fwd[dyn]
