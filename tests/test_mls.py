@@ -258,7 +258,7 @@ def test_anchors_split_static_and_dynamic_on_synthetic_motion(k):
         f[:, 220 * k:] = moving[:, 220 * k:]
         frames.append(f)
     A = BackgroundAnchors(frames[0], face, max_points=150)
-    assert (A.flow_scale, A.ref_scale) == {1: (1.0, 1.0), 3: (0.5, 1.0), 5: (0.5, 0.5)}[k]
+    assert (A.flow_scale, A.ref_scale) == {1: (1.0, 1.0), 3: (0.5, 0.5), 5: (0.5, 0.5)}[k]
     ref = {i: r for i, r in zip(A.ids, A.reference)}
     assert len(A) >= 40
     for t in range(1, 12):

@@ -116,11 +116,11 @@ class BackgroundAnchors:
         OpenCV's Python binding rebuilds both image pyramids in every call
         (about 1.2 ms each at 720p), so large frames are tracked smaller, with
         the window and pyramid depth scaled to cover the same area. Defaults:
-        ``flow_scale`` 0.5 from 720 lines, ``ref_scale`` 0.5 from 1080 lines
-        (at least 540 lines left, as precise relative to the face as a 540-line
-        frame), 1.0 below. Halving only: ``cv2.resize`` by exactly one half is
-        cheap, while 0.75 at 720p cost more in resizing than it saved in
-        tracking. 1.0: full resolution.
+        both 0.5 from 720 lines, 1.0 below (at least 360 lines are left, which
+        resolve the 0.5 px static threshold to a quarter of their pixel; both
+        tracks then share the one resized frame). Halving only: ``cv2.resize``
+        by exactly one half is cheap, while 0.75 at 720p cost more in resizing
+        than it saved in tracking. 1.0: full resolution.
 
     Attributes
     ----------
@@ -145,7 +145,7 @@ class BackgroundAnchors:
         h, w = first_gray.shape
         self.shape = (h, w)
         self.flow_scale = float(flow_scale if flow_scale is not None else (0.5 if min(h, w) >= 720 else 1.0))
-        self.ref_scale = float(ref_scale if ref_scale is not None else (0.5 if min(h, w) >= 1080 else 1.0))
+        self.ref_scale = float(ref_scale if ref_scale is not None else (0.5 if min(h, w) >= 720 else 1.0))
         self.max_points = int(max_points)
         if margin_px is None:
             box = _mask_bbox(face_mask)
@@ -404,9 +404,15 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         radius = max(float(falloff) * float(np.ptp(src, axis=0).max()), grid)
         x = np.clip(1.0 - dist / radius, 0.0, 1.0)
         fade = x * x * (3 - 2 * x)
-    # The MLS only where the fade leaves something to move.
+    # The MLS only where the fade leaves something to move, and not deep inside the kept face: a node
+    # whose 3x3 neighbour nodes all lie in the (convex) keep mask only feeds pixels inside it.
     disp = np.zeros((len(ny), len(nx), 2))
     live = fade > 0
+    if keep_mask is not None:
+        ix = np.clip(np.rint(nx).astype(np.int64), 0, w - 1)
+        iy = np.clip(np.rint(ny).astype(np.int64), 0, h - 1)
+        inside = np.asarray(keep_mask, bool)[np.ix_(iy, ix)].astype(np.uint8)
+        live &= ~cv2.erode(inside, np.ones((3, 3), np.uint8), borderValue=0).astype(bool)
     if live.any():
         disp[live] = mls_displacement(np.stack([X[live], Y[live]], 1), q, p, alpha) * fade[live][:, None]
     moved = np.hypot(disp[..., 0], disp[..., 1]) > min_shift
