@@ -329,7 +329,7 @@ def frame_border_points(width: int, height: int, per_side: int) -> np.ndarray:
 
 
 def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
-                    keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int = 8,
+                    keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int | None = None,
                     alpha: float = 1.0, border: int = 16, falloff: float | None = 0.6) -> tuple:
     """Warp the background so that the face boundary moves from ``boundary_src`` to ``boundary_dst``.
 
@@ -358,8 +358,9 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         Pixels copied from ``frame`` untouched (they belong to the re-rendered face).
     min_shift : float
         Displacement (px) below which the background is left as it is.
-    grid : int
-        Node spacing (px) of the coarse evaluation.
+    grid : int, optional
+        Node spacing (px) of the coarse evaluation. Default: 8 px per 720 lines of the frame, at
+        least 8 (12 at 1080p), so that the nodes are as dense relative to the face at every size.
     alpha : float
         MLS weight falloff.
     border : int
@@ -390,7 +391,7 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
     fixed = np.concatenate([anchors, frame_border_points(w, h, int(border))])
     p = np.concatenate([fixed, src])
     q = np.concatenate([fixed, dst])
-    grid = max(int(grid), 1)
+    grid = max(int(grid if grid is not None else max(8, round(8 * h / 720))), 1)
     offx, nx = grid_nodes(w, grid)
     offy, ny = grid_nodes(h, grid)
     X, Y = np.meshgrid(nx, ny)
