@@ -134,25 +134,16 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
 
 def content_distances(model, out_dir: Path, *, max_frames: int | None = None) -> dict:
     """Mean content distance of ours and of the 2D baseline, on d18 and d13, with the bench's sketch."""
-    from workbench.core.paths import shared_dir
-    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.evaluate.bench_transfer import edited_video
     from workbench.evaluate.content import FaceEmbedder, content_distance, write_curves
-    from workbench.fitting.pipeline import fit_file
     from workbench.render.pipeline import render_video
-    from workbench.transfer.edit import transfer_edit
     from workbench.video.io import open_frames
 
     emb = FaceEmbedder()
     out = {}
     for name in ("liveportrait_d18.mp4", "liveportrait_d13.mp4"):
-        video = shared_dir() / "data" / "videos" / name
-        perf = fit_file(video, model=model)[0].performance
-        from workbench.core.camera import head_angles
-
-        ang = np.abs(head_angles(perf.rotation))
-        t0 = int(np.argmin(np.where(perf.valid, ang[:, 0] + ang[:, 1], np.inf)))
-        sk = demo_edit(perf, t0)
-        edit = transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+        v = edited_video(name, model)
+        video, perf, edit, t0 = v["video"], v["perf"], v["edit"], v["t0"]
         stop = perf.n_frames if max_frames is None else min(max_frames, perf.n_frames)
         curves = {}
         for method in ("3d", "2d-mls"):

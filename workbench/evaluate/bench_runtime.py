@@ -52,6 +52,7 @@ import numpy as np
 from workbench.evaluate.bench_fit import PAPER_FIT_MS
 from workbench.evaluate.bench_render import PAPER_BG_MS, PAPER_FPS, PAPER_FPS_BG, PAPER_RENDER_MS
 from workbench.evaluate.bench_transfer import PAPER_MS as PAPER_TRANSFER_MS
+from workbench.evaluate.bench_transfer import edited_video
 
 PAPER_SKETCH_MS = {360: 1.4, 480: 1.4, 720: 1.8, 1080: 2.1}
 HEIGHTS = (360, 480, 720, 1080)
@@ -92,23 +93,6 @@ def _spread(values) -> dict:
     if not v.size:
         return {"median": float("nan"), "min": float("nan"), "max": float("nan"), "n": 0}
     return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max()), "n": int(v.size)}
-
-
-def prepare_video(name: str, model) -> dict:
-    """Fit one video, map the bench sketch on its most frontal frame and transfer it (once per edit)."""
-    from workbench.core.camera import head_angles
-    from workbench.core.paths import shared_dir
-    from workbench.evaluate.bench_transfer import demo_edit
-    from workbench.fitting.pipeline import fit_file
-    from workbench.transfer.edit import transfer_edit
-
-    video = shared_dir() / "data" / "videos" / name
-    perf = fit_file(video, model=model)[0].performance
-    ang = np.abs(head_angles(perf.rotation))
-    t0 = int(np.argmin(np.where(perf.valid, ang[:, 0] + ang[:, 1], np.inf)))
-    sk = demo_edit(perf, t0)
-    edit = transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
-    return {"name": name, "video": video, "perf": perf, "edit": edit, "t0": t0}
 
 
 def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> dict:
@@ -241,7 +225,7 @@ def measure(model, *, heights=HEIGHTS, videos=VIDEOS, n_frames: int = 90, repeat
                                               "heights": list(heights)}, "videos": {}}
     for name in videos:
         t_v = time.perf_counter()
-        v = prepare_video(name, model)
+        v = edited_video(name, model)
         perf, edit = v["perf"], v["edit"]
         raw = [f for _, f in open_frames(v["video"]).frames(0, n_frames)]
         size = tuple(int(x) for x in perf.image_size)
@@ -457,7 +441,7 @@ def long_run(model, minutes: float, out_dir: Path, log=print) -> dict:
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder, ffmpeg_exe
 
-    v = prepare_video(VIDEOS[0], model)
+    v = edited_video(VIDEOS[0], model)
     src_path = out_dir / f"long_{minutes:g}min_1080p.mp4"
     if not src_path.exists():
         tmp = src_path.with_suffix(".part.mp4")

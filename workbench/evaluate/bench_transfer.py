@@ -52,6 +52,28 @@ def solve_times(edit, repeats: int = 50, method: str = "dt"):
     return np.array(times), solver
 
 
+def edited_video(name: str, model) -> dict:
+    """Fit a video of ../shared/data/videos, map the bench sketch on its most frontal frame, transfer it.
+
+    Returns
+    -------
+    dict
+        ``name``, ``video`` (path), ``perf`` (Performance), ``edit`` (IdentityEdit), ``t0`` (the frame).
+    """
+    from workbench.core.camera import head_angles
+    from workbench.core.paths import shared_dir
+    from workbench.fitting.pipeline import fit_file
+    from workbench.transfer.edit import transfer_edit
+
+    video = shared_dir() / "data" / "videos" / name
+    perf = fit_file(video, model=model)[0].performance
+    ang = np.abs(head_angles(perf.rotation))
+    t0 = int(np.argmin(np.where(perf.valid, ang[:, 0] + ang[:, 1], np.inf)))
+    sk = demo_edit(perf, t0)
+    edit = transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    return {"name": name, "video": video, "perf": perf, "edit": edit, "t0": t0}
+
+
 def smoothness(I: np.ndarray, Ih: np.ndarray, F: np.ndarray) -> tuple[float, float]:
     """Dirichlet energy of the displacement (mm^2) and mean |Q_i - Q_j|_F over adjacent triangles."""
     import igl
