@@ -143,3 +143,25 @@ def read_json(path: str | os.PathLike, problem: str = "not valid JSON"):
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputFileError(path, f"{problem} ({exc})") from None
+
+
+def read_format_json(path: str | os.PathLike, fmt: str, version: int, what: str) -> dict:
+    """A JSON document with ``"format": fmt`` and ``"version": version`` (a workbench file of kind ``what``).
+
+    Raises
+    ------
+    InputFileError
+        Not JSON, or not such a file.
+    FormatVersionError
+        Another version.
+    """
+    from workbench.core.errors import FormatVersionError, InputFileError
+
+    path = Path(path)
+    doc = read_json(path, f"not a JSON {what}")
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise InputFileError(path, f"not a workbench {what}")
+    if doc.get("version") != version:
+        raise FormatVersionError(path, f"{what} version {doc.get('version')!r} is not supported "
+                                       f"(this workbench reads version {version})")
+    return doc

@@ -27,7 +27,7 @@ import numpy as np
 
 from workbench import __version__
 from workbench.core.errors import FormatVersionError, InputFileError, WorkbenchError
-from workbench.core.io import atomic_path, file_checksum, read_json, read_versioned_npz
+from workbench.core.io import atomic_path, file_checksum, read_format_json, read_versioned_npz
 from workbench.fitting.performance import Performance, load_performance
 from workbench.model.landmarks import load_groups
 from workbench.sketch.deform import WEIGHT
@@ -387,12 +387,7 @@ def load_mean_isomap(path, performance_checksum: str) -> tuple:
 def read_project(path: str | os.PathLike) -> dict:
     """Read and check a project file; returns the document with its paths resolved (absolute)."""
     path = Path(path)
-    doc = read_json(path, "not a JSON project file")
-    if not isinstance(doc, dict) or doc.get("format") != PROJECT_FORMAT:
-        raise InputFileError(path, "not a workbench project file")
-    if doc.get("version") != PROJECT_VERSION:
-        raise FormatVersionError(path, f"project file version {doc.get('version')!r} is not supported "
-                                       f"(this workbench reads version {PROJECT_VERSION})")
+    doc = read_format_json(path, PROJECT_FORMAT, PROJECT_VERSION, "project file")
     for key in ("video", "performance"):
         if not isinstance(doc.get(key), str):
             raise InputFileError(path, f"needs a '{key}' path")

@@ -12,12 +12,10 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from workbench.core.errors import FormatVersionError, InputFileError
-from workbench.core.io import atomic_path, read_json
+from workbench.core.io import atomic_path, read_format_json
 from workbench.model.landmarks import LandmarkGroups, load_groups
 from workbench.sketch.deform import WEIGHT, deform_group
 from workbench.sketch.keypoints import denormalise, face_frame, normalise
@@ -137,11 +135,4 @@ def map_sketch(landmarks: np.ndarray, sketch: Sketch, *, matcher: StrokeMatcher 
 
 def load_edit(path: str | os.PathLike) -> dict:
     """Read an edit file (returns the JSON document after checking format and version)."""
-    path = Path(path)
-    doc = read_json(path, "not a JSON edit file")
-    if not isinstance(doc, dict) or doc.get("format") != EDIT_FORMAT:
-        raise InputFileError(path, "not a workbench sketch-edit file")
-    if doc.get("version") != EDIT_VERSION:
-        raise FormatVersionError(path, f"edit file version {doc.get('version')} is not supported "
-                                       f"(this workbench reads version {EDIT_VERSION})")
-    return doc
+    return read_format_json(path, EDIT_FORMAT, EDIT_VERSION, "sketch-edit file")
