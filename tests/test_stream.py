@@ -133,7 +133,9 @@ def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):
         s = run_stream(src, ed, enc, report=None, on_frame=sample)
     assert s.frames_out == 2 * N + 1
     assert rss[2 * N] - rss[N] < 16, rss  # MiB; a leak of one 480x480 frame per frame would be 80 MiB
-    assert s.peak_rss_mb < 2048
+    # The summary's peak is the process's high-water mark (VmHWM), which earlier tests in this process
+    # set too: it can only be checked for being at least what was resident during the stream.
+    assert s.peak_rss_mb >= max(rss.values()) - 1.0
 
 
 def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
