@@ -90,6 +90,18 @@ def test_lossy_mp4_round_trip(tmp_path):
     assert boxes.index(b"moov") < boxes.index(b"mdat")
 
 
+def test_preset_ultrafast_and_bad_preset(tmp_path):
+    frames = [gradient(i) for i in range(20)]
+    with VideoEncoder(tmp_path / "fast.mp4", 30, (320, 240), preset="ultrafast") as enc:
+        for f in frames:
+            enc.write(f)
+    _, got = read_all(tmp_path / "fast.mp4")
+    assert len(got) == 20 and min(psnr(a, b) for a, b in zip(frames, got)) > 35
+    with pytest.raises(ValueError, match="preset must be one of ultrafast"):
+        VideoEncoder(tmp_path / "x.mp4", 30, (320, 240), preset="warp9")
+    assert not (tmp_path / "x.mp4").exists()
+
+
 @pytest.mark.parametrize("suffix", [".mp4", ".mkv"])
 def test_lossless_round_trip_bit_exact(tmp_path, suffix):
     out = tmp_path / f"exact{suffix}"

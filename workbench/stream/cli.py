@@ -9,7 +9,7 @@ def cmd_stream(args) -> int:
     settings = StreamSettings(background=args.background, basis=args.basis, focal=args.focal,
                               queue_size=args.queue, report_every=args.report_every)
     summary = stream_edit(args.edit, args.input, args.output, settings=settings, realtime=args.realtime,
-                          preview=args.preview, max_frames=args.max_frames)
+                          preview=args.preview, max_frames=args.max_frames, preset=args.preset)
     if args.output:
         print(f"wrote {args.output}: {summary.frames_out} frames")
     return 0
@@ -17,6 +17,8 @@ def cmd_stream(args) -> int:
 
 def add_stream_command(sub) -> None:
     """Register ``stream`` on the ``workbench`` sub-parser ``sub``."""
+    from workbench.video.encode import PRESETS
+
     s = sub.add_parser("stream", help="apply an identity edit to a video or camera stream as frames arrive "
                                       "(tracking, fit, render per frame)")
     s.add_argument("--edit", required=True, help="identity-edit file (.npz) from `workbench edit`")
@@ -32,5 +34,7 @@ def add_stream_command(sub) -> None:
     s.add_argument("--basis", default="extended", choices=("extended", "sfm"),
                    help="expression basis (the one the edit's video was fitted with)")
     s.add_argument("--max-frames", type=int, help="stop after this many input frames")
+    s.add_argument("--preset", default="veryfast", choices=PRESETS,
+                   help="libx264 preset of the output (default veryfast; ultrafast leaves more CPU to the edit)")
     s.add_argument("--report-every", type=float, default=1.0, help="seconds between progress lines (0: none)")
     s.set_defaults(func=cmd_stream)

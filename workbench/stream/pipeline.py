@@ -705,7 +705,7 @@ def final_report(s: StreamSummary) -> str:
 
 def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings = StreamSettings(),
                 realtime: bool = False, preview: bool = False, max_frames: int | None = None, model=None,
-                report=print) -> StreamSummary:
+                report=print, preset: str = "veryfast") -> StreamSummary:
     """``workbench stream``: load the edit, open the input and the output, run the stream.
 
     Parameters
@@ -723,6 +723,9 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
         Show the edited frames in a window (needs an OpenCV build with GUI support).
     max_frames : int, optional
         Stop after this many input frames.
+    preset : str
+        libx264 preset of the output (:class:`workbench.video.encode.VideoEncoder`); "ultrafast"
+        leaves more of the CPU to the pipeline.
     """
     from workbench.model.sfm import load_model
     from workbench.stream.sources import open_stream
@@ -741,7 +744,7 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
     enc = None
     if output is not None:
         try:
-            enc = VideoEncoder(output, source.fps, (source.width, source.height))
+            enc = VideoEncoder(output, source.fps, (source.width, source.height), preset=preset)
         except BaseException:
             source.close()
             raise

@@ -165,6 +165,10 @@ def _discard(ctx) -> None:
         ctx.__exit__(_Abort, _Abort(), None)
 
 
+#: libx264's presets, fastest first.
+PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
+
+
 class VideoEncoder:
     """Streaming video output, atomic.
 
@@ -196,6 +200,9 @@ class VideoEncoder:
         sequence.
     crf : int, optional
         libx264 constant rate factor for lossy output, 0 (best) to 51.
+    preset : str, optional
+        libx264's speed/size trade-off (:data:`PRESETS`), default "veryfast". "ultrafast" costs
+        about half the CPU (larger files): for live output on few cores (``workbench stream``).
 
     Attributes
     ----------
@@ -226,13 +233,17 @@ class VideoEncoder:
     """
 
     def __init__(self, path: str | os.PathLike, fps: float | Fraction, size: tuple[int, int], *,
-                 lossless: bool = False, audio_from: str | os.PathLike | None = None, crf: int = 18):
+                 lossless: bool = False, audio_from: str | os.PathLike | None = None, crf: int = 18,
+                 preset: str = "veryfast"):
         self.path = Path(path)
         self.size = (int(size[0]), int(size[1]))
         if min(self.size) <= 0:
             raise ValueError(f"size must be positive (width, height), got {size!r}")
         if not 0 <= int(crf) <= 51:
             raise ValueError(f"crf must be in 0..51, got {crf!r}")
+        if preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
+        self.preset = preset
         self.fps = fps_fraction(fps)
         self.lossless = bool(lossless)
         self.crf = int(crf)
@@ -298,10 +309,10 @@ class VideoEncoder:
         w, h = self.output_size
         if self.lossless:
             # libx264rgb takes bgr24 as it is (no colour conversion) and -qp 0 is mathematically lossless.
-            codec = ["-c:v", "libx264rgb", "-qp", "0", "-preset", "veryfast", "-pix_fmt", "bgr24"]
+            codec = ["-c:v", "libx264rgb", "-qp", "0", "-preset", self.preset, "-pix_fmt", "bgr24"]
         else:
             # BT.601 is what swscale converts with by default (and what OpenCV decodes with): tag it so.
-            codec = ["-c:v", "libx264", "-crf", str(self.crf), "-preset", "veryfast", "-pix_fmt", "yuv420p",
+            codec = ["-c:v", "libx264", "-crf", str(self.crf), "-preset", self.preset, "-pix_fmt", "yuv420p",
                      "-colorspace", "smpte170m", "-color_range", "tv"]
         # With audio, the remux in close() writes the final file and moves the index to the front.
         faststart = ["-movflags", "+faststart"] if self.container == "mp4" and self._audio_codec is None else []
