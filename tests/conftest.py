@@ -41,3 +41,11 @@ def d18_fit_sfm(model, d18_fit):
 
     track = d18_fit[1]
     return fit_landmarks(model, expression_basis(model, "sfm"), track.landmarks, track.valid, (480, 480))
+
+
+@pytest.fixture(scope="session")
+def d18_bench_edit(model, d18_fit):
+    """(SketchEdit, IdentityEdit) of the bench's sketch (bigger mouth, raised brow, wider jaw) on d18 frame 40."""
+    from workbench.evaluate.bench_transfer import bench_edit
+
+    return bench_edit(d18_fit[0].performance, 40, model)

@@ -14,13 +14,9 @@ from workbench.transfer.edit import reprojection_residual
 
 
 @pytest.fixture(scope="module")
-def setup(d18_fit, model):
-    from workbench.evaluate.bench_transfer import demo_edit
-    from workbench.transfer.edit import transfer_edit
-
+def setup(d18_fit, d18_bench_edit):
     perf = d18_fit[0].performance
-    sk = demo_edit(perf, 40)
-    edit = transfer_edit(perf, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    sk, edit = d18_bench_edit
     cam = Camera.look_at(edit.edited_identity_vertices, 60, 0, 800, 800)
     lines = extract_contours(edit.edited_identity_vertices, edit.triangles, cam)
     sil = max((ln for ln in lines if ln.kind == "silhouette"), key=len)

@@ -25,12 +25,8 @@ def d18(d18_fit):
 
 
 @pytest.fixture(scope="module")
-def d18_edit(d18, model):
-    from workbench.evaluate.bench_transfer import demo_edit
-    from workbench.transfer.edit import transfer_edit
-
-    sk = demo_edit(d18, 40)
-    return transfer_edit(d18, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+def d18_edit(d18_bench_edit):
+    return d18_bench_edit[1]
 
 
 def _render(tmp_path, d18, model, name, **kw):

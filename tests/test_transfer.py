@@ -31,14 +31,11 @@ def d18(d18_fit):
 
 
 @pytest.fixture(scope="module")
-def real_edit(d18, model):
+def real_edit(d18_bench_edit):
     """Enlarged mouth, raised right eyebrow and a wider jaw, drawn on d18 frame 40 and mapped (the bench's sketch)."""
-    from workbench.evaluate.bench_transfer import demo_edit
-
-    sk = demo_edit(d18, 40)
+    sk, edit = d18_bench_edit
     assert [GROUPS.names[m.group] for m in sk.matches] == ["upper_outer_lip", "lower_outer_lip", "right_eyebrow",
                                                           "jaw"]
-    edit = transfer_edit(d18, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
     return sk, edit
 
 

@@ -11,10 +11,9 @@ def run(args) -> int:
     from workbench.contours.extract import Camera, extract_contours
     from workbench.contours.refine import refine
     from workbench.core.paths import demo_video
-    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.evaluate.bench_transfer import bench_edit
     from workbench.fitting.pipeline import fit_file
     from workbench.model.sfm import load_model
-    from workbench.transfer.edit import transfer_edit
 
     model = load_model()
     V, F = model.mean, model.triangles
@@ -35,8 +34,7 @@ def run(args) -> int:
     print("  target: <= 30 ms for all kinds at 800x800 (interactive)")
 
     perf = fit_file(demo_video(), model=model)[0].performance
-    sk = demo_edit(perf, 40)
-    edit = transfer_edit(perf, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    _, edit = bench_edit(perf, 40, model)
     cam = Camera.look_at(edit.edited_identity_vertices, 60, 0, args.size, args.size)
     lines = extract_contours(edit.edited_identity_vertices, F, cam)
     sil = max((ln for ln in lines if ln.kind == "silhouette"), key=len)

@@ -160,10 +160,9 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None) ->
 
 def run(args) -> int:
     from workbench.core.paths import demo_video
-    from workbench.evaluate.bench_transfer import demo_edit
+    from workbench.evaluate.bench_transfer import bench_edit
     from workbench.fitting.pipeline import fit_file
     from workbench.model.sfm import load_model
-    from workbench.transfer.edit import transfer_edit
 
     t_start = time.perf_counter()
     out_dir = Path(args.output)
@@ -171,8 +170,7 @@ def run(args) -> int:
     model = load_model()
     result, _ = fit_file(demo_video(), model=model)
     perf = result.performance
-    sk = demo_edit(perf, 40)
-    edit = transfer_edit(perf, 40, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    _, edit = bench_edit(perf, 40, model)
 
     rt = round_trip(perf, demo_video(), model, out_dir)
     print("== no-edit round trip on d18 (all 216 frames, lossless, background warp off) ==")

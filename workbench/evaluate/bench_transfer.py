@@ -33,6 +33,14 @@ def demo_edit(perf, t0: int = 40):
     return map_sketch(L, Sketch(t0, (w, h), tuple(Stroke(s) for s in strokes)))
 
 
+def bench_edit(perf, t0: int, model) -> tuple:
+    """The bench's sketch (:func:`demo_edit`) on frame t0 and its identity edit: (SketchEdit, IdentityEdit)."""
+    from workbench.transfer.edit import transfer_edit
+
+    sk = demo_edit(perf, t0)
+    return sk, transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+
+
 def solve_times(edit, repeats: int = 50, method: str = "dt"):
     """Seconds (repeats,) of repeated solves for an edit's constraints after one preparation; and the solver.
 
@@ -63,14 +71,12 @@ def edited_video(name: str, model) -> dict:
     from workbench.core.camera import head_angles
     from workbench.core.paths import shared_dir
     from workbench.fitting.pipeline import fit_file
-    from workbench.transfer.edit import transfer_edit
 
     video = shared_dir() / "data" / "videos" / name
     perf = fit_file(video, model=model)[0].performance
     ang = np.abs(head_angles(perf.rotation))
     t0 = int(np.argmin(np.where(perf.valid, ang[:, 0] + ang[:, 1], np.inf)))
-    sk = demo_edit(perf, t0)
-    edit = transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
+    _, edit = bench_edit(perf, t0, model)
     return {"name": name, "video": video, "perf": perf, "edit": edit, "t0": t0}
 
 
