@@ -348,27 +348,28 @@ class FrameAnalysis:
 # ------------------------------------------------------------------------------------------ running
 
 
-def rss_mb() -> float:
-    """Resident set size of this process now, MiB (Linux /proc; NaN elsewhere)."""
+def _proc_status_mb(key: str) -> float:
+    """The ``key`` line (a size in kB) of /proc/self/status, in MiB; NaN where there is none (not Linux)."""
     try:
         with open("/proc/self/status") as fh:
             for line in fh:
-                if line.startswith("VmRSS:"):
+                if line.startswith(key + ":"):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         pass
     return float("nan")
 
 
+def rss_mb() -> float:
+    """Resident set size of this process now, MiB (Linux /proc; NaN elsewhere)."""
+    return _proc_status_mb("VmRSS")
+
+
 def peak_rss_mb() -> float:
     """Peak resident set size of this process so far (VmHWM), MiB."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
+    peak = _proc_status_mb("VmHWM")
+    if not np.isnan(peak):
+        return peak
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
