@@ -248,7 +248,7 @@ def rasterize(
         from the camera in the model frame (negative signed area in pixel
         coordinates with y down). Default: draw all.
     depth_test : bool
-        False: coverage only, about twice as fast. ``triangle`` is then the
+        False: coverage only (6.3 -> 4.6 ms on an 800x800 face view). ``triangle`` is then the
         last triangle (in ``F``'s order) covering each pixel, not the nearest,
         and ``bary`` and ``depth`` are left empty (0 and inf); ``mask`` is exact.
 
