@@ -35,7 +35,7 @@ video = demo_video()
 renders = {"ours_3d": "3d", "baseline_2d": "2d-mls"}
 for name, method in renders.items():
     s = render_video(open_frames(video), perf, args.out / f"{name}.mp4", texcoords=model.texcoords,
-                     boundary=model.boundary_loop, edit=edit, method=method, frames=(start, stop))
+                     edit=edit, method=method, frames=(start, stop))
     print(f"{method:7s}: {s.edited}/{s.frames} frames re-rendered, {s.ms['render']:.1f} ms per frame")
     wrote(args.out / f"{name}.mp4")
 

@@ -31,7 +31,7 @@ def d18_edit(d18_bench_edit):
 
 def _render(tmp_path, d18, model, name, **kw):
     out = tmp_path / name
-    summary = render_video(open_frames(D18), d18, out, texcoords=model.texcoords, boundary=model.boundary_loop,
+    summary = render_video(open_frames(D18), d18, out, texcoords=model.texcoords,
                            lossless=True, **kw)
     return summary, [f for _, f in open_frames(out).frames()] if out.suffix else None
 
@@ -139,7 +139,7 @@ def test_invalid_frames_pass_through_and_mismatch_is_refused(tmp_path, d18, mode
     w.release()
     out = tmp_path / "x.mp4"
     with pytest.raises(InputFileError, match="320x240"):
-        render_video(open_frames(other), perf, out, texcoords=model.texcoords, boundary=model.boundary_loop)
+        render_video(open_frames(other), perf, out, texcoords=model.texcoords)
     assert not out.exists()
 
 
@@ -153,7 +153,7 @@ def test_interrupted_render_leaves_nothing(tmp_path, d18, model):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        render_video(open_frames(D18), d18, out, texcoords=model.texcoords, boundary=model.boundary_loop,
+        render_video(open_frames(D18), d18, out, texcoords=model.texcoords,
                      frames=(0, 20), progress=stop)
     assert not out.exists() and not list(tmp_path.glob(".int*"))
 
@@ -201,7 +201,7 @@ def test_still_head_render_is_stable(tmp_path, model):
     sk = demo_edit(perf, 8)
     edit = transfer_edit(perf, 8, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
     out = tmp_path / "still_edit.mp4"
-    render_video(open_frames(video), perf, out, texcoords=model.texcoords, boundary=model.boundary_loop,
+    render_video(open_frames(video), perf, out, texcoords=model.texcoords,
                  edit=edit, lossless=True)
     mask = face_hull_mask(perf.project(perf.camera_vertices(8, edit.edited_identity_vertices)), (320, 320))
     inp = [f for _, f in open_frames(video).frames()]
@@ -226,14 +226,14 @@ def test_photo_is_rendered_to_an_image(tmp_path, model):
     edit = transfer_edit(perf, 0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
     out = tmp_path / "photo_edited.png"
     summary = render_video(open_frames(IMAGE_0010), perf, out, texcoords=model.texcoords,
-                           boundary=model.boundary_loop, edit=edit)
+                           edit=edit)
     img, orig = cv2.imread(str(out)), cv2.imread(str(IMAGE_0010))
     assert summary.edited == 1 and img.shape == orig.shape
     changed = np.abs(img.astype(int) - orig).sum(2) > 20
     assert 0.002 < changed.mean() < 0.2  # the face changed, the rest of the photo mostly not
     with pytest.raises(InputFileError, match="image file"):
         render_video(open_frames(IMAGE_0010), perf, tmp_path / "x.mp4", texcoords=model.texcoords,
-                     boundary=model.boundary_loop, edit=edit)
+                     edit=edit)
 
 
 @pytest.mark.parametrize("method", ["2d-mls", "2d-tps"])

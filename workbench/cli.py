@@ -196,7 +196,7 @@ def cmd_render(args) -> int:
         edit = load_identity_edit(args.edit, performance_checksum=file_checksum(args.performance))
     model = load_model()
     bar = _progress(perf.n_frames, "rendering")
-    summary = render_video(src, perf, args.output, texcoords=model.texcoords, boundary=model.boundary_loop,
+    summary = render_video(src, perf, args.output, texcoords=model.texcoords,
                            edit=edit, settings=RenderSettings(mode=args.mode), background=args.background,
                            method=args.method, lossless=args.lossless, progress=bar.update)
     bar.close()

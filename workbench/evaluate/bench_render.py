@@ -69,7 +69,7 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
     out = {}
     for mode in ("direct", "isomap"):
         path = out_dir / f"roundtrip_{mode}.mp4"
-        render_video(open_frames(video), perf, path, texcoords=model.texcoords, boundary=model.boundary_loop,
+        render_video(open_frames(video), perf, path, texcoords=model.texcoords,
                      settings=RenderSettings(mode=mode), background="none", lossless=True)
         psnr, de = [], []
         for (t, a), (_, b) in zip(open_frames(path).frames(), open_frames(video).frames()):
@@ -86,7 +86,7 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
 def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: int = 60) -> list:
     """Per-frame ms of rendering, background warp and the 2D baseline at each size."""
     from workbench.plugins import load
-    from workbench.render.background import BackgroundAnchors, warp_background
+    from workbench.render.background import BackgroundAnchors
     from workbench.render.compose import FaceRenderer, RenderSettings
     from workbench.render.pipeline import face_hull_mask
     from workbench.video.io import open_frames
@@ -107,25 +107,26 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
             X = p.camera_vertices(t)
             Xh = p.camera_vertices(t, edit.edited_identity_vertices)
             t0 = time.perf_counter()
-            uv = p.project(X)
             gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            face = face_hull_mask(uv, frame.shape)
+            face = face_hull_mask(p.project(X), frame.shape)
             if anchors is None:
                 anchors = BackgroundAnchors(gray, face)
             pts = anchors.update(gray, face)
-            base, _ = warp_background(frame, pts, uv[model.boundary_loop], p.project(Xh[model.boundary_loop]),
-                                      face_hull_mask(p.project(Xh), frame.shape))
             t1 = time.perf_counter()
-            renderer.render(base, X, Xh, p.focal, p.principal_point)
+            renderer.render(frame, X, Xh, p.focal, p.principal_point, anchors=pts)
             t2 = time.perf_counter()
+            renderer.render(frame, X, Xh, p.focal, p.principal_point)
+            t3 = time.perf_counter()
             size = tuple(int(v) for v in perf.image_size)
             L0, L0h = scale_points(edit.landmarks, h, size), scale_points(edit.edited_landmarks, h, size)
             warper.warp(frame, p.landmarks[t], propagate_edit(L0, L0h, p.landmarks[t]))
-            t3 = time.perf_counter()
+            t4 = time.perf_counter()
             if t >= 2:  # the first frames compile numba kernels and build the SIFT anchors
-                t_bg += t1 - t0
-                t_render += t2 - t1
-                t_2d += t3 - t2
+                # background: the anchors' tracking and what rendering with the warp costs over rendering
+                # without it (the outline handles, the MLS map, the larger remap)
+                t_render += t3 - t2
+                t_bg += (t2 - t0) - (t3 - t2)
+                t_2d += t4 - t3
         n = len(fr) - 2
         rows.append({"height": h, "width": int(p.image_size[0]), "render_ms": 1000 * t_render / n,
                      "background_ms": 1000 * t_bg / n, "baseline_2d_ms": 1000 * t_2d / n})
@@ -148,7 +149,7 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None) ->
         curves = {}
         for method in ("3d", "2d-mls"):
             path = out_dir / f"{Path(name).stem}_{method}.mp4"
-            render_video(open_frames(video), perf, path, texcoords=model.texcoords, boundary=model.boundary_loop,
+            render_video(open_frames(video), perf, path, texcoords=model.texcoords,
                          edit=edit, method=method, frames=(0, stop))
             curves[method] = content_distance((f for _, f in open_frames(path).frames()), embedder=emb)
         curves["original"] = content_distance((f for _, f in open_frames(video).frames(0, stop)), embedder=emb)

@@ -57,14 +57,14 @@ def fit_video(video, output, *, progress) -> Path:
     return Path(output)
 
 
-def render_edit(video, perf, output, edit, params, texcoords, boundary, *, progress):
+def render_edit(video, perf, output, edit, params, texcoords, *, progress):
     """Render the edited video (as ``workbench render``); returns the output path and the summary."""
     from workbench.render.compose import RenderSettings
     from workbench.render.pipeline import render_video
     from workbench.video.io import open_frames
 
     progress(0, perf.n_frames, "rendering")
-    summary = render_video(open_frames(video), perf, output, texcoords=texcoords, boundary=boundary, edit=edit,
+    summary = render_video(open_frames(video), perf, output, texcoords=texcoords, edit=edit,
                            settings=RenderSettings(mode=params.mode), background=params.background,
                            progress=lambda: progress(text="rendering"))
     return Path(output), summary
@@ -578,7 +578,7 @@ class MainWindow(QMainWindow):
             return
         self.status(f"rendering {output}")
         self._start(Job("render", render_edit, s.video, s.perf, output, s.edit, s.params, s.model.texcoords,
-                        s.model.boundary_loop, wants_progress=True), self._for_session(self._render_done),
+                        wants_progress=True), self._for_session(self._render_done),
                     "Render failed")
 
     def _render_done(self, result) -> None:

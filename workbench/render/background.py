@@ -328,10 +328,10 @@ def frame_border_points(width: int, height: int, per_side: int) -> np.ndarray:
                            np.stack([(1 - s) * W, H + 0 * s], 1), np.stack([0 * s, (1 - s) * H], 1)])
 
 
-def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
-                    keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int | None = None,
-                    alpha: float = 1.0, border: int = 16, falloff: float | None = 0.6) -> tuple:
-    """Warp the background so that the face boundary moves from ``boundary_src`` to ``boundary_dst``.
+def background_map(shape: tuple, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
+                   keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int | None = None,
+                   alpha: float = 1.0, border: int = 16, falloff: float | None = 0.6) -> tuple | None:
+    """The backward map of the MLS background warp that moves the face boundary from ``boundary_src`` to ``boundary_dst``.
 
     The MLS deformation (affine, :mod:`workbench.render.mls`) has the
     anchors as control points that stay where they are and the boundary
@@ -349,13 +349,15 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
 
     Parameters
     ----------
-    frame : (h, w, 3) uint8
+    shape : tuple
+        The frame's ``(h, w, ...)``.
     anchors : (k, 2) float
         Background control points (:meth:`BackgroundAnchors.update`).
     boundary_src, boundary_dst : (m, 2) float
         Face-boundary points in the original frame and where the edited face puts them.
     keep_mask : (h, w) bool or None
-        Pixels copied from ``frame`` untouched (they belong to the re-rendered face).
+        Pixels that will show the re-rendered face: nodes whose neighbours all lie in it are
+        not evaluated (their map values are not used).
     min_shift : float
         Displacement (px) below which the background is left as it is.
     grid : int, optional
@@ -373,13 +375,12 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
 
     Returns
     -------
-    out : (h, w, 3) uint8
-        A new frame; bit-exact copy of ``frame`` outside ``region`` and inside ``keep_mask``.
-    region : (x0, y0, x1, y1) int or None
-        The warped pixels ``x0 <= x < x1``, ``y0 <= y < y1``; None when nothing moves.
+    (map, region) or None
+        ``map`` (y1 - y0, x1 - x0, 2) float32: the source pixel of every pixel of ``region``
+        ``(x0, y0, x1, y1)`` (``x0 <= x < x1``, ``y0 <= y < y1``), for ``cv2.remap``; None when
+        nothing moves.
     """
-    frame = np.asarray(frame)
-    h, w = frame.shape[:2]
+    h, w = shape[:2]
     if keep_mask is not None and np.shape(keep_mask) != (h, w):
         raise ValueError(f"keep mask {np.shape(keep_mask)} does not match the frame {(h, w)}")
     anchors = np.asarray(anchors, np.float64).reshape(-1, 2)
@@ -387,7 +388,6 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
     dst = np.asarray(boundary_dst, np.float64).reshape(-1, 2)
     if src.shape != dst.shape:
         raise ValueError(f"boundary_src {src.shape} and boundary_dst {dst.shape} differ in shape")
-    out = frame.copy()
     fixed = np.concatenate([anchors, frame_border_points(w, h, int(border))])
     p = np.concatenate([fixed, src])
     q = np.concatenate([fixed, dst])
@@ -406,7 +406,7 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         x = np.clip(1.0 - dist / radius, 0.0, 1.0)
         fade = x * x * (3 - 2 * x)
     # The MLS only where the fade leaves something to move, and not deep inside the kept face: a node
-    # whose 3x3 neighbour nodes all lie in the (convex) keep mask only feeds pixels inside it.
+    # whose 3x3 neighbour nodes all lie in the keep mask only feeds pixels inside it.
     disp = np.zeros((len(ny), len(nx), 2))
     live = fade > 0
     if keep_mask is not None:
@@ -418,7 +418,7 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         disp[live] = mls_displacement(np.stack([X[live], Y[live]], 1), q, p, alpha) * fade[live][:, None]
     moved = np.hypot(disp[..., 0], disp[..., 1]) > min_shift
     if not moved.any():
-        return out, None
+        return None
     rows, cols = np.flatnonzero(moved.any(1)), np.flatnonzero(moved.any(0))
     jy0, jy1 = max(rows[0] - 1, 0), min(rows[-1] + 1, len(ny) - 1)
     jx0, jx1 = max(cols[0] - 1, 0), min(cols[-1] + 1, len(nx) - 1)
@@ -429,6 +429,29 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
     sel = (slice(jy0, jy1 + 1), slice(jx0, jx1 + 1))
     A = np.ascontiguousarray(np.stack([X[sel], Y[sel]], axis=2) + disp[sel], dtype=np.float32)
     m = np.ascontiguousarray(upsample(A, grid, x0 - jx0 * grid + offx, y0 - jy0 * grid + offy, x1 - x0, y1 - y0))
+    return m, (x0, y0, x1, y1)
+
+
+def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
+                    keep_mask: np.ndarray | None, **options) -> tuple:
+    """Warp the background so that the face boundary moves from ``boundary_src`` to ``boundary_dst``.
+
+    :func:`background_map` applied to the frame (see it for the parameters and ``options``); the
+    ``keep_mask`` pixels are then copied from ``frame`` untouched.
+
+    Returns
+    -------
+    out : (h, w, 3) uint8
+        A new frame; bit-exact copy of ``frame`` outside ``region`` and inside ``keep_mask``.
+    region : (x0, y0, x1, y1) int or None
+        The warped pixels ``x0 <= x < x1``, ``y0 <= y < y1``; None when nothing moves.
+    """
+    frame = np.asarray(frame)
+    res = background_map(frame.shape, anchors, boundary_src, boundary_dst, keep_mask, **options)
+    out = frame.copy()
+    if res is None:
+        return out, None
+    m, (x0, y0, x1, y1) = res
     warped = cv2.remap(frame, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     if keep_mask is not None:  # the re-rendered face's pixels back from the frame, in place
         keep = np.asarray(keep_mask, bool)[y0:y1, x0:x1]

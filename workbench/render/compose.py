@@ -23,6 +23,7 @@ face and background.
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -30,6 +31,7 @@ import cv2
 import numba
 import numpy as np
 
+from workbench.render.background import background_map
 from workbench.render.isomap import extract_isomap, texture_pixels, texture_raster
 from workbench.render.raster import rasterize
 
@@ -126,12 +128,29 @@ def refine_isomap(isomap: np.ndarray, mask: np.ndarray, mean: np.ndarray, sigma:
 
 
 @dataclass
+@dataclass
 class FrameRender:
-    """Result of :meth:`FaceRenderer.render`: the frame, the face mask and how many pixels fell back."""
+    """Result of :meth:`FaceRenderer.render`.
+
+    Attributes
+    ----------
+    image : (h, w, 3) uint8
+        The frame with the edited face (and the background warped, when anchors were given).
+    face_mask : (h, w) bool
+        Pixels showing the re-rendered face.
+    hidden_pixels : int
+        Face pixels coloured from the mean isomap (their surface point was hidden in the frame).
+    background_region : (x0, y0, x1, y1) or None
+        The background pixels the warp moved; None without a warp or when nothing moved.
+    background_ms : float
+        Time spent on the background warp's handles and map (included in the call's time).
+    """
 
     image: np.ndarray
     face_mask: np.ndarray
     hidden_pixels: int
+    background_region: tuple | None = None
+    background_ms: float = 0.0
 
 
 class FaceRenderer:
@@ -154,24 +173,33 @@ class FaceRenderer:
         self.settings = settings
         self.tex_px = texture_pixels(self.texcoords, self.mean.shape[0])
 
-    def render(self, frame: np.ndarray, X: np.ndarray, X_hat: np.ndarray, f: float, c: np.ndarray) -> FrameRender:
-        """Re-render one frame.
+    def render(self, frame: np.ndarray, X: np.ndarray, X_hat: np.ndarray, f: float, c: np.ndarray,
+               anchors: np.ndarray | None = None) -> FrameRender:
+        """Re-render one frame, and warp the background around the edited face when ``anchors`` are given.
 
         Parameters
         ----------
         frame : (h, w, 3) uint8
-            The original frame (already background-warped, if that is on).
+            The original frame.
         X, X_hat : (N, 3) float
             Camera-space original and edited meshes of this frame.
         f : float
             Focal length (px). ``c`` (2,) principal point.
+        anchors : (k, 2) float, optional
+            Background control points that stay where they are
+            (:meth:`workbench.render.background.BackgroundAnchors.update`). The moving control
+            points are pixels on the edited face's outlines (outer, and the open mouth's), each
+            moved from where the face samples it in the original frame (:func:`outline_handles`):
+            the background next to an outline then samples the frame where the face next to it
+            does, so the two sides of the outline move together.
         """
         h, w = frame.shape[:2]
         F = self.F
         c = np.asarray(c, dtype=np.float64)
         uv_hat = f * X_hat[:, :2] / X_hat[:, 2:3] + c
         direct = self.settings.mode == "direct"
-        if direct:
+        need_maps = direct or anchors is not None
+        if need_maps:
             # The original mesh's z-buffer (for the visibility test) is rasterised on a second thread
             # while this one rasterises the edited mesh: the numba kernels release the GIL.
             # Back faces are culled: behind the front surface they are hidden anyway, and at the outline of
@@ -182,31 +210,58 @@ class FaceRenderer:
         out = frame.copy()
         mask = np.zeros((h, w), bool)
         if not r.mask.any():
+            if need_maps:
+                pending.result()
             return FrameRender(out, mask, 0)
-        box = out[r.slices]
-        if direct:
+        mask[r.slices] = r.mask
+        hidden = 0
+        bh, bw = r.triangle.shape
+        if need_maps:
             orig = pending.result()
-            bh, bw = r.triangle.shape
-            map_x, map_y = np.empty((bh, bw), np.float32), np.empty((bh, bw), np.float32)
+            maps = np.empty((bh, bw, 2), np.float32)
             hidden_mask = np.zeros((bh, bw), np.uint8)
             args = (r.triangle, r.bary, r.x0, r.y0, X, F, float(f), c[0], c[1], orig.depth, orig.x0, orig.y0,
-                    w, h, float(self.settings.depth_tolerance), map_x, map_y, hidden_mask)
+                    w, h, float(self.settings.depth_tolerance), maps, hidden_mask)
             half = bh // 2  # the two halves of the rows on two threads
             other = _POOL.submit(_direct_maps, *args, half, bh)
             hidden = _direct_maps(*args, 0, half) + other.result()
+        bg, region, bg_ms = None, None, 0.0
+        if anchors is not None:
+            t0 = time.perf_counter()
+            src, dst = outline_handles(r, maps, hidden_mask)
+            bg = background_map(frame.shape, anchors, src, dst, mask)
+            bg_ms = 1000 * (time.perf_counter() - t0)
+        if bg is not None:
+            # One map for the union of the warped background and the face box: the background's map,
+            # the face's map on the face's pixels, the identity elsewhere; then one remap of the frame.
+            bmap, region = bg
+            ux0, uy0 = min(region[0], r.x0), min(region[1], r.y0)
+            ux1, uy1 = max(region[2], r.x0 + bw), max(region[3], r.y0 + bh)
+            if (ux0, uy0, ux1, uy1) == region:
+                M = bmap
+            else:
+                M = np.empty((uy1 - uy0, ux1 - ux0, 2), np.float32)
+                M[..., 0] = np.arange(ux0, ux1, dtype=np.float32)[None, :]
+                M[..., 1] = np.arange(uy0, uy1, dtype=np.float32)[:, None]
+                M[region[1] - uy0:region[3] - uy0, region[0] - ux0:region[2] - ux0] = bmap
+            face_box = M[r.y0 - uy0:r.y0 - uy0 + bh, r.x0 - ux0:r.x0 - ux0 + bw]
+            cv2.copyTo(maps, r.mask.view(np.uint8), face_box)
+            out[uy0:uy1, ux0:ux1] = cv2.remap(frame, M, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        elif direct:
             # One bilinear remap of the frame for the whole box (uncovered pixels map onto themselves and
-            # come back unchanged); then the hidden pixels from the mean isomap.
-            box[...] = cv2.remap(frame, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            if hidden:
+            # come back unchanged).
+            out[r.slices] = cv2.remap(frame, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        box = out[r.slices]
+        if direct:
+            if hidden:  # the hidden pixels from the mean isomap
                 _fill_hidden(r.triangle, r.bary, F, self.tex_px, self.mean, hidden_mask, box)
         else:
             hidden = 0
             cov = r.mask
             t = np.einsum("nk,nkc->nc", r.bary[cov].astype(np.float64), self.tex_px[F[r.triangle[cov]]])
             box[cov] = np.clip(np.rint(_sample(self._frame_isomap, t)), 0, 255).astype(np.uint8)
-        mask[r.slices] = r.mask
         _blend_outline(out, r.mask, r.slices, self.settings.band_px, self.settings.median_ksize)
-        return FrameRender(out, mask, int(hidden))
+        return FrameRender(out, mask, int(hidden), region, bg_ms)
 
     def set_frame_isomap(self, frame: np.ndarray, X: np.ndarray, uv: np.ndarray) -> None:
         """Isomap mode: extract this frame's isomap and refine it with the mean (call before render)."""
@@ -231,8 +286,8 @@ def _bilinear(img, x, y, out):
 
 @numba.njit(cache=True, nogil=True)
 def _direct_maps(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy0, fw, fh, tol,
-                 map_x, map_y, hidden_mask, row_a, row_b):
-    """Direct mode, per pixel of the box: where to sample the frame (``map_x``, ``map_y``, for cv2.remap).
+                 maps, hidden_mask, row_a, row_b):
+    """Direct mode, per pixel of the box: where to sample the frame (``maps`` (h, w, 2), for cv2.remap).
 
     A covered pixel shows a surface point; the same point on the original mesh projects to a pixel of
     the original frame, where it is sampled if the original z-buffer shows it there (visible);
@@ -245,8 +300,8 @@ def _direct_maps(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy
     hidden = 0
     for i in range(row_a, row_b):
         for j in range(w):
-            map_x[i, j] = x0 + j
-            map_y[i, j] = y0 + i
+            maps[i, j, 0] = x0 + j
+            maps[i, j, 1] = y0 + i
             t = tri_map[i, j]
             if t < 0:
                 continue
@@ -266,8 +321,8 @@ def _direct_maps(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy
                 else:
                     visible = False
             if visible:
-                map_x[i, j] = qx
-                map_y[i, j] = qy
+                maps[i, j, 0] = qx
+                maps[i, j, 1] = qy
             else:
                 hidden_mask[i, j] = 1
                 hidden += 1
@@ -293,6 +348,45 @@ def _fill_hidden(tri_map, bary_map, F, tex_px, mean, hidden_mask, box):
             _bilinear(mean, tx, ty, col)
             for k in range(3):
                 box[i, j, k] = min(max(int(col[k] + 0.5), 0), 255)
+
+
+def outline_handles(r, maps: np.ndarray, hidden_mask: np.ndarray, step: float | None = None) -> tuple:
+    """The background warp's moving control points: pixels along the edited face's outlines.
+
+    The outlines are the raster's outer contour and the contours of its holes: the mesh is open at
+    the mouth, and an open mouth shows the frame's mouth interior through it, which has to follow
+    the edited lips as the background follows the face. Each control point is a pixel of a contour
+    (inside the face) and its source, the pixel of the original frame the face samples there
+    (``maps``). Pixels whose surface point was hidden in
+    the original frame (no source) and pixels on the frame's edge (where the frame's fixed border
+    points are) are left out.
+
+    Parameters
+    ----------
+    r : Raster
+        The edited mesh's raster.
+    maps : (h, w, 2) float32
+        The face box's sampling map (:func:`_direct_maps`).
+    hidden_mask : (h, w) uint8
+    step : float, optional
+        Spacing (px) along the outline; default 8 px per 720 lines of the frame, at least 4.
+
+    Returns
+    -------
+    src, dst : (m, 2) float
+        Sources in the original frame and the outline pixels (frame coordinates).
+    """
+    if step is None:
+        step = max(4.0, 8.0 * r.height / 720)
+    contours, _ = cv2.findContours(r.mask.view(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    pts = [cnt.reshape(-1, 2)[::max(int(round(step)), 1)] for cnt in contours if len(cnt) >= 3]
+    if not pts:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    ij = np.concatenate(pts)
+    dst = ij + [r.x0, r.y0]
+    ok = (hidden_mask[ij[:, 1], ij[:, 0]] == 0) & (dst[:, 0] > 0) & (dst[:, 1] > 0) \
+        & (dst[:, 0] < r.width - 1) & (dst[:, 1] < r.height - 1)
+    return maps[ij[ok, 1], ij[ok, 0]].astype(np.float64), dst[ok].astype(np.float64)
 
 
 def _sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:

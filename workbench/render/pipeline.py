@@ -168,10 +168,9 @@ def face_hull_mask(uv: np.ndarray, shape: tuple) -> np.ndarray:
     return m.astype(bool)
 
 
-def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, boundary: np.ndarray,
-                 edit=None, settings: RenderSettings = RenderSettings(), background: str = "warp",
-                 method: str = "3d", lossless: bool = False, frames: tuple | None = None,
-                 progress=None) -> RenderSummary:
+def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, edit=None,
+                 settings: RenderSettings = RenderSettings(), background: str = "warp", method: str = "3d",
+                 lossless: bool = False, frames: tuple | None = None, progress=None) -> RenderSummary:
     """Render the edited face into every frame and encode the result.
 
     Parameters
@@ -183,12 +182,13 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         Video file (.mp4, H.264) or a folder (PNG sequence); an image file when ``src`` is a photo.
     texcoords : (N, 2) float
         The model's texture coordinates.
-    boundary : (B,) int
-        The face-mask boundary loop (background-warp handles).
     edit : IdentityEdit, optional
         None renders the fit itself (a round trip).
     settings : RenderSettings
     background : {"warp", "none"}
+        "warp": the background around the face follows its outline (the MLS warp of
+        :meth:`FaceRenderer.render` with the SIFT/Lucas-Kanade anchors of
+        :class:`workbench.render.background.BackgroundAnchors`).
     method : str
         "3d" (ours), or the name of a 2D warper plugin (``workbench.warpers_2d``), e.g. "2d-mls", the
         paper's 2D baseline (MLS warp from the landmarks to the edited landmarks), or "2d-tps".
@@ -243,24 +243,22 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
                 X = perf.camera_vertices(t)
                 X_hat = X if I_hat is None else perf.camera_vertices(t, I_hat, B_hat)
                 t1 = time.perf_counter()
-                base = frame
+                pts = None
                 if background == "warp" and I_hat is not None:
-                    from workbench.render.background import BackgroundAnchors, warp_background
+                    from workbench.render.background import BackgroundAnchors
 
-                    uv = perf.project(X)
-                    face = face_hull_mask(uv, frame.shape)
                     gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+                    face = face_hull_mask(perf.project(X), frame.shape)
                     if anchors is None:
                         anchors = BackgroundAnchors(gray, face)
                     pts = anchors.update(gray, face)
-                    keep = face_hull_mask(perf.project(X_hat), frame.shape)
-                    base, _ = warp_background(frame, pts, uv[boundary], perf.project(X_hat[boundary]), keep)
                 t2 = time.perf_counter()
-                ms["background"] += t2 - t1
                 if settings.mode == "isomap":
                     renderer.set_frame_isomap(frame, X, perf.project(X))
-                res = renderer.render(base, X, X_hat, f, c)
-                ms["render"] += time.perf_counter() - t2
+                res = renderer.render(frame, X, X_hat, f, c, anchors=pts)
+                t3 = time.perf_counter()
+                ms["background"] += t2 - t1 + res.background_ms / 1000
+                ms["render"] += t3 - t2 - res.background_ms / 1000
                 out = res.image
                 hidden += res.hidden_pixels
                 covered += int(res.face_mask.sum())

@@ -187,7 +187,6 @@ class StreamEditor:
         self._B = B.reshape(E, -1)
         self._B_hat = B_hat.reshape(E, -1)
         self.F = np.asarray(model.triangles, np.int64)
-        self.boundary = np.asarray(model.boundary_loop)
         self.texcoords = np.asarray(model.texcoords, np.float64)
         self.render_settings = RenderSettings(mode="direct")
         self.isomap_size = self.render_settings.size_for(self.height)
@@ -280,7 +279,7 @@ class StreamEditor:
 
     def compose(self, a: "FrameAnalysis") -> FrameResult:
         """Stage 2 of a frame: mean isomap upkeep, background warp, rendering (renderer and anchor state)."""
-        from workbench.render.background import BackgroundAnchors, warp_background
+        from workbench.render.background import BackgroundAnchors
         from workbench.render.pipeline import face_hull_mask
 
         ms = dict(a.ms)
@@ -293,21 +292,19 @@ class StreamEditor:
             t3 = time.perf_counter()
             ms["mean_isomap"] = 1000 * (t3 - t2)
             t2 = t3
-        base = frame
+        pts = None
         if self.settings.background == "warp":
-            uv = self._project(X)
-            face = face_hull_mask(uv, frame.shape)
+            face = face_hull_mask(self._project(X), frame.shape)
             if self.anchors is None:
                 self.anchors = BackgroundAnchors(a.gray, face)
             pts = self.anchors.update(a.gray, face)
-            uv_hat = self._project(X_hat)
-            base, _ = warp_background(frame, pts, uv[self.boundary], uv_hat[self.boundary],
-                                      face_hull_mask(uv_hat, frame.shape))
             t3 = time.perf_counter()
             ms["background"] = 1000 * (t3 - t2)
             t2 = t3
-        res = self.renderer.render(base, X, X_hat, self.focal, self.c)
-        ms["render"] = 1000 * (time.perf_counter() - t2)
+        res = self.renderer.render(frame, X, X_hat, self.focal, self.c, anchors=pts)
+        ms["render"] = 1000 * (time.perf_counter() - t2) - res.background_ms
+        if pts is not None:
+            ms["background"] += res.background_ms
         self.edited += 1
         return FrameResult(res.image, True, ms, fit=a.fit, landmarks=a.landmarks)
 

@@ -221,7 +221,8 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
         for _ in range(2):
             B_hat = transfer_expressions(I, I_hat, F, perf.expression_basis)
             lt2 = lift_edit(perf, t0, landmarks, edited_landmarks, edited, I, B_hat)
-            targets = np.r_[lt2.targets, targets[len(lt2.targets):]]
+            lt2_targets = lt2.targets[keep]  # the same constraints as above, less the free landmarks
+            targets = np.r_[lt2_targets, targets[len(lt2_targets):]]
             I_hat = solver.solve(targets)
         achieved = cons.points(I_hat, F)
     info = dict(meta or {})
