@@ -297,3 +297,19 @@ def test_optional_expression_transfer(d18, model, real_edit):
     np.testing.assert_allclose(Bh[kb][L[42:48]], B[kb][L[42:48]], atol=0.3)
     # Off by default: E_t is untouched in the edit result.
     assert edit.edited_expression_basis is None and edit.meta["transfer_expression"] is False
+
+
+def test_expression_transfer_with_free_inner_lips(d18, model, real_edit):
+    """An outer-lip edit leaves the inner lips free; the expression transfer's re-lift must drop them too
+    (it used to stack 66 targets onto 60 constraints and fail)."""
+    from workbench.transfer.edit import reprojection_residual, transfer_edit
+
+    sk, _ = real_edit
+    edited = np.zeros(68, bool)
+    edited[48:60] = True  # outer lips only
+    E = np.where(edited[:, None], sk.edited_landmarks, sk.landmarks)
+    edit = transfer_edit(d18, sk.frame, sk.landmarks, E, edited, model.boundary_loop, transfer_expression=True)
+    res, ids = reprojection_residual(d18, edit, sk.frame)
+    err = res[np.isin(ids, np.r_[48:60])].mean()
+    print(f"outer-lip edit with expression transfer: t0 residual {err:.3f} px")
+    assert edit.edited_expression_basis is not None and err < 0.5
