@@ -133,30 +133,78 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
     return rows
 
 
-def content_distances(model, out_dir: Path, *, max_frames: int | None = None) -> dict:
-    """Mean content distance of ours and of the 2D baseline, on d18 and d13, with the bench's sketch."""
+#: Methods whose content distance is compared: ours, the paper's 2D baseline and the exact 2D warp.
+CONTENT_METHODS = ("3d", "2d-mls", "2d-tps")
+
+
+def content_cases(model) -> list:
+    """The edits the content distance is measured with: dicts of name, video, perf, edit label, edit, t0.
+
+    ``demo``: the demo's built-in strokes (bigger mouth, raised right brow, larger left eye) on d18
+    frame 40, as ``workbench demo`` maps them; on d13 their landmark edit is carried to its most
+    frontal frame by the similarity between the two frames' landmarks (:func:`propagate_edit`, the
+    2D baseline's own propagation). ``bench``: the bench's sketch (bigger mouth, raised brow, wider
+    jaw; :func:`workbench.evaluate.bench_transfer.demo_edit`) on each video's most frontal frame.
+    """
+    from workbench.core.paths import demo_strokes
     from workbench.evaluate.bench_transfer import edited_video
-    from workbench.evaluate.content import FaceEmbedder, content_distance, write_curves
+    from workbench.sketch.edit import map_sketch
+    from workbench.sketch.strokes import load_sketch
+    from workbench.transfer.edit import transfer_edit
+    from workbench_plugins.warp2d import propagate_edit
+
+    cases, demo = [], None
+    for name in ("liveportrait_d18.mp4", "liveportrait_d13.mp4"):
+        v = edited_video(name, model)
+        perf = v["perf"]
+        if demo is None:  # d18 comes first: the strokes were drawn on its frame 40
+            demo = map_sketch(perf.landmarks[40], load_sketch(demo_strokes()))
+        t0 = 40 if name == "liveportrait_d18.mp4" else v["t0"]
+        L = perf.landmarks[t0]
+        edit = transfer_edit(perf, t0, L, propagate_edit(demo.landmarks, demo.edited_landmarks, L), demo.edited,
+                             model.boundary_loop)
+        base = {"name": name, "video": v["video"], "perf": perf}
+        cases += [{**base, "edit_name": "demo", "edit": edit, "t0": t0},
+                  {**base, "edit_name": "bench", "edit": v["edit"], "t0": v["t0"]}]
+    return cases
+
+
+def content_distances(model, out_dir: Path, *, max_frames: int | None = None) -> list:
+    """Content distance of ours and of the 2D warps on d18 and d13, with the demo's and the bench's edit.
+
+    Each render is lossless (encoder noise would otherwise move the curves by about as much as the
+    methods differ) and deleted once embedded. Per case and method: the mean distance to the first
+    frame (``mean``, the paper's Content Distance) and the edit's strength (``strength``: the mean
+    distance of each edited frame's descriptor to the unedited frame's), since the distance grows with
+    how much an edit changes the face. The curves are written as PNG and CSV.
+    """
+    from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames, write_curves
     from workbench.render.pipeline import render_video
     from workbench.video.io import open_frames
 
     emb = FaceEmbedder()
-    out = {}
-    for name in ("liveportrait_d18.mp4", "liveportrait_d13.mp4"):
-        v = edited_video(name, model)
-        video, perf, edit, t0 = v["video"], v["perf"], v["edit"], v["t0"]
+    originals, rows = {}, []
+    for case in content_cases(model):
+        name, video, perf = case["name"], case["video"], case["perf"]
         stop = perf.n_frames if max_frames is None else min(max_frames, perf.n_frames)
-        curves = {}
-        for method in ("3d", "2d-mls"):
-            path = out_dir / f"{Path(name).stem}_{method}.mp4"
-            render_video(open_frames(video), perf, path, texcoords=model.texcoords,
-                         edit=edit, method=method, frames=(0, stop))
-            curves[method] = content_distance((f for _, f in open_frames(path).frames()), embedder=emb)
-        curves["original"] = content_distance((f for _, f in open_frames(video).frames(0, stop)), embedder=emb)
-        write_curves(curves, out_dir / f"{Path(name).stem}_content.png", out_dir / f"{Path(name).stem}_content.csv")
-        out[name] = {k: float(np.nanmean(v[1:])) for k, v in curves.items()}
-        out[name]["t0"] = t0
-    return out
+        if name not in originals:
+            originals[name] = embed_frames((f for _, f in open_frames(video).frames(0, stop)), embedder=emb)
+        E0 = originals[name]
+        stem = f"{Path(name).stem}_{case['edit_name']}"
+        curves, strength = {}, {}
+        for method in CONTENT_METHODS:
+            path = out_dir / f"{stem}_{method}.mp4"
+            render_video(open_frames(video), perf, path, texcoords=model.texcoords, edit=case["edit"],
+                         method=method, frames=(0, stop), lossless=True)
+            E = embed_frames((f for _, f in open_frames(path).frames()), embedder=emb)
+            path.unlink()
+            curves[method] = distance_curve(E)
+            strength[method] = float(np.nanmean(np.linalg.norm(E - E0, axis=1)))
+        curves["original"] = distance_curve(E0)
+        write_curves(curves, out_dir / f"{stem}_content.png", out_dir / f"{stem}_content.csv")
+        rows.append({"name": name, "edit": case["edit_name"], "t0": case["t0"],
+                     "mean": {k: float(np.nanmean(c[1:])) for k, c in curves.items()}, "strength": strength})
+    return rows
 
 
 def run(args) -> int:
@@ -202,11 +250,18 @@ def run(args) -> int:
     print("targets at 720p: render <= 8 ms, background <= 10 ms, FPS >= 40, FPS with background >= 25")
 
     if not args.no_content:
-        cd = content_distances(model, out_dir)
+        rows = content_distances(model, out_dir)
         print("\n== content distance (dlib face embedding, mean L2 to the first frame; lower = more consistent) ==")
-        for name, v in cd.items():
-            print(f"  {name} (edit on frame {v['t0']}): ours {v['3d']:.3f}, 2D MLS baseline {v['2d-mls']:.3f}, "
-                  f"unedited original {v['original']:.3f}")
+        print("   lossless renders; strength: mean L2 of each edited frame to the unedited frame (how much the "
+              "edit changes the face)")
+        print(f"{'video':>18s} {'edit':>6s} {'t0':>4s} {'original':>9s}" +
+              "".join(f" {m:>7s} {'(str.)':>7s}" for m in CONTENT_METHODS) + "  ours lowest")
+        for r in rows:
+            m = r["mean"]
+            lowest = m["3d"] < min(m[k] for k in CONTENT_METHODS if k != "3d")
+            print(f"{r['name'][:-4]:>18s} {r['edit']:>6s} {r['t0']:4d} {m['original']:9.4f}" +
+                  "".join(f" {m[k]:7.4f} {r['strength'][k]:7.3f}" for k in CONTENT_METHODS) +
+                  f"  {'yes' if lowest else 'no'}")
         print(f"  curves: {out_dir}/*_content.png, *.csv")
     print(f"\n(bench took {time.perf_counter() - t_start:.0f} s)")
     return 0

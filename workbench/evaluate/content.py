@@ -136,9 +136,9 @@ class FaceEmbedder:
         return None if chip is None else self.embed_chip(chip)
 
 
-def content_distance(frames: Iterable[np.ndarray], *, embedder: FaceEmbedder | None = None,
-                     landmarks=None, progress=None) -> np.ndarray:
-    """Content Distance curve: L2 distance of each frame's face descriptor to the first frame's.
+def embed_frames(frames: Iterable[np.ndarray], *, embedder: FaceEmbedder | None = None, landmarks=None,
+                 progress=None) -> np.ndarray:
+    """Face descriptors of frames: (T, 128) float, a NaN row for a frame without a face.
 
     Parameters
     ----------
@@ -152,16 +152,10 @@ def content_distance(frames: Iterable[np.ndarray], *, embedder: FaceEmbedder | N
         NaN counts as a frame without a face.
     progress : callable, optional
         Called once per frame.
-
-    Returns
-    -------
-    (T,) float
-        ``curve[0] == 0`` when the first frame has a face; NaN at frames
-        without a face (everywhere when the first frame has none).
     """
     embedder = embedder or FaceEmbedder()
-    out: list[float] = []
-    ref = None
+    out: list[np.ndarray] = []
+    none = np.full(128, math.nan)
     for i, frame in enumerate(frames):
         if landmarks is None:
             e = embedder.embed(frame)
@@ -170,14 +164,35 @@ def content_distance(frames: Iterable[np.ndarray], *, embedder: FaceEmbedder | N
                 raise ValueError(f"landmarks has {len(landmarks)} frames, the frames go on past that")
             p = landmarks[i]
             e = None if p is None or not np.all(np.isfinite(p)) else embedder.embed(frame, p)
-        if i == 0:
-            ref = e
-        out.append(float(np.linalg.norm(e - ref)) if e is not None and ref is not None else math.nan)
+        out.append(none if e is None else e)
         if progress is not None:
             progress()
     if landmarks is not None and len(out) != len(landmarks):
         raise ValueError(f"landmarks has {len(landmarks)} frames, the frames {len(out)}")
-    return np.array(out, dtype=np.float64)
+    return np.array(out, dtype=np.float64).reshape(-1, 128)
+
+
+def content_distance(frames: Iterable[np.ndarray], *, embedder: FaceEmbedder | None = None,
+                     landmarks=None, progress=None) -> np.ndarray:
+    """Content Distance curve: L2 distance of each frame's face descriptor to the first frame's.
+
+    Parameters: those of :func:`embed_frames`.
+
+    Returns
+    -------
+    (T,) float
+        ``curve[0] == 0`` when the first frame has a face; NaN at frames
+        without a face (everywhere when the first frame has none).
+    """
+    E = embed_frames(frames, embedder=embedder, landmarks=landmarks, progress=progress)
+    return distance_curve(E)
+
+
+def distance_curve(E: np.ndarray) -> np.ndarray:
+    """(T,) L2 distance of each descriptor row of ``E`` (T, 128) to the first row; NaN rows give NaN."""
+    if not len(E):
+        return np.zeros(0)
+    return np.linalg.norm(E - E[0], axis=1)
 
 
 def summarize(curve: np.ndarray) -> dict:

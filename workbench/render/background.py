@@ -10,8 +10,10 @@ static points at their first-frame position is what keeps static background
 from shaking; tracking the dynamic ones keeps moving background (hair,
 shoulders, people) consistent.
 
-:class:`BackgroundAnchors` keeps the points; :func:`warp_background` warps
-one frame. Coordinates are pixels with pixel centres at integers
+:class:`BackgroundAnchors` keeps the points; :func:`background_map` computes
+one frame's map, which :meth:`workbench.render.compose.FaceRenderer.render`
+samples together with the face's (its moving control points are pixels of
+the edited face's outlines); :func:`warp_background` applies a map on its own. Coordinates are pixels with pixel centres at integers
 (:mod:`workbench.core.camera`).
 """
 
