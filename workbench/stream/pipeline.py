@@ -301,7 +301,8 @@ class StreamEditor:
             t3 = time.perf_counter()
             ms["background"] = 1000 * (t3 - t2)
             t2 = t3
-        res = self.renderer.render(frame, X, X_hat, self.focal, self.c, anchors=pts)
+        res = self.renderer.render(frame, X, X_hat, self.focal, self.c, anchors=pts, landmarks=a.landmarks,
+                                   landmark_vertices=a.fit.landmark_vertices)
         ms["render"] = 1000 * (time.perf_counter() - t2) - res.background_ms
         if pts is not None:
             ms["background"] += res.background_ms
