@@ -113,10 +113,9 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
                 anchors = BackgroundAnchors(gray, face)
             pts = anchors.update(gray, face)
             t1 = time.perf_counter()
-            lm = {"landmarks": p.landmarks[t], "landmark_vertices": p.landmark_vertices[t]}
-            renderer.render(frame, X, Xh, p.focal, p.principal_point, anchors=pts, **lm)
+            renderer.render(frame, X, Xh, p.focal, p.principal_point, anchors=pts)
             t2 = time.perf_counter()
-            renderer.render(frame, X, Xh, p.focal, p.principal_point, **lm)
+            renderer.render(frame, X, Xh, p.focal, p.principal_point)
             t3 = time.perf_counter()
             size = tuple(int(v) for v in perf.image_size)
             L0, L0h = scale_points(edit.landmarks, h, size), scale_points(edit.edited_landmarks, h, size)

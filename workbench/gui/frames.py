@@ -148,19 +148,12 @@ def draw_wireframe(image: np.ndarray, uv: np.ndarray, triangles: np.ndarray, col
 
 
 def scaled_performance(perf, k: float):
-    """A shallow copy of ``perf`` whose camera and landmarks are for images ``k`` times the size.
-
-    Pixel centres at integers: ``x -> (x + 0.5) k - 0.5``.
-    """
+    """A shallow copy of ``perf`` whose camera makes images ``k`` times the size (pixel centres at integers)."""
     import copy
-
-    def scale(x):
-        return (np.asarray(x, float) + 0.5) * k - 0.5
 
     p = copy.copy(perf)
     p.focal = perf.focal * k
-    p.principal_point = scale(perf.principal_point)
-    p.landmarks, p.fitted_landmarks = scale(perf.landmarks), scale(perf.fitted_landmarks)
+    p.principal_point = (np.asarray(perf.principal_point, float) + 0.5) * k - 0.5
     p.image_size = np.round(np.asarray(perf.image_size) * k).astype(int)
     return p
 
@@ -235,8 +228,7 @@ class FrameComposer:
         X_hat = p.camera_vertices(t, s.edit.edited_identity_vertices, s.edit.edited_expression_basis)
         if self.settings.mode == "isomap":
             r.set_frame_isomap(frame, X, p.project(X))
-        return r.render(frame, X, X_hat, p.focal, p.principal_point, landmarks=p.landmarks[t],
-                        landmark_vertices=p.landmark_vertices[t]).image
+        return r.render(frame, X, X_hat, p.focal, p.principal_point).image
 
     def compose(self, t: int, *, edited: bool, wireframe: bool, scale: float = 1.0) -> tuple[np.ndarray, bool]:
         """(BGR image at ``scale``, whether the edit is rendered in it) for frame t."""

@@ -34,7 +34,6 @@ import numpy as np
 from workbench.render.background import background_map
 from workbench.render.isomap import extract_isomap, texture_pixels, texture_raster
 from workbench.render.raster import rasterize
-from workbench.render.residual import residual_field
 
 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-raster")
 
@@ -59,10 +58,6 @@ class RenderSettings:
     stabilise_sigma : float
         Frames of zero-lag Gaussian smoothing of pose and expression before rendering (0: off);
         see :func:`workbench.render.pipeline.stabilised`.
-    residual_sigma, residual_smoothing : float
-        Width (inter-ocular distances) and smoothing of the landmark-residual field that direct mode
-        adds to both projections when the frame's landmarks are given
-        (:func:`workbench.render.residual.residual_field`); ``residual_sigma = 0``: off.
     """
 
     mode: str = "direct"
@@ -72,8 +67,6 @@ class RenderSettings:
     hole_sigma: float = 3.0
     depth_tolerance: float = 0.01
     stabilise_sigma: float = 1.5
-    residual_sigma: float = 0.15
-    residual_smoothing: float = 0.01
 
     def size_for(self, height: int) -> int:
         return self.isomap_size or (512 if height >= 720 else 256)
@@ -181,8 +174,7 @@ class FaceRenderer:
         self.tex_px = texture_pixels(self.texcoords, self.mean.shape[0])
 
     def render(self, frame: np.ndarray, X: np.ndarray, X_hat: np.ndarray, f: float, c: np.ndarray,
-               anchors: np.ndarray | None = None, landmarks: np.ndarray | None = None,
-               landmark_vertices: np.ndarray | None = None) -> FrameRender:
+               anchors: np.ndarray | None = None) -> FrameRender:
         """Re-render one frame, and warp the background around the edited face when ``anchors`` are given.
 
         Parameters
@@ -200,29 +192,19 @@ class FaceRenderer:
             moved from where the face samples it in the original frame (:func:`outline_handles`):
             the background next to an outline then samples the frame where the face next to it
             does, so the two sides of the outline move together.
-        landmarks, landmark_vertices : (68, 2) float and (68,) int, optional
-            The frame's detected landmarks and the mesh vertex of each (-1 where none). In direct
-            mode, both projections are then offset by the fit's residual at them
-            (:func:`workbench.render.residual.residual_field`, ``settings.residual_sigma``), so an
-            edit lands on the features as detected.
         """
         h, w = frame.shape[:2]
         F = self.F
         c = np.asarray(c, dtype=np.float64)
+        uv_hat = f * X_hat[:, :2] / X_hat[:, 2:3] + c
         direct = self.settings.mode == "direct"
-        uv = f * X[:, :2] / X[:, 2:3] + c
-        R = np.zeros((len(X), 2))
-        if direct and landmarks is not None and self.settings.residual_sigma > 0:
-            R = residual_field(uv, landmarks, landmark_vertices, sigma=self.settings.residual_sigma,
-                               smoothing=self.settings.residual_smoothing)
-        uv_hat = f * X_hat[:, :2] / X_hat[:, 2:3] + c + R
         need_maps = direct or anchors is not None
         if need_maps:
             # The original mesh's z-buffer (for the visibility test) is rasterised on a second thread
             # while this one rasterises the edited mesh: the numba kernels release the GIL.
             # Back faces are culled: behind the front surface they are hidden anyway, and at the outline of
             # the open face mask they would show its inside (about 0.2 % of the pixels; 12 % less raster time).
-            pending = _POOL.submit(rasterize, uv + R, X[:, 2], F, w, h, bbox="mesh",
+            pending = _POOL.submit(rasterize, f * X[:, :2] / X[:, 2:3] + c, X[:, 2], F, w, h, bbox="mesh",
                                    cull_backfaces=True)
         r = rasterize(uv_hat, X_hat[:, 2], F, w, h, bbox="mesh", cull_backfaces=True)
         out = frame.copy()
@@ -238,7 +220,7 @@ class FaceRenderer:
             orig = pending.result()
             maps = np.empty((bh, bw, 2), np.float32)
             hidden_mask = np.zeros((bh, bw), np.uint8)
-            args = (r.triangle, r.bary, r.x0, r.y0, X, R, F, float(f), c[0], c[1], orig.depth, orig.x0, orig.y0,
+            args = (r.triangle, r.bary, r.x0, r.y0, X, F, float(f), c[0], c[1], orig.depth, orig.x0, orig.y0,
                     w, h, float(self.settings.depth_tolerance), maps, hidden_mask)
             half = bh // 2  # the two halves of the rows on two threads
             other = _POOL.submit(_direct_maps, *args, half, bh)
@@ -303,12 +285,9 @@ def _bilinear(img, x, y, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _direct_maps(tri_map, bary_map, x0, y0, X, R, F, f, cx, cy, orig_depth, ox0, oy0, fw, fh, tol,
+def _direct_maps(tri_map, bary_map, x0, y0, X, F, f, cx, cy, orig_depth, ox0, oy0, fw, fh, tol,
                  maps, hidden_mask, row_a, row_b):
     """Direct mode, per pixel of the box: where to sample the frame (``maps`` (h, w, 2), for cv2.remap).
-
-    ``R`` (N, 2): the per-vertex offset added to the original mesh's projection (the landmark
-    residual field; zeros for none).
 
     A covered pixel shows a surface point; the same point on the original mesh projects to a pixel of
     the original frame, where it is sampled if the original z-buffer shows it there (visible);
@@ -326,16 +305,14 @@ def _direct_maps(tri_map, bary_map, x0, y0, X, R, F, f, cx, cy, orig_depth, ox0,
             t = tri_map[i, j]
             if t < 0:
                 continue
-            px = py = pz = rx = ry = 0.0
+            px = py = pz = 0.0
             for k in range(3):
                 v = F[t, k]
                 b = bary_map[i, j, k]
                 px += b * X[v, 0]
                 py += b * X[v, 1]
                 pz += b * X[v, 2]
-                rx += b * R[v, 0]
-                ry += b * R[v, 1]
-            qx, qy = f * px / pz + cx + rx, f * py / pz + cy + ry
+            qx, qy = f * px / pz + cx, f * py / pz + cy
             qi, qj = int(np.floor(qy + 0.5)) - oy0, int(np.floor(qx + 0.5)) - ox0
             visible = -0.5 <= qx <= fw - 0.5 and -0.5 <= qy <= fh - 0.5
             if visible:

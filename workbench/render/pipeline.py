@@ -255,8 +255,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
                 t2 = time.perf_counter()
                 if settings.mode == "isomap":
                     renderer.set_frame_isomap(frame, X, perf.project(X))
-                res = renderer.render(frame, X, X_hat, f, c, anchors=pts, landmarks=perf.landmarks[t],
-                                      landmark_vertices=perf.landmark_vertices[t])
+                res = renderer.render(frame, X, X_hat, f, c, anchors=pts)
                 t3 = time.perf_counter()
                 ms["background"] += t2 - t1 + res.background_ms / 1000
                 ms["render"] += t3 - t2 - res.background_ms / 1000

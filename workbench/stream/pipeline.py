@@ -301,8 +301,7 @@ class StreamEditor:
             t3 = time.perf_counter()
             ms["background"] = 1000 * (t3 - t2)
             t2 = t3
-        res = self.renderer.render(frame, X, X_hat, self.focal, self.c, anchors=pts, landmarks=a.landmarks,
-                                   landmark_vertices=a.fit.landmark_vertices)
+        res = self.renderer.render(frame, X, X_hat, self.focal, self.c, anchors=pts)
         ms["render"] = 1000 * (time.perf_counter() - t2) - res.background_ms
         if pts is not None:
             ms["background"] += res.background_ms
