@@ -112,7 +112,6 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
             if anchors is None:
                 anchors = BackgroundAnchors(gray, face)
             pts = anchors.update(gray, face)
-            t1 = time.perf_counter()
             renderer.render(frame, X, Xh, p.focal, p.principal_point, anchors=pts)
             t2 = time.perf_counter()
             renderer.render(frame, X, Xh, p.focal, p.principal_point)
