@@ -17,8 +17,12 @@ barycentrics). Two ways to colour it:
     visible texels, holes filled from the mean isomap, blended across hole
     borders with a Gaussian.
 
-Then a median filter on a thin band along the edited face's outline blends
-face and background.
+With background anchors, the background around the face is warped in the
+same call (:func:`workbench.render.background.background_map`): its moving
+control points are pixels of the edited face's outlines, the outer one and
+the open mouth's (:func:`outline_handles`), so face and background meet
+without a seam, and one remap samples both. Then a median filter on a thin
+band along the edited face's outline blends face and background.
 """
 
 from __future__ import annotations
