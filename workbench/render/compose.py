@@ -213,11 +213,12 @@ class FaceRenderer:
         r = rasterize(uv_hat, X_hat[:, 2], F, w, h, bbox="mesh", cull_backfaces=True)
         out = frame.copy()
         mask = np.zeros((h, w), bool)
-        if not r.mask.any():
+        cov = r.mask  # (a property: computed once here)
+        if not cov.any():
             if need_maps:
                 pending.result()
             return FrameRender(out, mask, 0)
-        mask[r.slices] = r.mask
+        mask[r.slices] = cov
         hidden = 0
         bh, bw = r.triangle.shape
         if need_maps:
@@ -249,7 +250,7 @@ class FaceRenderer:
                 M[..., 1] = np.arange(uy0, uy1, dtype=np.float32)[:, None]
                 M[region[1] - uy0:region[3] - uy0, region[0] - ux0:region[2] - ux0] = bmap
             face_box = M[r.y0 - uy0:r.y0 - uy0 + bh, r.x0 - ux0:r.x0 - ux0 + bw]
-            cv2.copyTo(maps, r.mask.view(np.uint8), face_box)
+            cv2.copyTo(maps, cov.view(np.uint8), face_box)
             out[uy0:uy1, ux0:ux1] = cv2.remap(frame, M, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         elif direct:
             # One bilinear remap of the frame for the whole box (uncovered pixels map onto themselves and
@@ -261,10 +262,9 @@ class FaceRenderer:
                 _fill_hidden(r.triangle, r.bary, F, self.tex_px, self.mean, hidden_mask, box)
         else:
             hidden = 0
-            cov = r.mask
             t = np.einsum("nk,nkc->nc", r.bary[cov].astype(np.float64), self.tex_px[F[r.triangle[cov]]])
             box[cov] = np.clip(np.rint(_sample(self._frame_isomap, t)), 0, 255).astype(np.uint8)
-        _blend_outline(out, r.mask, r.slices, self.settings.band_px, self.settings.median_ksize)
+        _blend_outline(out, cov, r.slices, self.settings.band_px, self.settings.median_ksize)
         return FrameRender(out, mask, int(hidden), region, bg_ms)
 
     def set_frame_isomap(self, frame: np.ndarray, X: np.ndarray, uv: np.ndarray) -> None:

@@ -9,7 +9,8 @@ face), :class:`StreamEditor` runs
    (the per-frame step of the offline fit, warm-started from the previous
    frame with its causal temporal prior);
 3. ``background`` (optional): :class:`workbench.render.background.BackgroundAnchors`
-   and :func:`workbench.render.background.warp_background`;
+   tracked, and the warp around the face's outlines, which the renderer samples with the face
+   (:func:`workbench.render.background.background_map`);
 4. ``render``: :class:`workbench.render.compose.FaceRenderer` (direct mode).
 
 Sketch mapping and deformation transfer are not per-frame work: the edit
