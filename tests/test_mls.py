@@ -289,10 +289,10 @@ def test_anchors_drop_points_in_the_face_and_redetect():
 
 
 def _hull_mask(perf, t, shape):
+    from workbench.render.background import face_hull_mask
+
     uv = perf.project(perf.camera_vertices(t))
-    m = np.zeros(shape[:2], np.uint8)
-    cv2.fillConvexPoly(m, cv2.convexHull(np.rint(uv).astype(np.int32)), 1)
-    return m.astype(bool), cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    return face_hull_mask(uv, shape), cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2).astype(np.float64)
 
 
 def _d18_frames(stop):

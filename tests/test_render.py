@@ -41,7 +41,8 @@ def _face_masks(d18, frames, grow: int = 0):
     (the outline blend reaches 2 px outside)."""
     import cv2
 
-    from workbench.render.pipeline import face_hull_mask, stabilised
+    from workbench.render.background import face_hull_mask
+    from workbench.render.pipeline import stabilised
 
     p = stabilised(d18, RenderSettings().stabilise_sigma)
     k = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
@@ -236,7 +237,7 @@ def test_still_head_render_is_stable(tmp_path, model):
     from workbench.evaluate.synth import make_synthetic
     from workbench.fitting.pipeline import fit_file
     from workbench.model.expressions import expression_basis
-    from workbench.render.pipeline import face_hull_mask
+    from workbench.render.background import face_hull_mask
     from workbench.transfer.edit import transfer_edit
     from workbench.video.encode import VideoEncoder
 

@@ -55,7 +55,7 @@ def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
         def keep(i, res, ed=ed, got=got, masks=masks):
             got.append(res.image)
             X, Xh = ed.meshes(res.fit)
-            from workbench.render.pipeline import face_hull_mask
+            from workbench.render.background import face_hull_mask
 
             masks.append(face_hull_mask(ed._project(Xh), res.image.shape) | face_hull_mask(ed._project(X),
                                                                                             res.image.shape))

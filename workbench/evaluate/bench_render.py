@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import time
 from pathlib import Path
+from typing import Mapping
 
 import cv2
 import numpy as np
@@ -63,7 +64,8 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
     import colour
 
     from workbench.render.compose import RenderSettings
-    from workbench.render.pipeline import face_hull_mask, render_video
+    from workbench.render.background import face_hull_mask
+    from workbench.render.pipeline import render_video
     from workbench.video.io import open_frames
 
     out = {}
@@ -86,9 +88,8 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
 def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: int = 60) -> list:
     """Per-frame ms of rendering, background warp and the 2D baseline at each size."""
     from workbench.plugins import load
-    from workbench.render.background import BackgroundAnchors
+    from workbench.render.background import VideoAnchors
     from workbench.render.compose import FaceRenderer, RenderSettings
-    from workbench.render.pipeline import face_hull_mask
     from workbench.video.io import open_frames
     from workbench_plugins.warp2d import propagate_edit
 
@@ -102,16 +103,12 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
         mean = np.full((settings.size_for(h), settings.size_for(h), 3), 128, np.float32)
         renderer = FaceRenderer(p.triangles, model.texcoords, mean, settings)
         t_render = t_bg = t_2d = 0.0
-        anchors = None
+        anchors = VideoAnchors()
         for t, frame in enumerate(fr):
             X = p.camera_vertices(t)
             Xh = p.camera_vertices(t, edit.edited_identity_vertices)
             t0 = time.perf_counter()
-            gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            face = face_hull_mask(p.project(X), frame.shape)
-            if anchors is None:
-                anchors = BackgroundAnchors(gray, face)
-            pts = anchors.update(gray, face)
+            pts = anchors.update(frame, p.project(X))
             renderer.render(frame, X, Xh, p.focal, p.principal_point, anchors=pts)
             t2 = time.perf_counter()
             renderer.render(frame, X, Xh, p.focal, p.principal_point)
@@ -136,7 +133,7 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
 CONTENT_METHODS = ("3d", "2d-mls", "2d-tps")
 
 
-def content_cases(model) -> list:
+def content_cases(model, fitted: Mapping | None = None) -> list:
     """The edits the content distance is measured with: dicts of name, video, perf, edit label, edit, t0.
 
     ``demo``: the demo's built-in strokes (bigger mouth, raised right brow, larger left eye) on d18
@@ -144,6 +141,7 @@ def content_cases(model) -> list:
     frontal frame by the similarity between the two frames' landmarks (:func:`propagate_edit`, the
     2D baseline's own propagation). ``bench``: the bench's sketch (bigger mouth, raised brow, wider
     jaw; :func:`workbench.evaluate.bench_transfer.demo_edit`) on each video's most frontal frame.
+    ``fitted`` maps a video's file name to its Performance where the caller has fitted it already.
     """
     from workbench.core.paths import demo_strokes
     from workbench.evaluate.bench_transfer import edited_video
@@ -154,7 +152,7 @@ def content_cases(model) -> list:
 
     cases, demo = [], None
     for name in ("liveportrait_d18.mp4", "liveportrait_d13.mp4"):
-        v = edited_video(name, model)
+        v = edited_video(name, model, (fitted or {}).get(name))
         perf = v["perf"]
         if demo is None:  # d18 comes first: the strokes were drawn on its frame 40
             demo = map_sketch(perf.landmarks[40], load_sketch(demo_strokes()))
@@ -168,14 +166,16 @@ def content_cases(model) -> list:
     return cases
 
 
-def content_distances(model, out_dir: Path, *, max_frames: int | None = None) -> list:
+def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
+                      fitted: Mapping | None = None) -> list:
     """Content distance of ours and of the 2D warps on d18 and d13, with the demo's and the bench's edit.
 
     Each render is lossless (encoder noise would otherwise move the curves by about as much as the
     methods differ) and deleted once embedded. Per case and method: the mean distance to the first
     frame (``mean``, the paper's Content Distance) and the edit's strength (``strength``: the mean
     distance of each edited frame's descriptor to the unedited frame's), since the distance grows with
-    how much an edit changes the face. The curves are written as PNG and CSV.
+    how much an edit changes the face. The curves are written as PNG and CSV. ``fitted``: as in
+    :func:`content_cases`.
     """
     from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames, write_curves
     from workbench.render.pipeline import render_video
@@ -183,7 +183,7 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None) ->
 
     emb = FaceEmbedder()
     originals, rows = {}, []
-    for case in content_cases(model):
+    for case in content_cases(model, fitted):
         name, video, perf = case["name"], case["video"], case["perf"]
         stop = perf.n_frames if max_frames is None else min(max_frames, perf.n_frames)
         if name not in originals:
@@ -249,7 +249,7 @@ def run(args) -> int:
     print("targets at 720p: render <= 8 ms, background <= 10 ms, FPS >= 40, FPS with background >= 25")
 
     if not args.no_content:
-        rows = content_distances(model, out_dir)
+        rows = content_distances(model, out_dir, fitted={demo_video().name: perf})
         print("\n== content distance (dlib face embedding, mean L2 to the first frame; lower = more consistent) ==")
         print("   lossless renders; strength: mean L2 of each edited frame to the unedited frame (how much the "
               "edit changes the face)")

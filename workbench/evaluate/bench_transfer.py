@@ -60,8 +60,16 @@ def solve_times(edit, repeats: int = 50, method: str = "dt"):
     return np.array(times), solver
 
 
-def edited_video(name: str, model) -> dict:
+def edited_video(name: str, model, perf=None) -> dict:
     """Fit a video of ../shared/data/videos, map the bench sketch on its most frontal frame, transfer it.
+
+    Parameters
+    ----------
+    name : str
+        File name in ../shared/data/videos.
+    model : MorphableModel
+    perf : Performance, optional
+        The video's fit when the caller already has it (then it is not fitted again).
 
     Returns
     -------
@@ -73,7 +81,8 @@ def edited_video(name: str, model) -> dict:
     from workbench.fitting.pipeline import fit_file
 
     video = shared_dir() / "data" / "videos" / name
-    perf = fit_file(video, model=model)[0].performance
+    if perf is None:
+        perf = fit_file(video, model=model)[0].performance
     ang = np.abs(head_angles(perf.rotation))
     t0 = int(np.argmin(np.where(perf.valid, ang[:, 0] + ang[:, 1], np.inf)))
     _, edit = bench_edit(perf, t0, model)

@@ -81,28 +81,16 @@ def contour_lines(V, F, camera, features):
 
 def anchor_tracks(video, perf, first_frame, start, stop, *, progress) -> list:
     """Background control points tracked over frames start..stop-1 (their positions per frame)."""
-    import cv2
-
-    from workbench.render.background import BackgroundAnchors
-    from workbench.render.pipeline import face_hull_mask
+    from workbench.render.background import VideoAnchors
     from workbench.video.io import open_frames
 
     src = open_frames(video)
-    anchors, tracks = None, {}
+    anchors, tracks = VideoAnchors(), {}
     for i, frame in src.frames(first_frame + start, first_frame + stop):
         t = i - first_frame
         progress(t - start + 1, stop - start, "tracking background points")
-        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        if perf.valid[t]:
-            face = face_hull_mask(perf.project(perf.camera_vertices(t)), frame.shape)
-        else:
-            face = np.zeros(gray.shape, bool)
-        if anchors is None:
-            anchors = BackgroundAnchors(gray, face)
-            pts = anchors.anchors
-        else:
-            pts = anchors.update(gray, face)
-        for k, p in zip(anchors.ids.tolist(), pts):
+        pts = anchors.update(frame, perf.project(perf.camera_vertices(t)) if perf.valid[t] else None)
+        for k, p in zip(anchors.tracker.ids.tolist(), pts):
             tracks.setdefault(k, []).append(p)
     return [np.array(v) for v in tracks.values()]
 

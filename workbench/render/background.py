@@ -10,7 +10,8 @@ static points at their first-frame position is what keeps static background
 from shaking; tracking the dynamic ones keeps moving background (hair,
 shoulders, people) consistent.
 
-:class:`BackgroundAnchors` keeps the points; :func:`background_map` computes
+:class:`BackgroundAnchors` keeps the points (:class:`VideoAnchors` starts them on
+a video's first frame and feeds them the face's hull each frame); :func:`background_map` computes
 one frame's map, which :meth:`workbench.render.compose.FaceRenderer.render`
 samples together with the face's (its moving control points are pixels of
 the edited face's outlines); :func:`warp_background` applies a map on its own. Coordinates are pixels with pixel centres at integers
@@ -34,6 +35,22 @@ def _mask_bbox(mask: np.ndarray) -> tuple | None:
         return None
     cols = np.flatnonzero(mask[rows[0]:rows[-1] + 1].any(0))
     return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
+
+def face_hull_mask(uv: np.ndarray, shape: tuple) -> np.ndarray:
+    """(h, w) bool: the convex hull of projected vertices (a cheap face mask for the background anchors).
+
+    Parameters
+    ----------
+    uv : (N, 2) float
+        Projected vertices (pixels).
+    shape : tuple
+        The frame's shape; its first two entries are used.
+    """
+    m = np.zeros(shape[:2], np.uint8)
+    hull = cv2.convexHull(np.round(uv).astype(np.int32))
+    cv2.fillConvexPoly(m, hull, 1)
+    return m.astype(bool)
 
 
 def distance_to_mask(points: np.ndarray, mask: np.ndarray, radius: float) -> np.ndarray:
@@ -460,3 +477,38 @@ def warp_background(frame: np.ndarray, anchors: np.ndarray, boundary_src: np.nda
         cv2.copyTo(frame[y0:y1, x0:x1], keep.view(np.uint8), warped)
     out[y0:y1, x0:x1] = warped
     return out, (x0, y0, x1, y1)
+
+
+class VideoAnchors:
+    """The background anchors of one video, frame by frame: :class:`BackgroundAnchors` started lazily.
+
+    Parameters
+    ----------
+    **options
+        Passed to :class:`BackgroundAnchors` when the first frame comes.
+
+    Attributes
+    ----------
+    tracker : BackgroundAnchors or None
+        None until the first :meth:`update`.
+    """
+
+    def __init__(self, **options):
+        self.tracker = None
+        self._options = options
+
+    def update(self, frame: np.ndarray, uv: np.ndarray | None) -> np.ndarray:
+        """The anchors (k, 2) float of the next frame.
+
+        Parameters
+        ----------
+        frame : (h, w, 3) uint8 BGR or (h, w) uint8 gray
+        uv : (N, 2) float or None
+            The face's projected vertices in this frame (no anchors in their
+            convex hull); None: the frame has no face.
+        """
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+        face = np.zeros(gray.shape, bool) if uv is None else face_hull_mask(uv, gray.shape)
+        if self.tracker is None:
+            self.tracker = BackgroundAnchors(gray, face, **self._options)
+        return self.tracker.update(gray, face)

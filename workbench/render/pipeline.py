@@ -18,6 +18,7 @@ import numpy as np
 
 from workbench.core.errors import InputFileError
 from workbench.fitting.performance import Performance
+from workbench.render.background import VideoAnchors
 from workbench.render.compose import FaceRenderer, MeanIsomap, RenderSettings, facing_weight
 from workbench.render.isomap import extract_isomap, fill_holes
 from workbench.video.io import FrameSource
@@ -160,14 +161,6 @@ def stabilised(perf: Performance, sigma: float) -> Performance:
     return p
 
 
-def face_hull_mask(uv: np.ndarray, shape: tuple) -> np.ndarray:
-    """(h, w) bool: the convex hull of projected vertices (a cheap face mask for the background anchors)."""
-    m = np.zeros(shape[:2], np.uint8)
-    hull = cv2.convexHull(np.round(uv).astype(np.int32))
-    cv2.fillConvexPoly(m, hull, 1)
-    return m.astype(bool)
-
-
 def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, edit=None,
                  settings: RenderSettings = RenderSettings(), background: str = "warp", method: str = "3d",
                  lossless: bool = False, frames: tuple | None = None, progress=None) -> RenderSummary:
@@ -204,7 +197,8 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     f, c = perf.focal, perf.principal_point
     size = settings.size_for(src.height)
     ms = {"decode": 0.0, "background": 0.0, "render": 0.0, "encode": 0.0}
-    renderer = warper = anchors = None
+    renderer = warper = None
+    anchors = VideoAnchors()
     if method == "3d":
         mean, _ = mean_isomap(src, perf, texcoords, size)
         renderer = FaceRenderer(perf.triangles, texcoords, mean, settings)
@@ -245,13 +239,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
                 t1 = time.perf_counter()
                 pts = None
                 if background == "warp" and I_hat is not None:
-                    from workbench.render.background import BackgroundAnchors
-
-                    gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-                    face = face_hull_mask(perf.project(X), frame.shape)
-                    if anchors is None:
-                        anchors = BackgroundAnchors(gray, face)
-                    pts = anchors.update(gray, face)
+                    pts = anchors.update(frame, perf.project(X))
                 t2 = time.perf_counter()
                 if settings.mode == "isomap":
                     renderer.set_frame_isomap(frame, X, perf.project(X))

@@ -198,7 +198,9 @@ class StreamEditor:
         self._faces = 0
         self._pending = None
         self._worker = None
-        self.anchors = None
+        from workbench.render.background import VideoAnchors
+
+        self.anchors = VideoAnchors()  # background anchors, started on the first face frame
         self.frames = 0
         self.edited = 0
 
@@ -280,9 +282,6 @@ class StreamEditor:
 
     def compose(self, a: "FrameAnalysis") -> FrameResult:
         """Stage 2 of a frame: mean isomap upkeep, background warp, rendering (renderer and anchor state)."""
-        from workbench.render.background import BackgroundAnchors
-        from workbench.render.pipeline import face_hull_mask
-
         ms = dict(a.ms)
         if a.fit is None:
             return FrameResult(a.frame, False, ms, a.reason)
@@ -295,10 +294,7 @@ class StreamEditor:
             t2 = t3
         pts = None
         if self.settings.background == "warp":
-            face = face_hull_mask(self._project(X), frame.shape)
-            if self.anchors is None:
-                self.anchors = BackgroundAnchors(a.gray, face)
-            pts = self.anchors.update(a.gray, face)
+            pts = self.anchors.update(a.gray, self._project(X))
             t3 = time.perf_counter()
             ms["background"] = 1000 * (t3 - t2)
             t2 = t3

@@ -76,7 +76,16 @@ class _Pacer:
         self.due = max(self.due, now) + self.period
 
 
-class FileStream:
+class _Paced:
+    """A source whose reads a :class:`_Pacer` (``self._pacer``) spaces out."""
+
+    @property
+    def last_wait(self) -> float:
+        """Seconds the last ``read`` slept to keep the frame rate (not decoding time)."""
+        return self._pacer.slept
+
+
+class FileStream(_Paced):
     """A video file read sequentially, optionally looped, transformed and paced.
 
     Parameters
@@ -150,11 +159,6 @@ class FileStream:
         self._n += 1
         return frame
 
-    @property
-    def last_wait(self) -> float:
-        """Seconds the last :meth:`read` slept to keep the frame rate (not decoding time)."""
-        return self._pacer.slept
-
     def close(self) -> None:
         self._cap.release()
 
@@ -198,7 +202,7 @@ class CameraStream:
         self._cap.release()
 
 
-class ArrayStream:
+class ArrayStream(_Paced):
     """Frames from memory, cycled: a synthetic or pre-decoded source (tests, benchmarks).
 
     Parameters
@@ -234,11 +238,6 @@ class ArrayStream:
         frame = self.frames[self._n % len(self.frames)]
         self._n += 1
         return frame
-
-    @property
-    def last_wait(self) -> float:
-        """Seconds the last :meth:`read` slept to keep the frame rate."""
-        return self._pacer.slept
 
     def close(self) -> None:
         pass
