@@ -9,7 +9,9 @@ over every 4th frame.
     python examples/render_compare_2d.py [--out DIR] [--small] [--performance FILE]
 
 writes DIR/ours_3d.mp4 and DIR/baseline_2d.mp4 (the two renders), DIR/compare.mp4 (original |
-ours | 2D baseline) and DIR/compare.png (that row for frame 40 and a later frame).
+ours | 2D baseline), DIR/compare.png (that row for frame 40 and a later frame) and
+DIR/eye_closeup.png (the sketch's larger left eye at frame 40, magnified: original | ours | 2D
+baseline; MLS pins the image at each landmark, so the lid bends between them).
 """
 
 import cv2
@@ -61,9 +63,20 @@ with VideoEncoder(args.out / "compare.mp4", original.fps, (3 * original.width, o
         enc.write(np.hstack(row))
         if t in stills:
             rows.append(np.hstack(row))
+        if t == SKETCH_FRAME:
+            eyes = [f for _, f in frames]
 wrote(args.out / "compare.mp4")
 cv2.imwrite(str(args.out / "compare.png"), np.vstack(rows))
 wrote(args.out / "compare.png")
+
+# The left eye (landmarks 42-47, the subject's left) of frame 40, 3x: 1.6x its width around its centre.
+L = perf.landmarks[SKETCH_FRAME][42:48]  # rows are frames here, as in _common
+c, half = L.mean(0), 0.8 * np.ptp(L[:, 0])
+x0, y0 = int(c[0] - half), int(c[1] - 0.6 * half)
+x1, y1 = int(c[0] + half), int(c[1] + 0.6 * half)
+crops = [cv2.resize(f[y0:y1, x0:x1], None, fx=3, fy=3, interpolation=cv2.INTER_CUBIC) for f in eyes]
+cv2.imwrite(str(args.out / "eye_closeup.png"), np.hstack(crops))
+wrote(args.out / "eye_closeup.png")
 
 # Content distance of each video (dlib face embeddings of every EVERY-th rendered frame).
 embedder = FaceEmbedder()

@@ -166,6 +166,24 @@ def content_cases(model, fitted: Mapping | None = None) -> list:
     return cases
 
 
+#: Frames turned more than this from the first frame (degrees) count as "turned" in the content distance.
+TURNED_DEG = 6.0
+
+
+def turn_from_first(rotation: np.ndarray) -> np.ndarray:
+    """Angle (T,) in degrees of each frame's head rotation relative to the first frame's (geodesic).
+
+    Parameters
+    ----------
+    rotation : (T, 3, 3) float
+        Per-frame rotations (a Performance's ``rotation``).
+    """
+    R = np.asarray(rotation, np.float64)
+    rel = np.einsum("tij,kj->tik", R, R[0])  # R_t R_0^T
+    cos = (np.trace(rel, axis1=1, axis2=2) - 1) / 2
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
 def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
                       fitted: Mapping | None = None) -> list:
     """Content distance of ours and of the 2D warps on d18 and d13, with the demo's and the bench's edit.
@@ -174,7 +192,9 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
     methods differ) and deleted once embedded. Per case and method: the mean distance to the first
     frame (``mean``, the paper's Content Distance) and the edit's strength (``strength``: the mean
     distance of each edited frame's descriptor to the unedited frame's), since the distance grows with
-    how much an edit changes the face. The curves are written as PNG and CSV. ``fitted``: as in
+    how much an edit changes the face; and the mean over the frames whose head turned more than
+    :data:`TURNED_DEG` from the first frame's (``turned``, with their count ``n_turned``), where the
+    paper claims its advantage. The curves are written as PNG and CSV. ``fitted``: as in
     :func:`content_cases`.
     """
     from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames, write_curves
@@ -201,8 +221,13 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
             strength[method] = float(np.nanmean(np.linalg.norm(E - E0, axis=1)))
         curves["original"] = distance_curve(E0)
         write_curves(curves, out_dir / f"{stem}_content.png", out_dir / f"{stem}_content.csv")
+        turned = turn_from_first(perf.rotation[:stop]) > TURNED_DEG
+        turned[0] = False
         rows.append({"name": name, "edit": case["edit_name"], "t0": case["t0"],
-                     "mean": {k: float(np.nanmean(c[1:])) for k, c in curves.items()}, "strength": strength})
+                     "mean": {k: float(np.nanmean(c[1:])) for k, c in curves.items()}, "strength": strength,
+                     "turned": {k: float(np.nanmean(c[turned])) if turned.any() else float("nan")
+                                for k, c in curves.items()},
+                     "n_turned": int(turned.sum())})
     return rows
 
 
@@ -261,6 +286,14 @@ def run(args) -> int:
             print(f"{r['name'][:-4]:>18s} {r['edit']:>6s} {r['t0']:4d} {m['original']:9.4f}" +
                   "".join(f" {m[k]:7.4f} {r['strength'][k]:7.3f}" for k in CONTENT_METHODS) +
                   f"  {'yes' if lowest else 'no'}")
+        print(f"  the same, over the frames whose head turned more than {TURNED_DEG:g} deg from the first frame's "
+              "(where the paper claims the 3D method's advantage):")
+        for r in rows:
+            m = r["turned"]
+            print(f"{r['name'][:-4]:>18s} {r['edit']:>6s} {r['n_turned']:4d} {m['original']:9.4f}" +
+                  "".join(f" {m[k]:7.4f} {'':>7s}" for k in CONTENT_METHODS) +
+                  f"  {'yes' if m['3d'] < min(m[k] for k in CONTENT_METHODS if k != '3d') else 'no'}")
+        print("  (the third column is the number of turned frames)")
         print(f"  curves: {out_dir}/*_content.png, *.csv")
     print(f"\n(bench took {time.perf_counter() - t_start:.0f} s)")
     return 0
