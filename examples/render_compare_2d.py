@@ -72,7 +72,7 @@ wrote(args.out / "compare.png")
 # The left eye (landmarks 42-47, the subject's left) of frame 40, 3x: 1.6x its width around its centre.
 L = perf.landmarks[SKETCH_FRAME][42:48]  # rows are frames here, as in _common
 c, half = L.mean(0), 0.8 * np.ptp(L[:, 0])
-x0, y0 = int(c[0] - half), int(c[1] - 0.6 * half)
+x0, y0 = int(c[0] - half), int(c[1] - 1.0 * half)  # the raised lid needs room above
 x1, y1 = int(c[0] + half), int(c[1] + 0.6 * half)
 crops = [cv2.resize(f[y0:y1, x0:x1], None, fx=3, fy=3, interpolation=cv2.INTER_CUBIC) for f in eyes]
 cv2.imwrite(str(args.out / "eye_closeup.png"), np.hstack(crops))
