@@ -131,6 +131,11 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
 
 #: Methods whose content distance is compared: ours, the paper's 2D baseline and the exact 2D warp.
 CONTENT_METHODS = ("3d", "2d-mls", "2d-tps")
+#: A control on d18 with the demo edit: the 2D baseline with the edit's landmark displacements
+#: scaled by this factor. It measures a lower distance than the edit as drawn while its warp
+#: visibly buckles, which shows what the metric rewards (docs/render.md).
+CONTROL_SCALE = 2.0
+CONTROL = f"2d-mls x{CONTROL_SCALE:g}"
 
 
 def content_cases(model, fitted: Mapping | None = None) -> list:
@@ -191,11 +196,11 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
     Each render is lossless (encoder noise would otherwise move the curves by about as much as the
     methods differ) and deleted once embedded. Per case and method: the mean distance to the first
     frame (``mean``, the paper's Content Distance) and the edit's strength (``strength``: the mean
-    distance of each edited frame's descriptor to the unedited frame's), since the distance grows with
-    how much an edit changes the face; and the mean over the frames whose head turned more than
+    distance of each edited frame's descriptor to the unedited frame's: how much each method changes
+    the face); and the mean over the frames whose head turned more than
     :data:`TURNED_DEG` from the first frame's (``turned``, with their count ``n_turned``), where the
-    paper claims its advantage. The curves are written as PNG and CSV. ``fitted``: as in
-    :func:`content_cases`.
+    paper claims its advantage. For d18 with the demo edit, also :data:`CONTROL`. The curves are
+    written as PNG and CSV. ``fitted``: as in :func:`content_cases`.
     """
     from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames, write_curves
     from workbench.render.pipeline import render_video
@@ -211,14 +216,19 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
         E0 = originals[name]
         stem = f"{Path(name).stem}_{case['edit_name']}"
         curves, strength = {}, {}
-        for method in CONTENT_METHODS:
+        runs = [(method, method, case["edit"]) for method in CONTENT_METHODS]
+        if name == "liveportrait_d18.mp4" and case["edit_name"] == "demo":
+            scaled = copy.copy(case["edit"])
+            scaled.edited_landmarks = scaled.landmarks + CONTROL_SCALE * (scaled.edited_landmarks - scaled.landmarks)
+            runs.append((CONTROL, "2d-mls", scaled))
+        for label, method, edit in runs:
             path = out_dir / f"{stem}_{method}.mp4"
-            render_video(open_frames(video), perf, path, texcoords=model.texcoords, edit=case["edit"],
+            render_video(open_frames(video), perf, path, texcoords=model.texcoords, edit=edit,
                          method=method, frames=(0, stop), lossless=True)
             E = embed_frames((f for _, f in open_frames(path).frames()), embedder=emb)
             path.unlink()
-            curves[method] = distance_curve(E)
-            strength[method] = float(np.nanmean(np.linalg.norm(E - E0, axis=1)))
+            curves[label] = distance_curve(E)
+            strength[label] = float(np.nanmean(np.linalg.norm(E - E0, axis=1)))
         curves["original"] = distance_curve(E0)
         write_curves(curves, out_dir / f"{stem}_content.png", out_dir / f"{stem}_content.csv")
         turned = turn_from_first(perf.rotation[:stop]) > TURNED_DEG
@@ -294,6 +304,13 @@ def run(args) -> int:
                   "".join(f" {m[k]:7.4f} {'':>7s}" for k in CONTENT_METHODS) +
                   f"  {'yes' if m['3d'] < min(m[k] for k in CONTENT_METHODS if k != '3d') else 'no'}")
         print("  (the third column is the number of turned frames)")
+        for r in rows:
+            if CONTROL in r["mean"]:
+                print(f"  control, {r['name'][:-4]} {r['edit']}: {CONTROL} (the edit's landmark displacements "
+                      f"x{CONTROL_SCALE:g}) {r['mean'][CONTROL]:.4f} (str. {r['strength'][CONTROL]:.3f}), against "
+                      f"{r['mean']['2d-mls']:.4f} as drawn "
+                      f"({'lower' if r['mean'][CONTROL] < r['mean']['2d-mls'] else 'not lower'}; "
+                      "how that warp looks: docs/render.md)")
         print(f"  curves: {out_dir}/*_content.png, *.csv")
     print(f"\n(bench took {time.perf_counter() - t_start:.0f} s)")
     return 0
