@@ -104,6 +104,8 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
         renderer = FaceRenderer(p.triangles, model.texcoords, mean, settings)
         t_render = t_bg = t_2d = 0.0
         anchors = VideoAnchors()
+        size = tuple(int(v) for v in perf.image_size)
+        L0, L0h = scale_points(edit.landmarks, h, size), scale_points(edit.edited_landmarks, h, size)
         for t, frame in enumerate(fr):
             X = p.camera_vertices(t)
             Xh = p.camera_vertices(t, edit.edited_identity_vertices)
@@ -113,8 +115,6 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
             t2 = time.perf_counter()
             renderer.render(frame, X, Xh, p.focal, p.principal_point)
             t3 = time.perf_counter()
-            size = tuple(int(v) for v in perf.image_size)
-            L0, L0h = scale_points(edit.landmarks, h, size), scale_points(edit.edited_landmarks, h, size)
             warper.warp(frame, p.landmarks[t], propagate_edit(L0, L0h, p.landmarks[t]))
             t4 = time.perf_counter()
             if t >= 2:  # the first frames compile numba kernels and build the SIFT anchors

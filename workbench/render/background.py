@@ -10,12 +10,13 @@ static points at their first-frame position is what keeps static background
 from shaking; tracking the dynamic ones keeps moving background (hair,
 shoulders, people) consistent.
 
-:class:`BackgroundAnchors` keeps the points (:class:`VideoAnchors` starts them on
-a video's first frame and feeds them the face's hull each frame); :func:`background_map` computes
-one frame's map, which :meth:`workbench.render.compose.FaceRenderer.render`
-samples together with the face's (its moving control points are pixels of
-the edited face's outlines); :func:`warp_background` applies a map on its own. Coordinates are pixels with pixel centres at integers
-(:mod:`workbench.core.camera`).
+:class:`BackgroundAnchors` keeps the points (:class:`VideoAnchors` starts
+them on a video's first frame and feeds them the face's hull each frame).
+:func:`background_map` computes one frame's map, which
+:meth:`workbench.render.compose.FaceRenderer.render` samples together with the
+face's (its moving control points are pixels of the edited face's outlines);
+:func:`warp_background` applies a map on its own. Coordinates are pixels with
+pixel centres at integers (:mod:`workbench.core.camera`).
 """
 
 from __future__ import annotations
@@ -350,7 +351,7 @@ def frame_border_points(width: int, height: int, per_side: int) -> np.ndarray:
 def background_map(shape: tuple, anchors: np.ndarray, boundary_src: np.ndarray, boundary_dst: np.ndarray,
                    keep_mask: np.ndarray | None, *, min_shift: float = 0.25, grid: int | None = None,
                    alpha: float = 1.0, border: int = 16, falloff: float | None = 0.6) -> tuple | None:
-    """The backward map of the MLS background warp that moves the face boundary from ``boundary_src`` to ``boundary_dst``.
+    """The backward map of the MLS background warp moving the face boundary ``boundary_src`` to ``boundary_dst``.
 
     The MLS deformation (affine, :mod:`workbench.render.mls`) has the
     anchors as control points that stay where they are and the boundary

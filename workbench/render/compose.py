@@ -132,7 +132,6 @@ def refine_isomap(isomap: np.ndarray, mask: np.ndarray, mean: np.ndarray, sigma:
 
 
 @dataclass
-@dataclass
 class FrameRender:
     """Result of :meth:`FaceRenderer.render`.
 

@@ -237,12 +237,13 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
                 X = perf.camera_vertices(t)
                 X_hat = X if I_hat is None else perf.camera_vertices(t, I_hat, B_hat)
                 t1 = time.perf_counter()
+                uv = perf.project(X)
                 pts = None
                 if background == "warp" and I_hat is not None:
-                    pts = anchors.update(frame, perf.project(X))
+                    pts = anchors.update(frame, uv)
                 t2 = time.perf_counter()
                 if settings.mode == "isomap":
-                    renderer.set_frame_isomap(frame, X, perf.project(X))
+                    renderer.set_frame_isomap(frame, X, uv)
                 res = renderer.render(frame, X, X_hat, f, c, anchors=pts)
                 t3 = time.perf_counter()
                 ms["background"] += t2 - t1 + res.background_ms / 1000
