@@ -36,18 +36,34 @@ class DlibLandmarkDetector:
         self.upsample = upsample
         self._dlib = dlib
 
-    def detect(self, gray: np.ndarray) -> np.ndarray:
-        rects = self._detector(gray, self.upsample)
+    @staticmethod
+    def _gray(image: np.ndarray) -> np.ndarray:
+        import cv2
+
+        return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+
+    def detect(self, image: np.ndarray) -> np.ndarray:
+        """Face boxes in a BGR or grey uint8 image, ``(n, 4)`` float, largest first."""
+        rects = self._detector(self._gray(image), self.upsample)
         boxes = np.array([[r.left(), r.top(), r.right(), r.bottom()] for r in rects], dtype=np.float64)
         if boxes.size == 0:
             return np.zeros((0, 4))
         area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
         return boxes[np.argsort(-area)]
 
-    def landmarks(self, gray: np.ndarray, box: np.ndarray) -> np.ndarray:
+    def landmarks(self, image: np.ndarray, box: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+        """68 points ``(68, 2)`` in ``box``; ``previous`` is not used (the predictor starts from the box)."""
         l, t, r, b = (int(round(v)) for v in box)
-        shape = self._predictor(gray, self._dlib.rectangle(l, t, r, b))
-        return np.array([[p.x, p.y] for p in shape.parts()], dtype=np.float64)
+        # The predictor reads pixels near the box only: convert and pass just that region.
+        m = max(r - l, b - t) // 2 + 2
+        h, w = image.shape[:2]
+        x0, y0 = max(l - m, 0), max(t - m, 0)
+        x1, y1 = min(r + m, w), min(b + m, h)
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            x0, y0, x1, y1 = 0, 0, w, h
+        crop = np.ascontiguousarray(self._gray(image[y0:y1, x0:x1]))
+        shape = self._predictor(crop, self._dlib.rectangle(l - x0, t - y0, r - x0, b - y0))
+        return np.array([[p.x + x0, p.y + y0] for p in shape.parts()], dtype=np.float64)
 
 
 def factory(**kwargs) -> DlibLandmarkDetector:

@@ -22,16 +22,27 @@ from workbench.model.landmarks import interocular
 class LandmarkDetector(Protocol):
     """What a landmark-detector plugin provides.
 
-    Boxes are ``(left, top, right, bottom)`` float pixel coordinates.
+    Images are ``(h, w, 3)`` BGR or ``(h, w)`` grey uint8; a plugin converts
+    what it needs (only around the box, where it can). Boxes are
+    ``(left, top, right, bottom)`` float pixel coordinates.
     """
 
     name: str
 
-    def detect(self, gray: np.ndarray) -> np.ndarray:
-        """Face boxes in a grey ``(h, w) uint8`` image, ``(n, 4)`` float, largest first."""
+    def detect(self, image: np.ndarray) -> np.ndarray:
+        """Face boxes in an image, ``(n, 4)`` float, best first."""
 
-    def landmarks(self, gray: np.ndarray, box: np.ndarray) -> np.ndarray:
-        """68 iBUG points ``(68, 2)`` float (pixel centres at integers) inside ``box`` (4,)."""
+    def landmarks(self, image: np.ndarray, box: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+        """68 iBUG points ``(68, 2)`` float (pixel centres at integers) of the face in ``box`` (4,).
+
+        ``previous`` (68, 2) is the last frame's result while tracking; a
+        detector may use it (to turn its crop, say) or ignore it.
+        """
+
+
+#: Points that an expression hardly moves (eye corners, nose bridge and base): they place the box.
+RIGID = np.array([36, 39, 42, 45, 27, 28, 29, 30, 31, 33, 35])
+INNER = np.arange(17, 68)
 
 
 def shape_residual(points: np.ndarray, reference: np.ndarray) -> float:
@@ -56,17 +67,54 @@ def shape_residual(points: np.ndarray, reference: np.ndarray) -> float:
     return float(np.sqrt(np.mean(res**2)) / interocular(reference))
 
 
+def inner_nme(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean inner-point (17-67) distance between two (68, 2) shapes over ``b``'s outer-eye-corner distance."""
+    return float(np.linalg.norm(a[INNER] - b[INNER], axis=1).mean() / interocular(b))
+
+
+def _face_frame(p: np.ndarray) -> tuple[complex, complex]:
+    """Similarity frame of a shape from its rigid points: origin and (scale x rotation) as complex numbers."""
+    z = p[RIGID, 0] + 1j * p[RIGID, 1]
+    eyes = (z[2] + z[3] - z[0] - z[1]) / 2  # right eye's corners to the left eye's
+    return z.mean(), eyes
+
+
 @dataclass
 class TrackResult:
-    """Landmarks of a frame. ``points`` (68, 2) float or None; ``reason`` when None."""
+    """Landmarks of a frame.
+
+    Attributes
+    ----------
+    points : (68, 2) float or None
+    detected : bool
+        The detector ran on the whole frame (start, or the track was lost).
+    reason : str
+        Why ``points`` is None.
+    agreement : float
+        Inner NME between the tracked shape and the shape from a fresh
+        detection in this frame (NaN where no check ran).
+    reanchored : bool
+        The check disagreed and the fresh shape replaced the tracked one.
+    """
 
     points: np.ndarray | None
     detected: bool
     reason: str = ""
+    agreement: float = float("nan")
+    reanchored: bool = False
 
 
 class LandmarkTracker:
-    """Frame-to-frame landmark tracker.
+    """Frame-to-frame landmark tracker that re-anchors on a fresh detection whenever the two disagree.
+
+    Each frame's box comes from the previous frame's *rigid* points (eye
+    corners, nose) through the similarity learnt at the last detection, so a
+    mouth that opens or a jaw point that slips cannot move the next box: the
+    error of one frame does not feed the next. Every ``verify_every`` frames
+    (and on the frame after a large jump) the detector runs on a small crop
+    around the face and the predictor runs again from its box; when that
+    fresh shape differs from the tracked one by more than ``reanchor_nme``
+    the fresh one wins and the box relation is learnt anew.
 
     Parameters
     ----------
@@ -75,12 +123,18 @@ class LandmarkTracker:
         A plausible face shape (any scale) for the lost-track test.
     detect_size : int
         Frames are downscaled so that their longer side is at most this many
-        pixels before the detector runs.
+        pixels before the detector runs on the whole frame.
     max_residual : float
         :func:`shape_residual` above which the track is considered lost.
     verify_every : int
-        Every this many tracked frames the detector confirms, on a small crop
-        around the tracked face only (about 2 ms), that a face is still there.
+        Frames between checks against a fresh detection on a crop.
+    reanchor_nme : float
+        Inner NME between tracked and fresh shapes above which the tracker
+        re-anchors; after a re-anchor the next frame is checked too.
+    jump_nme : float
+        Inner NME between consecutive tracked shapes that calls for a check.
+    crop_size : int
+        The check's crop (1.5x the box) is scaled so that its longer side is this many pixels.
     min_contrast : float
         The track is lost when the grey-level standard deviation inside the
         landmarks' box falls below this fraction of its value at the last
@@ -88,111 +142,159 @@ class LandmarkTracker:
     """
 
     def __init__(self, detector: LandmarkDetector, reference: np.ndarray, *, detect_size: int = 640,
-                 max_residual: float = 0.25, verify_every: int = 10,
-                 min_contrast: float = 0.4):
+                 max_residual: float = 0.25, verify_every: int = 4, reanchor_nme: float = 0.03,
+                 jump_nme: float = 0.05, crop_size: int = 140, min_contrast: float = 0.4):
         self.detector = detector
         self.reference = np.asarray(reference, dtype=np.float64)
         self.detect_size = detect_size
         self.max_residual = max_residual
         self.verify_every = verify_every
+        self.reanchor_nme = reanchor_nme
+        self.crop_size = crop_size
+        self.jump_nme = jump_nme
+        self._alert = False
         self.min_contrast = min_contrast
         self._contrast = 0.0
         self._since_check = 0
         self.previous: np.ndarray | None = None
-        self.box_from_points: np.ndarray | None = None  # (4,) relation learnt at a detection
+        self._relation: tuple | None = None  # box centre and half-size in the face frame
         self.n_detections = 0
+        self.n_reanchors = 0
 
-    @staticmethod
-    def _points_box(p: np.ndarray) -> np.ndarray:
-        lo, hi = p.min(0), p.max(0)
-        return np.array([lo[0], lo[1], hi[0], hi[1]])
+    def reset(self) -> None:
+        """Forget the track (a cut, an undecodable frame): the next frame starts from a detection."""
+        self.previous = None
+
+    def _learn(self, box: np.ndarray, p: np.ndarray) -> None:
+        o, a = _face_frame(p)
+        c = complex((box[0] + box[2]) / 2, (box[1] + box[3]) / 2)
+        self._relation = ((c - o) / a, (box[2] - box[0]) / 2 / abs(a), (box[3] - box[1]) / 2 / abs(a))
 
     def _box_from_previous(self) -> np.ndarray:
-        pb = self._points_box(self.previous)
-        w, h = pb[2] - pb[0], pb[3] - pb[1]
-        rel = self.box_from_points
-        return np.array([pb[0] + rel[0] * w, pb[1] + rel[1] * h, pb[2] + rel[2] * w, pb[3] + rel[3] * h])
+        o, a = _face_frame(self.previous)
+        zc, hw, hh = self._relation
+        c = o + a * zc
+        return np.array([c.real - hw * abs(a), c.imag - hh * abs(a), c.real + hw * abs(a), c.imag + hh * abs(a)])
 
-    def _detect(self, gray: np.ndarray) -> np.ndarray | None:
+    def _detect(self, image: np.ndarray) -> np.ndarray | None:
         import cv2
 
-        h, w = gray.shape
+        h, w = image.shape[:2]
         scale = min(1.0, self.detect_size / max(h, w))
-        small = cv2.resize(gray, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA) \
-            if scale < 1.0 else gray
+        small = cv2.resize(image, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA) \
+            if scale < 1.0 else image
         boxes = self.detector.detect(small)
         self.n_detections += 1
         if len(boxes) == 0 and scale < 1.0:
-            boxes = self.detector.detect(gray)
+            boxes = self.detector.detect(image)
             scale = 1.0
         if len(boxes) == 0:
             return None
         return np.asarray(boxes[0], dtype=np.float64) / scale
 
+    def _detect_in_crop(self, image: np.ndarray, box: np.ndarray) -> np.ndarray | None:
+        """The detector on a crop of 1.5x ``box``, scaled to ``crop_size``: the box nearest ``box``, or None."""
+        import cv2
+
+        size = 0.75 * max(box[2] - box[0], box[3] - box[1])
+        cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+        h, w = image.shape[:2]
+        x0, y0 = int(max(cx - size, 0)), int(max(cy - size, 0))
+        x1, y1 = int(min(cx + size, w)), int(min(cy + size, h))
+        if min(x1 - x0, y1 - y0) < 8:
+            return None
+        # Decimate by an integer step first (cheap), then resize the small crop with area averaging.
+        step = max(1, int(max(x1 - x0, y1 - y0) / (2 * self.crop_size)))
+        crop = image[y0:y1:step, x0:x1:step]
+        scale = min(1.0, self.crop_size / max(crop.shape[:2]))
+        if scale < 1.0:
+            crop = cv2.resize(crop, (round(crop.shape[1] * scale), round(crop.shape[0] * scale)),
+                              interpolation=cv2.INTER_AREA)
+        scale /= step
+        self.n_detections += 1
+        boxes = np.asarray(self.detector.detect(crop), dtype=np.float64)
+        if len(boxes) == 0:
+            return None
+        boxes = boxes / scale + np.array([x0, y0, x0, y0])
+        centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        return boxes[np.argmin(np.linalg.norm(centres - [cx, cy], axis=1))]
+
     @staticmethod
-    def _box_contrast(gray: np.ndarray, p: np.ndarray) -> float:
+    def _box_contrast(image: np.ndarray, p: np.ndarray) -> float:
         """Grey-level standard deviation inside the landmarks' box (every 4th pixel)."""
-        h, w = gray.shape
+        import cv2
+
+        h, w = image.shape[:2]
         x0, y0 = np.clip(np.floor(p.min(0)).astype(int), 0, [w - 1, h - 1])
         x1, y1 = np.clip(np.ceil(p.max(0)).astype(int) + 1, 1, [w, h])
-        patch = gray[y0:y1:4, x0:x1:4]
-        return float(patch.std()) if patch.size else 0.0
+        patch = np.ascontiguousarray(image[y0:y1:4, x0:x1:4])
+        if not patch.size:
+            return 0.0
+        if patch.ndim == 3:
+            patch = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
+        return float(cv2.meanStdDev(patch)[1][0, 0])
 
-    def _plausible(self, p: np.ndarray, gray: np.ndarray, *, tracked: bool) -> bool:
-        h, w = gray.shape
+    def _plausible(self, p: np.ndarray, image: np.ndarray, *, tracked: bool) -> bool:
+        h, w = image.shape[:2]
         if not np.all(np.isfinite(p)):
             return False
         inside = (p[:, 0] > -0.1 * w) & (p[:, 0] < 1.1 * w) & (p[:, 1] > -0.1 * h) & (p[:, 1] < 1.1 * h)
         if inside.mean() <= 0.8 or shape_residual(p, self.reference) >= self.max_residual:
             return False
-        return not tracked or self._box_contrast(gray, p) >= self.min_contrast * self._contrast
+        return not tracked or self._box_contrast(image, p) >= self.min_contrast * self._contrast
 
-    def update(self, gray: np.ndarray) -> TrackResult:
-        """Landmarks of the next frame (grey ``(h, w) uint8``)."""
+    def update(self, image: np.ndarray) -> TrackResult:
+        """Landmarks of the next frame (``(h, w, 3)`` BGR or ``(h, w)`` grey uint8)."""
         if self.previous is not None:
             box = self._box_from_previous()
-            p = self.detector.landmarks(gray, box)
+            p = self.detector.landmarks(image, box, self.previous)
             self._since_check += 1
-            if self._plausible(p, gray, tracked=True) and (self._since_check < self.verify_every
-                                                   or self._face_in_crop(gray, box)):
-                self.previous = p
-                return TrackResult(p, detected=False)
-        box = self._detect(gray)
+            if self._plausible(p, image, tracked=True):
+                # Check again at once after a disagreement or a large jump: drift comes in runs.
+                due = self._alert or self._since_check >= self.verify_every \
+                    or inner_nme(p, self.previous) > self.jump_nme
+                if not due:
+                    self.previous = p
+                    return TrackResult(p, detected=False)
+                checked = self._check(image, box, p)
+                if checked is not None:
+                    return checked
+        return self._start(image)
+
+    def _check(self, image: np.ndarray, box: np.ndarray, p: np.ndarray) -> TrackResult | None:
+        """Compare the tracked shape ``p`` with a fresh detection on a crop; None when no face is there."""
+        self._since_check = 0
+        fresh_box = self._detect_in_crop(image, box)
+        if fresh_box is None:
+            return None
+        q = self.detector.landmarks(image, fresh_box, self.previous)
+        if not self._plausible(q, image, tracked=True):
+            return None
+        agreement = inner_nme(p, q)
+        self._learn(fresh_box, q)
+        reanchor = agreement > self.reanchor_nme
+        self._alert = reanchor
+        if reanchor:
+            self.n_reanchors += 1
+            p = q
+        self.previous = p
+        return TrackResult(p, detected=False, agreement=agreement, reanchored=reanchor)
+
+    def _start(self, image: np.ndarray) -> TrackResult:
+        """Detect on the whole frame and start a new track."""
+        self._since_check = 0
+        box = self._detect(image)
         if box is None:
             self.previous = None
             return TrackResult(None, False, "no face detected")
-        p = self.detector.landmarks(gray, box)
-        if not self._plausible(p, gray, tracked=False):
+        p = self.detector.landmarks(image, box)
+        if not self._plausible(p, image, tracked=False):
             self.previous = None
             return TrackResult(None, True, "detected face has an implausible landmark shape")
-        pb = self._points_box(p)
-        w, h = pb[2] - pb[0], pb[3] - pb[1]
-        self.box_from_points = np.array([(box[0] - pb[0]) / w, (box[1] - pb[1]) / h,
-                                         (box[2] - pb[2]) / w, (box[3] - pb[3]) / h])
+        self._learn(box, p)
         self.previous = p
-        self._since_check = 0
-        self._contrast = self._box_contrast(gray, p)
-        return TrackResult(p, detected=True)
-
-    def _face_in_crop(self, gray: np.ndarray, box: np.ndarray) -> bool:
-        """Run the detector on a crop of 1.5x the box, scaled so the face is about 107 px."""
-        import cv2
-
-        self._since_check = 0
-        size = 0.75 * max(box[2] - box[0], box[3] - box[1])
-        cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-        h, w = gray.shape
-        x0, y0 = int(max(cx - size, 0)), int(max(cy - size, 0))
-        x1, y1 = int(min(cx + size, w)), int(min(cy + size, h))
-        crop = gray[y0:y1, x0:x1]
-        if crop.size == 0:
-            return False
-        scale = min(1.0, 160.0 / max(crop.shape))
-        if scale < 1.0:
-            crop = cv2.resize(crop, (round(crop.shape[1] * scale), round(crop.shape[0] * scale)),
-                              interpolation=cv2.INTER_AREA)
-        self.n_detections += 1
-        return len(self.detector.detect(crop)) > 0
+        self._contrast = self._box_contrast(image, p)
+        return TrackResult(p, detected=True, agreement=0.0)
 
 
 def reference_shape(model) -> np.ndarray:
@@ -223,9 +325,15 @@ class LandmarkTrack:
     reasons : dict
         Frame index -> why it is invalid.
     n_detections : int
-        Times the face detector ran.
+        Times the face detector ran (whole frames and crops).
     seconds : float
         Wall time of tracking (decoding excluded).
+    agreement : (T,) float
+        Inner NME between the tracked and a fresh shape where a check ran, else NaN.
+    reanchored : (T,) bool
+        Frames where the tracker took the fresh shape.
+    confidence : (T,) float
+        :func:`landmark_confidence` in [0, 1]; 0 where invalid.
     """
 
     landmarks: np.ndarray
@@ -233,9 +341,17 @@ class LandmarkTrack:
     reasons: dict
     n_detections: int
     seconds: float
+    agreement: np.ndarray | None = None
+    reanchored: np.ndarray | None = None
+    confidence: np.ndarray | None = None
+
+    @property
+    def n_reanchors(self) -> int:
+        return int(self.reanchored.sum()) if self.reanchored is not None else 0
 
 
-def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None) -> LandmarkTrack:
+def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None,
+                 tracker: LandmarkTracker | None = None) -> LandmarkTrack:
     """Track landmarks through an iterable of ``(index, BGR frame)``.
 
     Parameters
@@ -248,31 +364,39 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
         For the reference face shape.
     progress : callable, optional
         Called once per frame.
+    tracker : LandmarkTracker, optional
+        A configured tracker (default: :class:`LandmarkTracker` with its defaults).
     """
     import time
 
-    import cv2
-
-    tracker = LandmarkTracker(detector, reference_shape(model))
+    tracker = tracker or LandmarkTracker(detector, reference_shape(model))
     L = np.full((n_frames, 68, 2), np.nan)
     valid = np.zeros(n_frames, bool)
+    agreement = np.full(n_frames, np.nan)
+    reanchored = np.zeros(n_frames, bool)
     reasons = {}
     spent = 0.0
     for i, frame in frames:
         if frame is None:  # an undecodable frame (see FrameSource.frames_tolerant)
             reasons[int(i)] = "frame could not be decoded"
-            tracker.previous = None
+            tracker.reset()
             if progress is not None:
                 progress()
             continue
         t0 = time.perf_counter()
-        gray = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        res = tracker.update(gray)
+        res = tracker.update(frame)
         spent += time.perf_counter() - t0
         if res.points is None:
             reasons[int(i)] = res.reason
         else:
             L[i], valid[i] = res.points, True
+            agreement[i], reanchored[i] = res.agreement, res.reanchored
         if progress is not None:
             progress()
-    return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent)
+    conf = landmark_confidence(L, valid, agreement)
+    return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, agreement, reanchored, conf)
+
+
+def landmark_confidence(landmarks, valid, agreement):
+    """Placeholder."""
+    return valid.astype(float)
