@@ -119,14 +119,14 @@ def test_performance_file_that_is_not_one(tmp_path, capsys):
 
 def test_performance_round_trip_and_model_check(tmp_path, model):
     from workbench.core.errors import FormatVersionError
-    from workbench.fitting.performance import ARRAYS, load_performance
+    from workbench.fitting.performance import ARRAYS, OPTIONAL, load_performance
 
     path = _small_perf(tmp_path, model)
     perf = load_performance(path, model_checksum=model.checksum)
     with np.load(path) as z:
-        assert set(ARRAYS) | {"meta"} == set(z.files)
+        assert set(ARRAYS) | set(OPTIONAL) | {"meta"} == set(z.files)
         assert z["landmarks"].shape == (1, 68, 2) and z["expression_basis"].shape == (18, 3448, 3)
-    assert perf.meta["model_checksum"] == model.checksum and perf.meta["version"] == 1
+    assert perf.meta["model_checksum"] == model.checksum and perf.meta["version"] == 2
     with pytest.raises(FormatVersionError, match="checksum"):
         load_performance(path, model_checksum="0" * 16)
 

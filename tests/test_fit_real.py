@@ -20,10 +20,13 @@ def test_d18_every_frame_fitted_within_target(model, d18_fit):
 
 
 def test_d18_tracking_rarely_detects(d18_fit):
-    # The HOG detector runs at the first frame and for periodic crop checks only.
+    # The HOG detector runs at the first frame and for the crop checks every 4 frames only; on this easy
+    # clip no check disagrees with the track, and every frame is trusted.
     _, track = d18_fit
     assert track.valid.all()
-    assert track.n_detections <= 216 // 10 + 3
+    assert track.n_detections <= 216 // 4 + 3
+    assert track.n_reanchors == 0
+    assert track.confidence.min() > 0.5
 
 
 def test_extended_basis_beats_the_sfm_blendshapes_on_d18(model, d18_fit, d18_fit_sfm):

@@ -39,7 +39,7 @@ def cmd_fit(args) -> int:
 
     options = FitOptions(focal=args.focal) if args.focal else FitOptions()
     result, track = fit_file(args.input, basis=args.basis, options=options, frames=args.frames,
-                             on_frame=bar.update, on_fit=on_fit)
+                             detector=args.detector, on_frame=bar.update, on_fit=on_fit)
     (fit_bar or bar).close()
     perf = result.performance
     perf.save(args.output)
@@ -51,8 +51,36 @@ def cmd_fit(args) -> int:
     print(f"mean reprojection error (inner landmarks): {s['reprojection_px']:.2f} px = "
           f"{s['reprojection_nme']:.4f} of the outer-eye-corner distance")
     print(f"focal length: {s['focal_px']:.1f} px   identity fit: {s['identity_s']:.2f} s")
+    print(confidence_report(perf, track))
     print(f"time per frame: tracking {s['tracking_ms_per_frame']:.2f} ms + fitting {s['fit_ms_per_frame']:.2f} ms")
     return 0
+
+
+def confidence_report(perf, track) -> str:
+    """Lines that ``workbench fit`` prints about landmark confidence: a histogram and the untrusted frames."""
+    conf = perf.confidence[perf.valid]
+    edges = np.array([0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0000001])
+    counts, _ = np.histogram(conf, edges)
+    bars = "  ".join(f"{a:.1f}-{min(b, 1):.1f}: {n}" for a, b, n in zip(edges[:-1], edges[1:], counts))
+    low = np.flatnonzero(perf.valid & ~perf.trusted)
+    lines = [f"landmark confidence ({track.detector_name}; {track.n_reanchors} re-anchors, "
+             f"{track.n_detections} detections): median {np.median(conf) if conf.size else float('nan'):.2f}",
+             f"  {bars}",
+             f"  {low.size} frames below {perf.confidence_threshold:.2f} will pass through render and stream "
+             f"unedited" + (f": {_runs(low)}" if low.size else "")]
+    return "\n".join(lines)
+
+
+def _runs(frames) -> str:
+    """'3-5, 9, 12-20' for sorted frame indices (at most 12 runs shown)."""
+    runs, start = [], None
+    for k, t in enumerate(frames):
+        if start is None:
+            start = t
+        if k + 1 == len(frames) or frames[k + 1] != t + 1:
+            runs.append(f"{start}" if start == t else f"{start}-{t}")
+            start = None
+    return ", ".join(runs[:12]) + (f", ... ({len(runs)} runs)" if len(runs) > 12 else "")
 
 
 def cmd_sketch(args) -> int:
@@ -77,6 +105,9 @@ def cmd_sketch(args) -> int:
     if not perf.valid[t0]:
         raise InputFileError(args.performance, f"frame {t0} has no face "
                                                f"({perf.meta.get('reasons', {}).get(str(t0), 'not fitted')})")
+    if not perf.trusted[t0]:
+        print(f"warning: frame {t0}: {perf.untrusted_reason(t0)}; strokes may map to the wrong groups "
+              f"(`workbench show {args.performance} --frame {t0}` shows the landmarks)", file=sys.stderr)
     groups = load_groups()
     sigma = args.sigma or SIGMA
     matcher = load_matcher(args.matcher, groups, sigma)
@@ -432,6 +463,17 @@ def _range(text: str) -> tuple:
     return int(a or 0), int(b) if b else 10**9
 
 
+def _detector_option(parser) -> None:
+    """``--detector NAME``: one of the installed landmark-detector plugins."""
+    from workbench.fitting.pipeline import DEFAULT_DETECTOR
+    from workbench.plugins import available
+
+    names = sorted(available("workbench.landmark_detectors"))
+    parser.add_argument("--detector", choices=names, default=None,
+                        help=f"landmark-detector plugin (default {DEFAULT_DETECTOR}; mediapipe needs "
+                             f"`workbench models fetch mediapipe` once)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="workbench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -442,6 +484,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--basis", default="extended", choices=("extended", "sfm"), help="expression basis")
     f.add_argument("--focal", type=float, help="known focal length in pixels (default: estimated)")
     f.add_argument("--frames", type=_range, help="frame range start:stop")
+    _detector_option(f)
     f.set_defaults(func=cmd_fit)
 
     s = sub.add_parser("show", help="draw landmarks and the fitted mesh on the video (PNG or MP4)")

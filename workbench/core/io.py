@@ -54,7 +54,7 @@ def file_checksum(path: str | os.PathLike) -> str:
     return h.hexdigest()[:16]
 
 
-def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int, what: str, arrays: tuple,
+def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int | tuple, what: str, arrays: tuple,
                        hint: str = "") -> tuple[dict, dict]:
     """Read a workbench ``.npz`` with a JSON ``meta`` entry, checking its format, version and arrays.
 
@@ -63,8 +63,8 @@ def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int, what: st
     path : path-like
     fmt : str
         Expected ``meta["format"]``.
-    version : int
-        Expected ``meta["version"]``.
+    version : int or tuple of int
+        Expected ``meta["version"]`` (any of them; the last is the newest).
     what : str
         The kind of file, for messages ("Performance", "identity-edit").
     arrays : tuple of str
@@ -108,9 +108,11 @@ def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int, what: st
         raise InputFileError(path, f"corrupt 'meta' JSON ({exc})") from None
     if meta.get("format") != fmt:
         raise InputFileError(path, f"not a {what} file (format is {meta.get('format')!r})")
-    if meta.get("version") != version:
+    versions = version if isinstance(version, tuple) else (version,)
+    if meta.get("version") not in versions:
+        readable = " and ".join(str(v) for v in versions)
         raise FormatVersionError(path, f"{what} format version {meta.get('version')} is not supported "
-                                       f"(this workbench reads version {version}){hint}")
+                                       f"(this workbench reads version {readable}){hint}")
     missing = [k for k in arrays if k not in data]
     if missing:
         raise InputFileError(path, f"{what} file lacks arrays: {', '.join(missing)}")

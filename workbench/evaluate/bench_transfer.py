@@ -84,7 +84,7 @@ def edited_video(name: str, model, perf=None) -> dict:
     if perf is None:
         perf = fit_file(video, model=model)[0].performance
     ang = np.abs(head_angles(perf.rotation))
-    t0 = int(np.argmin(np.where(perf.valid, ang[:, 0] + ang[:, 1], np.inf)))
+    t0 = int(np.argmin(np.where(perf.trusted, ang[:, 0] + ang[:, 1], np.inf)))  # confident frames only
     _, edit = bench_edit(perf, t0, model)
     return {"name": name, "video": video, "perf": perf, "edit": edit, "t0": t0}
 

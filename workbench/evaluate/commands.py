@@ -33,6 +33,12 @@ def _bench_contours(args) -> int:
     return run(args)
 
 
+def _bench_track(args) -> int:
+    from workbench.evaluate.bench_track import run
+
+    return run(args)
+
+
 def _bench_runtime(args) -> int:
     from workbench.evaluate.bench_runtime import run
 
@@ -69,6 +75,13 @@ def add_commands(sub) -> None:
     c.add_argument("--size", type=int, default=800)
     c.add_argument("--repeats", type=int, default=5)
     c.set_defaults(func=_bench_contours)
+    tr = bsub.add_parser("track", help="landmark tracking against fresh per-frame detection, confidence, "
+                                       "detectors on ground truth, contact sheets")
+    tr.add_argument("-o", "--output", default="out/bench_track", help="folder for track.json and the pictures")
+    tr.add_argument("--detectors", nargs="+", help="detector plugins (default: every installed one)")
+    tr.add_argument("--every", type=int, default=1, help="fresh detection on every N-th frame (default 1)")
+    tr.add_argument("--threshold", type=float, default=0.3, help="confidence below which a frame is flagged")
+    tr.set_defaults(func=_bench_track)
     rt = bsub.add_parser("runtime", help="the paper's runtime table (Table 2): per-step ms and FPS at 360p-1080p, "
                                          "streaming pipeline, floors and peers")
     rt.add_argument("-o", "--output", default="out/bench_runtime", help="folder for runtime.json, runtime.png, clips")

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from workbench.core.camera import R_FRONTAL, head_angles, project
-from workbench.fitting.performance import Performance
+from workbench.fitting.performance import LOW_CONFIDENCE, Performance
 from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, gauss_newton
 from workbench.model.expressions import ExpressionBasis
 from workbench.model.sfm import FaceModel
@@ -212,6 +212,7 @@ def fit_landmarks(
     options: FitOptions = FitOptions(),
     meta: dict | None = None,
     progress=None,
+    confidence: np.ndarray | None = None,
 ) -> FitResult:
     """Fit the model to a landmark track.
 
@@ -229,6 +230,11 @@ def fit_landmarks(
         Extra entries for the Performance's meta.
     progress : callable, optional
         Called with the number of frames done in step 4.
+    confidence : (T,) float, optional
+        Landmark confidence per frame (:func:`workbench.fitting.landmarks.landmark_confidence`).
+        Keyframes for the identity are chosen among trusted frames only
+        (confidence >= the Performance's threshold) when there are enough
+        of them; it is stored in the Performance. Default: 1 on every valid frame.
 
     Returns
     -------
@@ -250,7 +256,12 @@ def fit_landmarks(
     # 1-2. initial poses and keyframes
     f_init = options.focal or 1.2 * max(w, h)
     init = {int(i): _pnp_state(model, landmarks[i], f_init, c, E) for i in vidx}
-    keys = choose_keyframes(np.array([init[int(i)].R for i in vidx]), vidx, options.n_keyframes)
+    conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
+    # The identity is learnt from trusted frames only: a drifted shape would teach it a wrong face.
+    kidx = vidx[conf[vidx] >= LOW_CONFIDENCE]
+    if kidx.size < min(options.n_keyframes, vidx.size):
+        kidx = vidx
+    keys = choose_keyframes(np.array([init[int(i)].R for i in kidx]), kidx, options.n_keyframes)
     timings["init"] = time.perf_counter() - t0
 
     # 3. focal and identity from the keyframes
@@ -304,6 +315,6 @@ def fit_landmarks(
         landmarks=lms, fitted_landmarks=fitted, valid=valid, identity=u, expression=ex, rotation=R,
         translation=tr, focal=focal, principal_point=c, image_size=np.array([w, h]),
         residual=lms - fitted, identity_vertices=I, expression_basis=np.asarray(basis.shapes),
-        triangles=model.triangles, landmark_vertices=lm_vertices, meta=info,
+        triangles=model.triangles, landmark_vertices=lm_vertices, meta=info, confidence=conf,
     )
     return FitResult(perf, timings)

@@ -90,9 +90,13 @@ class TrackResult:
         The detector ran on the whole frame (start, or the track was lost).
     reason : str
         Why ``points`` is None.
+    checked : bool
+        A fresh detection on a crop checked this frame.
     agreement : float
-        Inner NME between the tracked shape and the shape from a fresh
-        detection in this frame (NaN where no check ran).
+        Inner NME between the tracked shape and the shape the predictor
+        gives from the fresh box; NaN where no check ran, or where the fresh
+        box matched the tracked one (within ``same_box``: the predictor would
+        give the same shape, so it is not run again).
     reanchored : bool
         The check disagreed and the fresh shape replaced the tracked one.
     """
@@ -100,6 +104,7 @@ class TrackResult:
     points: np.ndarray | None
     detected: bool
     reason: str = ""
+    checked: bool = False
     agreement: float = float("nan")
     reanchored: bool = False
 
@@ -133,6 +138,10 @@ class LandmarkTracker:
         re-anchors; after a re-anchor the next frame is checked too.
     jump_nme : float
         Inner NME between consecutive tracked shapes that calls for a check.
+    same_box : float
+        A fresh box within this fraction of the box size (every side) of
+        the tracked box confirms the track without a second predictor run
+        (dlib's HOG boxes jitter by about 6 % between frames of a still face).
     crop_size : int
         The check's crop (1.5x the box) is scaled so that its longer side is this many pixels.
     min_contrast : float
@@ -143,7 +152,8 @@ class LandmarkTracker:
 
     def __init__(self, detector: LandmarkDetector, reference: np.ndarray, *, detect_size: int = 640,
                  max_residual: float = 0.25, verify_every: int = 4, reanchor_nme: float = 0.03,
-                 jump_nme: float = 0.05, crop_size: int = 140, min_contrast: float = 0.4):
+                 jump_nme: float = 0.05, same_box: float = 0.08, crop_size: int = 140,
+                 min_contrast: float = 0.4):
         self.detector = detector
         self.reference = np.asarray(reference, dtype=np.float64)
         self.detect_size = detect_size
@@ -152,6 +162,7 @@ class LandmarkTracker:
         self.reanchor_nme = reanchor_nme
         self.crop_size = crop_size
         self.jump_nme = jump_nme
+        self.same_box = same_box
         self._alert = False
         self.min_contrast = min_contrast
         self._contrast = 0.0
@@ -267,6 +278,12 @@ class LandmarkTracker:
         fresh_box = self._detect_in_crop(image, box)
         if fresh_box is None:
             return None
+        # A fresh box that matches the tracked one gives the same shape: skip the second predictor run.
+        offset = np.abs(fresh_box - box).max() / max(box[2] - box[0], box[3] - box[1])
+        if offset < self.same_box:
+            self._alert = False
+            self.previous = p
+            return TrackResult(p, detected=False, checked=True)
         q = self.detector.landmarks(image, fresh_box, self.previous)
         if not self._plausible(q, image, tracked=True):
             return None
@@ -278,7 +295,7 @@ class LandmarkTracker:
             self.n_reanchors += 1
             p = q
         self.previous = p
-        return TrackResult(p, detected=False, agreement=agreement, reanchored=reanchor)
+        return TrackResult(p, detected=False, checked=True, agreement=agreement, reanchored=reanchor)
 
     def _start(self, image: np.ndarray) -> TrackResult:
         """Detect on the whole frame and start a new track."""
@@ -294,7 +311,7 @@ class LandmarkTracker:
         self._learn(box, p)
         self.previous = p
         self._contrast = self._box_contrast(image, p)
-        return TrackResult(p, detected=True, agreement=0.0)
+        return TrackResult(p, detected=True, checked=True, agreement=0.0)
 
 
 def reference_shape(model) -> np.ndarray:
@@ -328,12 +345,15 @@ class LandmarkTrack:
         Times the face detector ran (whole frames and crops).
     seconds : float
         Wall time of tracking (decoding excluded).
+    checked : (T,) bool
+        Frames a fresh detection checked.
     agreement : (T,) float
-        Inner NME between the tracked and a fresh shape where a check ran, else NaN.
+        What each check measured (:class:`TrackResult`), else NaN.
     reanchored : (T,) bool
         Frames where the tracker took the fresh shape.
     confidence : (T,) float
         :func:`landmark_confidence` in [0, 1]; 0 where invalid.
+    detector_name : str
     """
 
     landmarks: np.ndarray
@@ -341,9 +361,11 @@ class LandmarkTrack:
     reasons: dict
     n_detections: int
     seconds: float
+    checked: np.ndarray | None = None
     agreement: np.ndarray | None = None
     reanchored: np.ndarray | None = None
     confidence: np.ndarray | None = None
+    detector_name: str = ""
 
     @property
     def n_reanchors(self) -> int:
@@ -373,6 +395,7 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
     L = np.full((n_frames, 68, 2), np.nan)
     valid = np.zeros(n_frames, bool)
     agreement = np.full(n_frames, np.nan)
+    checked = np.zeros(n_frames, bool)
     reanchored = np.zeros(n_frames, bool)
     reasons = {}
     spent = 0.0
@@ -390,13 +413,134 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
             reasons[int(i)] = res.reason
         else:
             L[i], valid[i] = res.points, True
-            agreement[i], reanchored[i] = res.agreement, res.reanchored
+            agreement[i], checked[i], reanchored[i] = res.agreement, res.checked, res.reanchored
         if progress is not None:
             progress()
-    conf = landmark_confidence(L, valid, agreement)
-    return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, agreement, reanchored, conf)
+    conf = landmark_confidence(L, valid, checked, agreement, reanchored, tracker.reference)
+    return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, checked, agreement, reanchored, conf,
+                         getattr(detector, "name", type(detector).__name__))
 
 
-def landmark_confidence(landmarks, valid, agreement):
-    """Placeholder."""
-    return valid.astype(float)
+#: Scales of the three confidence terms (inner NME units; see docs/fitting.md, "Confidence").
+CONFIDENCE_SCALES = {"motion": 0.015, "shape": 0.15}
+#: The motion scale for :func:`nonrigid_motion` with ``causal=True`` (streams).
+CAUSAL_MOTION_SCALE = 0.02
+
+
+def nonrigid_motion(landmarks: np.ndarray, *, causal: bool = False) -> np.ndarray:
+    """Non-rigid jitter of each frame's inner points against its neighbours in time, (T,) eye distances.
+
+    The neighbours ``t - 1`` and ``t + 1`` are each aligned onto frame ``t``
+    by the best similarity (head motion, however fast, is removed) and
+    averaged; the result is the inner points' mean distance from that
+    average over the outer-eye-corner distance. A landmark that jumps off
+    the face and back, or a shape that slides, shows here; a head that
+    turns or moves does not. 0 at the ends and beside an invalid frame (no
+    evidence either way).
+
+    Parameters
+    ----------
+    landmarks : (T, 68, 2) float
+        NaN where invalid.
+    causal : bool
+        Compare with frame ``t - 1`` only (a stream has no next frame yet);
+        about 1.3x larger on the same track (:data:`CAUSAL_MOTION_SCALE`).
+    """
+    z = landmarks[:, INNER, 0] + 1j * landmarks[:, INNER, 1]
+    T = len(z)
+    out = np.zeros(T)
+    if T < 2 or (T < 3 and not causal):
+        return out
+    c = z - z.mean(1, keepdims=True)
+
+    def onto(nb, cur):  # similarity-align each neighbour onto the current frame (complex least squares)
+        with np.errstate(invalid="ignore"):  # NaN frames (invalid) stay NaN and end as 0 below
+            s = np.sum(np.conj(nb) * cur, 1) / np.maximum(np.sum(np.abs(nb) ** 2, 1), 1e-12)
+        return s[:, None] * nb
+
+    if causal:
+        cur = c[1:]
+        r = np.abs(onto(c[:-1], cur) - cur).mean(1) / interocular(landmarks[1:])
+        out[1:] = np.where(np.isfinite(r), r, 0.0)
+    else:
+        cur = c[1:-1]
+        r = np.abs((onto(c[:-2], cur) + onto(c[2:], cur)) / 2 - cur).mean(1) / interocular(landmarks[1:-1])
+        out[1:-1] = np.where(np.isfinite(r), r, 0.0)
+    return out
+
+
+def confidence_from(motion, shape, *, causal: bool = False):
+    """``exp(-((motion / m0)^2 + (shape / s0)^2) / 2)``, with the scales of :data:`CONFIDENCE_SCALES`.
+
+    ``causal`` takes the motion scale of :func:`nonrigid_motion` with ``causal=True``.
+    NaN terms count as 0.
+    """
+    m0 = CAUSAL_MOTION_SCALE if causal else CONFIDENCE_SCALES["motion"]
+    z = (np.nan_to_num(motion, nan=0.0) / m0) ** 2 + (np.nan_to_num(shape, nan=0.0) / CONFIDENCE_SCALES["shape"]) ** 2
+    return np.exp(-0.5 * z)
+
+
+def confidence_terms(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarray, agreement: np.ndarray,
+                     reanchored: np.ndarray, reference: np.ndarray) -> dict:
+    """The per-frame signals behind :func:`landmark_confidence`.
+
+    Parameters
+    ----------
+    landmarks : (T, 68, 2) float
+    valid : (T,) bool
+    checked : (T,) bool
+        Frames a fresh detection checked.
+    agreement : (T,) float
+        What the checks measured (NaN where none ran, or where the boxes
+        matched: that counts as agreement 0).
+    reanchored : (T,) bool
+        Checks that replaced the tracked shape by the fresh one.
+    reference : (68, 2) float
+        The face-likeness reference (:func:`reference_shape`).
+
+    Returns
+    -------
+    dict of (T,) float
+        ``agreement``: what the next check found, scaled by how far the
+        frame is from the check before (a drift is caught at the next
+        check and grew since the last one). ``motion``:
+        :func:`nonrigid_motion`. ``shape``: :func:`shape_residual`.
+        NaN where invalid.
+    """
+    T = len(valid)
+    ag = np.nan_to_num(agreement, nan=0.0)
+    checks = np.flatnonzero(checked & valid)
+    spread = np.zeros(T)
+    if checks.size:
+        # A check measures how far the track had drifted since the check before it; the frames between
+        # share that doubt, growing linearly (drift accumulates). A check that re-anchored outputs the
+        # fresh shape itself, so it (and any frame before the first check) carries none.
+        t = np.arange(T)
+        nxt = np.searchsorted(checks, t, side="left")
+        inside = (nxt < checks.size) & (nxt > 0)
+        nxt_c, prv_c = checks[np.minimum(nxt, checks.size - 1)], checks[np.maximum(nxt - 1, 0)]
+        ramp = np.where(nxt_c > prv_c, (t - prv_c) / np.maximum(nxt_c - prv_c, 1), 0.0)
+        spread = np.where(inside & (t != nxt_c), ag[nxt_c] * ramp, 0.0)
+        spread[checks] = np.where(reanchored[checks], 0.0, ag[checks])
+    motion = nonrigid_motion(landmarks)
+    shape = np.array([shape_residual(p, reference) if v else np.nan for p, v in zip(landmarks, valid)])
+    nan = ~valid
+    spread[nan], motion[nan] = np.nan, np.nan
+    return {"agreement": spread, "motion": motion, "shape": shape}
+
+
+def landmark_confidence(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarray, agreement: np.ndarray,
+                        reanchored: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """How much each frame's landmarks can be trusted, (T,) in [0, 1]; 0 where invalid.
+
+    ``exp(-(m^2 + s^2) / 2)`` of the motion and shape
+    :func:`confidence_terms`, each divided by its scale in
+    :data:`CONFIDENCE_SCALES`. Of the three candidate terms, these two
+    predict the error against a fresh per-frame detection on the shared
+    clips (on d12: ROC AUC 0.85 and 0.77 for frames off by more than 0.05;
+    the checks' agreement 0.25, so it is left out: a check that disagrees
+    has already replaced the drifted shape). ``workbench bench track``
+    measures all three.
+    """
+    t = confidence_terms(landmarks, valid, checked, agreement, reanchored, reference)
+    return np.where(valid, confidence_from(t["motion"], t["shape"]), 0.0)

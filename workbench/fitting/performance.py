@@ -20,11 +20,17 @@ from workbench.core.errors import FormatVersionError
 from workbench.core.io import atomic_path, read_versioned_npz
 
 FORMAT = "workbench.performance"
-FORMAT_VERSION = 1
+#: Version 2 adds ``confidence``; version 1 files are still read (every valid frame then counts as trusted).
+FORMAT_VERSION = 2
+READ_VERSIONS = (1, 2)
+#: Frames whose landmark confidence is below this are not trusted (unless the file's meta says otherwise).
+LOW_CONFIDENCE = 0.3
 
 ARRAYS = ("landmarks", "fitted_landmarks", "valid", "identity", "expression", "rotation", "translation",
           "focal", "principal_point", "image_size", "residual", "identity_vertices", "expression_basis",
           "triangles", "landmark_vertices")
+#: Arrays added in later versions (absent from older files).
+OPTIONAL = ("confidence",)
 
 
 @dataclass(eq=False)
@@ -58,10 +64,14 @@ class Performance:
     triangles : (F, 3) int
     landmark_vertices : (T, 68) int
         Vertex of each landmark in each frame; -1 where none.
+    confidence : (T,) float
+        How much each frame's landmarks can be trusted, in [0, 1]
+        (:func:`workbench.fitting.landmarks.landmark_confidence`); 0 where
+        invalid. Defaults to 1 on every valid frame (version-1 files).
     meta : dict
         format, version, model, model_checksum, expression_basis,
         expression_names, video, fps, frame_count, software, reasons (per
-        invalid frame), fit statistics.
+        invalid frame), ``confidence_threshold``, fit statistics.
     """
 
     landmarks: np.ndarray
@@ -80,10 +90,35 @@ class Performance:
     triangles: np.ndarray
     landmark_vertices: np.ndarray
     meta: dict = field(default_factory=dict)
+    confidence: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.confidence is None:
+            self.confidence = self.valid.astype(np.float64)
 
     @property
     def n_frames(self) -> int:
         return self.valid.shape[0]
+
+    @property
+    def confidence_threshold(self) -> float:
+        return float(self.meta.get("confidence_threshold", LOW_CONFIDENCE))
+
+    @property
+    def trusted(self) -> np.ndarray:
+        """(T,) bool: valid frames whose landmark confidence reaches :attr:`confidence_threshold`.
+
+        Render and stream edit only these; the others pass through unedited.
+        """
+        return self.valid & (self.confidence >= self.confidence_threshold)
+
+    def untrusted_reason(self, t: int) -> str:
+        """Why frame ``t`` is not edited ("" when it is trusted)."""
+        if not self.valid[t]:
+            return self.meta.get("reasons", {}).get(str(t), "no fit")
+        if not self.trusted[t]:
+            return f"landmark confidence {self.confidence[t]:.2f} is below {self.confidence_threshold:.2f}"
+        return ""
 
     def vertices(self, t: int, identity_vertices: np.ndarray | None = None,
                  expression_basis: np.ndarray | None = None) -> np.ndarray:
@@ -109,7 +144,8 @@ class Performance:
     def save(self, path: str | os.PathLike) -> None:
         """Write the ``.npz`` atomically (temporary name, then rename)."""
         meta = dict(self.meta, format=FORMAT, version=FORMAT_VERSION, software=__version__)
-        arrays = {k: np.asarray(getattr(self, k)) for k in ARRAYS}
+        meta.setdefault("confidence_threshold", LOW_CONFIDENCE)
+        arrays = {k: np.asarray(getattr(self, k)) for k in ARRAYS + OPTIONAL}
         with atomic_path(path, suffix=".npz") as tmp:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
@@ -126,7 +162,8 @@ def load_performance(path: str | os.PathLike, *, model_checksum: str | None = No
         Another format version, or fitted with another model.
     """
     path = Path(path)
-    data, meta = read_versioned_npz(path, FORMAT, FORMAT_VERSION, "Performance", ARRAYS, "; refit the video")
+    data, meta = read_versioned_npz(path, FORMAT, READ_VERSIONS, "Performance", ARRAYS, "; refit the video")
+    data = {k: v for k, v in data.items() if k in ARRAYS + OPTIONAL}
     if model_checksum is not None and meta.get("model_checksum") != model_checksum:
         raise FormatVersionError(path, f"fitted with model {meta.get('model')} checksum "
                                        f"{meta.get('model_checksum')}, but the loaded model has checksum "

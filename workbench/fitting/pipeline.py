@@ -15,11 +15,18 @@ from workbench.model.sfm import FaceModel, load_model
 from workbench.video.io import open_frames
 
 
-def default_detector(name: str = "dlib") -> LandmarkDetector:
-    """The landmark-detector plugin ``name`` (entry-point group ``workbench.landmark_detectors``)."""
+#: The landmark detector used unless one is named (``workbench bench track`` measures why).
+DEFAULT_DETECTOR = "dlib"
+
+
+def default_detector(name: str | None = None, **options) -> LandmarkDetector:
+    """The landmark-detector plugin ``name`` (entry-point group ``workbench.landmark_detectors``).
+
+    Default :data:`DEFAULT_DETECTOR`; ``options`` go to the plugin's factory.
+    """
     from workbench.plugins import load
 
-    return load("workbench.landmark_detectors", name, LandmarkDetector)
+    return load("workbench.landmark_detectors", name or DEFAULT_DETECTOR, LandmarkDetector, **options)
 
 
 def fit_file(
@@ -43,8 +50,8 @@ def fit_file(
         Defaults to :func:`workbench.model.load_model`.
     basis : {"extended", "sfm"}
         Expression basis.
-    detector : LandmarkDetector, optional
-        Defaults to the ``dlib`` plugin.
+    detector : LandmarkDetector or str, optional
+        A detector, or the name of a detector plugin; default :data:`DEFAULT_DETECTOR`.
     options : FitOptions
     frames : (start, stop), optional
         Fit only this range of frames.
@@ -60,7 +67,7 @@ def fit_file(
     model = model or load_model()
     src = open_frames(path)
     start, stop = (0, src.frame_count) if frames is None else (frames[0], min(frames[1], src.frame_count))
-    detector = detector or default_detector()
+    detector = default_detector(detector) if detector is None or isinstance(detector, str) else detector
     track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
                          model, progress=on_frame)
     bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
@@ -72,9 +79,10 @@ def fit_file(
         raise InputFileError(path, f"no face found in any of its {stop - start} frames")
     meta = dict(video=str(path.resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
                 reasons={str(k): v for k, v in track.reasons.items()}, detector=detector.name,
-                detections=track.n_detections, is_image=src.is_image)
+                detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
-                           (src.width, src.height), options=options, meta=meta, progress=on_fit)
+                           (src.width, src.height), options=options, meta=meta, progress=on_fit,
+                           confidence=track.confidence)
     result.timings["tracking"] = track.seconds
     return result, track
 
@@ -89,6 +97,7 @@ def summary(perf, timings: dict) -> dict:
     px = np.linalg.norm(perf.residual[:, inner], axis=-1)
     nme = normalised_error(perf.fitted_landmarks, perf.landmarks, inner)
     n_valid = int(perf.valid.sum())
+    conf = perf.confidence[perf.valid]
     return {
         "frames": int(perf.n_frames),
         "fitted": n_valid,
@@ -96,6 +105,10 @@ def summary(perf, timings: dict) -> dict:
         "reprojection_px": float(np.nanmean(px)) if n_valid else float("nan"),
         "reprojection_nme": float(np.nanmean(nme)) if n_valid else float("nan"),
         "focal_px": float(perf.focal),
+        "trusted": int(perf.trusted.sum()),
+        "confidence_percentiles": {str(q): float(np.percentile(conf, q)) if conf.size else float("nan")
+                                   for q in (5, 25, 50)},
+        "confidence_threshold": perf.confidence_threshold,
         "tracking_ms_per_frame": 1000 * timings.get("tracking", 0.0) / max(perf.n_frames, 1),
         "fit_ms_per_frame": timings.get("per_frame_ms", float("nan")),
         "identity_s": timings.get("identity", float("nan")),

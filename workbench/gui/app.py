@@ -30,6 +30,7 @@ from qtpy.QtWidgets import (QApplication, QCheckBox, QComboBox, QDoubleSpinBox, 
 from workbench.core.errors import WorkbenchError
 from workbench.gui import project as proj
 from workbench.gui.frames import FrameComposer
+from workbench.gui.timeline import ConfidenceStrip
 from workbench.gui.views import ContourView, FrameView, MeshView
 from workbench.gui.workers import Job, JobRunner
 
@@ -218,10 +219,16 @@ class MainWindow(QMainWindow):
         self.slider = QSlider(Qt.Orientation.Horizontal)
         self.slider.setMinimum(0)
         self.slider.valueChanged.connect(self.set_frame)
+        self.confidence_strip = ConfidenceStrip()
+        self.confidence_strip.frameClicked.connect(self.set_frame)
+        track = QVBoxLayout()
+        track.setSpacing(1)
+        track.addWidget(self.slider)
+        track.addWidget(self.confidence_strip)
         self.lbl_frame = QLabel("-")
         self.lbl_frame.setMinimumWidth(260)
         tl.addWidget(self.btn_play)
-        tl.addWidget(self.slider, 1)
+        tl.addLayout(track, 1)
         tl.addWidget(self.lbl_frame)
         outer.addLayout(tl)
 
@@ -464,6 +471,8 @@ class MainWindow(QMainWindow):
         self.slider.setMaximum(perf.n_frames - 1)
         self.slider.setValue(session.frame)
         self.slider.blockSignals(False)
+        self.confidence_strip.set_performance(perf)
+        self.confidence_strip.set_frame(session.frame)
         self.setWindowTitle(f"workbench - {session.project_path or session.video}")
         self._ensure_mean_isomap()
         self.contour_view.clear_refinement()
@@ -549,8 +558,11 @@ class MainWindow(QMainWindow):
         except WorkbenchError as exc:
             self.show_error("Fit", str(exc))
             return
-        self.status(f"fitted {video}: {int(self.session.perf.valid.sum())}/{self.session.perf.n_frames} frames, "
-                    f"saved {perf_path}")
+        perf = self.session.perf
+        low = int((perf.valid & ~perf.trusted).sum())
+        self.status(f"fitted {video}: {int(perf.valid.sum())}/{perf.n_frames} frames"
+                    + (f" ({low} with low landmark confidence: orange on the timeline, rendered unedited)"
+                       if low else "") + f", saved {perf_path}")
 
     def render_dialog(self) -> None:
         if self.session is None:
@@ -665,6 +677,7 @@ class MainWindow(QMainWindow):
             self.slider.setValue(t)  # comes back here through valueChanged
             return
         s.frame = t
+        self.confidence_strip.set_frame(t)
         self._mark("frame", "mesh")
 
     def step(self, k: int) -> None:

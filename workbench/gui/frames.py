@@ -221,7 +221,7 @@ class FrameComposer:
     def edited_frame(self, t: int, k: float = 1.0) -> np.ndarray | None:
         """Frame t (at scale k) with the edit rendered into it (no background warp); None if it cannot be yet."""
         s, r = self.session, self.renderer()
-        if s.edit is None or r is None or not s.perf.valid[t]:
+        if s.edit is None or r is None or not s.perf.trusted[t]:  # render leaves untrusted frames as they are
             return None
         frame, p = self.frame_at(t, k), self._perfs(k)[0]
         X = p.camera_vertices(t)

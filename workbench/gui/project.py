@@ -135,10 +135,14 @@ def fit_output_path(video: str | os.PathLike) -> Path:
 
 
 def most_frontal_frame(perf: Performance) -> int:
-    """The valid frame whose head pose is nearest frontal (smallest yaw^2 + pitch^2)."""
+    """The trusted frame whose head pose is nearest frontal (smallest yaw^2 + pitch^2).
+
+    Only frames whose landmarks are trusted (:attr:`Performance.trusted`): strokes drawn on a frame
+    whose mouth points sit on the chin would map to the wrong groups. Any valid frame if none is.
+    """
     from workbench.core.camera import head_angles
 
-    valid = np.flatnonzero(perf.valid)
+    valid = np.flatnonzero(perf.trusted) if perf.trusted.any() else np.flatnonzero(perf.valid)
     if valid.size == 0:
         return 0
     ang = np.array([head_angles(perf.rotation[t])[:2] for t in valid])
@@ -207,10 +211,8 @@ class Session:
         return float(self.perf.meta.get("fps") or self.source.fps or 30.0)
 
     def frame_status(self, t: int) -> str:
-        """"fitted" or why frame t has no fit."""
-        if self.perf.valid[t]:
-            return "fitted"
-        return self.perf.meta.get("reasons", {}).get(str(t), "no fit")
+        """"fitted (confidence 0.87)", or why frame t has no fit or is not trusted."""
+        return self.perf.untrusted_reason(t) or f"fitted (confidence {self.perf.confidence[t]:.2f})"
 
     # -- history ---------------------------------------------------------------------------------
 

@@ -108,10 +108,10 @@ def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size
                 max_frames: int = 60) -> tuple[np.ndarray, np.ndarray]:
     """The video's visibility-weighted mean isomap (hole-free) and the texels ever seen.
 
-    Uses up to ``max_frames`` valid frames spread evenly over the video.
+    Uses up to ``max_frames`` trusted frames spread evenly over the video.
     """
     first = int(perf.meta.get("first_frame", 0))
-    valid = np.flatnonzero(perf.valid)
+    valid = np.flatnonzero(perf.trusted)
     if valid.size == 0:
         raise InputFileError(src.path, "no frame has a fit: nothing to render")
     pick = set(valid[np.linspace(0, valid.size - 1, min(max_frames, valid.size)).round().astype(int)].tolist())
@@ -130,7 +130,7 @@ def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size
 def stabilised(perf: Performance, sigma: float) -> Performance:
     """A copy of ``perf`` whose rotations, translations and expressions are smoothed over time.
 
-    A zero-lag Gaussian of ``sigma`` frames over each run of consecutive valid frames. The fit's
+    A zero-lag Gaussian of ``sigma`` frames over each run of consecutive trusted frames. The fit's
     temporal prior is causal (it must work on a stream); a finished video can use both neighbours.
     The per-frame pose jitter left by landmark noise otherwise makes the edit's displacement field
     shimmer on a still face. Rotations are averaged as matrices and projected back onto SO(3).
@@ -141,7 +141,7 @@ def stabilised(perf: Performance, sigma: float) -> Performance:
         return perf
     p = copy.copy(perf)
     R, t, e = perf.rotation.copy(), perf.translation.copy(), perf.expression.copy()
-    valid = perf.valid
+    valid = perf.trusted  # an untrusted frame is not rendered, and its pose must not pull its neighbours
     radius = int(np.ceil(3 * sigma))
     k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
     starts = np.flatnonzero(valid & ~np.r_[False, valid[:-1]])
@@ -224,8 +224,8 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
             if frame is None:
                 summary.passed_through[t] = "could not be decoded: the previous frame is repeated"
                 out = last if last is not None else np.zeros((src.height, src.width, 3), np.uint8)
-            elif not perf.valid[t]:
-                summary.passed_through[t] = perf.meta.get("reasons", {}).get(str(t), "no fit")
+            elif not perf.trusted[t]:  # no fit, or landmarks not to be trusted: leave the frame as it was
+                summary.passed_through[t] = perf.untrusted_reason(t)
                 out = frame
             elif warper is not None:
                 target = propagate_edit(edit.landmarks, edit.edited_landmarks, perf.landmarks[t])

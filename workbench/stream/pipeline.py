@@ -52,6 +52,7 @@ import cv2
 import numpy as np
 
 from workbench.core.errors import InputFileError
+from workbench.fitting.performance import LOW_CONFIDENCE
 from workbench.stream.sources import FrameStream
 
 STEPS = ("landmarks", "fit", "background", "render", "mean_isomap")
@@ -180,6 +181,7 @@ class StreamEditor:
         self.focal = float(settings.focal or max(self.width, self.height))
         self.c = np.array([(self.width - 1) / 2.0, (self.height - 1) / 2.0])
         self.tracker = LandmarkTracker(detector or default_detector(), reference_shape(model))
+        self._last_points = None
         self.fitter = FrameFitter(model, basis, self.focal, self.c, identity_vertices=edit.identity_vertices)
         self.I = np.asarray(edit.identity_vertices, np.float64)
         self.I_hat = np.asarray(edit.edited_identity_vertices, np.float64)
@@ -268,17 +270,31 @@ class StreamEditor:
         self.frames += 1
         ms = {}
         t0 = time.perf_counter()
+        tr = self.tracker.update(frame)
         gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        tr = self.tracker.update(gray)
+        conf = self._confidence(tr.points)
         t1 = time.perf_counter()
         ms["landmarks"] = 1000 * (t1 - t0)
         if tr.points is None:
             self.fitter.reset()
             return FrameAnalysis(frame, gray, None, None, None, None, ms, tr.reason)
+        if conf < LOW_CONFIDENCE:  # passed through unedited, as an offline render would
+            return FrameAnalysis(frame, gray, None, None, None, None, ms,
+                                 f"landmark confidence {conf:.2f} is below {LOW_CONFIDENCE:.2f}", conf)
         fit = self.fitter.fit(tr.points)
         X, X_hat = self.meshes(fit)
         ms["fit"] = 1000 * (time.perf_counter() - t1)
-        return FrameAnalysis(frame, gray, tr.points, fit, X, X_hat, ms)
+        return FrameAnalysis(frame, gray, tr.points, fit, X, X_hat, ms, confidence=conf)
+
+    def _confidence(self, points) -> float:
+        """Causal landmark confidence of this frame against the last one (0 without a face)."""
+        from workbench.fitting.landmarks import confidence_from, nonrigid_motion, shape_residual
+
+        last, self._last_points = self._last_points, points
+        if points is None:
+            return 0.0
+        motion = 0.0 if last is None else float(nonrigid_motion(np.stack([last, points]), causal=True)[1])
+        return float(confidence_from(motion, shape_residual(points, self.tracker.reference), causal=True))
 
     def compose(self, a: "FrameAnalysis") -> FrameResult:
         """Stage 2 of a frame: mean isomap upkeep, background warp, rendering (renderer and anchor state)."""
@@ -326,7 +342,9 @@ class FrameAnalysis:
     ms : dict
         ``landmarks`` and ``fit`` milliseconds.
     reason : str
-        Why there is no face.
+        Why there is no face, or why it is not trusted.
+    confidence : float
+        Causal landmark confidence (:func:`workbench.fitting.landmarks.confidence_from`).
     """
 
     frame: np.ndarray
@@ -337,6 +355,7 @@ class FrameAnalysis:
     X_hat: np.ndarray | None
     ms: dict
     reason: str = ""
+    confidence: float = 0.0
 
 
 # ------------------------------------------------------------------------------------------ running
