@@ -12,10 +12,7 @@ D18 = DATA / "videos" / "liveportrait_d18.mp4"
 IMAGE_0010 = DATA / "faces" / "eos_300w" / "image_0010.png"
 
 
-def read_pts(path) -> np.ndarray:
-    """iBUG .pts file -> (68, 2) float, converted to pixel-centre coordinates (minus 0.5 px)."""
-    lines = open(path).read().split("{")[1].split("}")[0].split()
-    return np.array(lines, dtype=float).reshape(-1, 2) - 0.5
+from workbench.model.landmarks import read_pts  # noqa: E402,F401 (tests import it from here)
 
 
 @pytest.fixture(scope="session")

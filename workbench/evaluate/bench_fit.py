@@ -55,7 +55,9 @@ def real_accuracy(model: FaceModel, peer=None) -> dict:
     from workbench.fitting.pipeline import fit_file
 
     img = data / "faces" / "eos_300w" / "image_0010.png"
-    gt = _read_pts(img.with_suffix(".pts"))
+    from workbench.model.landmarks import read_pts
+
+    gt = read_pts(img.with_suffix(".pts"))
     result, tr = fit_file(img, model=model)
     out["image_0010_nme"] = float(normalised_error(result.performance.fitted_landmarks[0], gt,
                                                    model.inner_landmarks))
@@ -63,11 +65,6 @@ def real_accuracy(model: FaceModel, peer=None) -> dict:
         e = peer.fit(tr.landmarks[0], (result.performance.image_size))
         out["image_0010_nme_eos"] = float(normalised_error(e.fitted_landmarks, gt, model.inner_landmarks))
     return out
-
-
-def _read_pts(path) -> np.ndarray:
-    body = open(path).read().split("{")[1].split("}")[0].split()
-    return np.array(body, dtype=float).reshape(-1, 2) - 0.5  # iBUG corner origin -> pixel centres
 
 
 def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still_frames: int = 30,

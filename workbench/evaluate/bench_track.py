@@ -36,16 +36,9 @@ import numpy as np
 
 from workbench.fitting.landmarks import (INNER, LandmarkTracker, confidence_terms, landmark_confidence,
                                          nonrigid_motion, reference_shape, track_frames)
-from workbench.model.landmarks import interocular, normalised_error
+from workbench.model.landmarks import interocular, normalised_error, read_pts
 
 OFF = 0.05  # inner NME over which a frame counts as off
-
-
-def read_pts(path: Path) -> np.ndarray:
-    """(68, 2) points of an iBUG ``.pts`` file, moved to pixel centres at integers (the file's origin is a corner)."""
-    text = path.read_text()
-    body = text[text.index("{") + 1: text.index("}")]
-    return np.array(body.split(), dtype=np.float64).reshape(-1, 2) - 0.5
 
 
 def ground_truth_images(shared: Path) -> list:

@@ -40,6 +40,8 @@ class LandmarkDetector(Protocol):
         """
 
 
+#: Brows, eyes, nose, mouth: the parts whose image contrast :class:`LandmarkTracker` watches.
+PARTS = (np.arange(17, 27), np.arange(36, 48), np.arange(27, 36), np.arange(48, 68))
 #: Points that an expression hardly moves (eye corners, nose bridge and base): they place the box.
 RIGID = np.array([36, 39, 42, 45, 27, 28, 29, 30, 31, 33, 35])
 INNER = np.arange(17, 68)
@@ -99,6 +101,9 @@ class TrackResult:
         give the same shape, so it is not run again).
     reanchored : bool
         The check disagreed and the fresh shape replaced the tracked one.
+    support : float
+        Image support: the smallest ratio of a part's contrast (brows, eyes,
+        nose, mouth) to its value when the track was last confirmed.
     """
 
     points: np.ndarray | None
@@ -107,6 +112,7 @@ class TrackResult:
     checked: bool = False
     agreement: float = float("nan")
     reanchored: bool = False
+    support: float = float("nan")
 
 
 class LandmarkTracker:
@@ -166,6 +172,7 @@ class LandmarkTracker:
         self._alert = False
         self.min_contrast = min_contrast
         self._contrast = 0.0
+        self._parts_ref = None
         self._since_check = 0
         self.previous: np.ndarray | None = None
         self._relation: tuple | None = None  # box centre and half-size in the face frame
@@ -231,19 +238,39 @@ class LandmarkTracker:
         return boxes[np.argmin(np.linalg.norm(centres - [cx, cy], axis=1))]
 
     @staticmethod
-    def _box_contrast(image: np.ndarray, p: np.ndarray) -> float:
-        """Grey-level standard deviation inside the landmarks' box (every 4th pixel)."""
+    def _box_contrast(image: np.ndarray, p: np.ndarray, margin: float = 0.0) -> float:
+        """Grey-level standard deviation inside the points' box grown by ``margin`` px (every 4th pixel)."""
         import cv2
 
         h, w = image.shape[:2]
-        x0, y0 = np.clip(np.floor(p.min(0)).astype(int), 0, [w - 1, h - 1])
-        x1, y1 = np.clip(np.ceil(p.max(0)).astype(int) + 1, 1, [w, h])
-        patch = np.ascontiguousarray(image[y0:y1:4, x0:x1:4])
+        x0, y0 = np.clip(np.floor(p.min(0) - margin).astype(int), 0, [w - 1, h - 1])
+        x1, y1 = np.clip(np.ceil(p.max(0) + margin).astype(int) + 1, 1, [w, h])
+        step = max(1, int((x1 - x0) // 24))  # about 24 samples across, whatever the face's size
+        patch = np.ascontiguousarray(image[y0:y1:step, x0:x1:step])
         if not patch.size:
             return 0.0
         if patch.ndim == 3:
             patch = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
         return float(cv2.meanStdDev(patch)[1][0, 0])
+
+    def _parts_contrast(self, image: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(4,) contrast around the brows, the eyes, the nose and the mouth (margin 0.15 eye distances)."""
+        m = 0.15 * float(interocular(p))
+        return np.array([self._box_contrast(image, p[g], m) for g in PARTS])
+
+    def _support(self, image: np.ndarray, p: np.ndarray, *, anchor: bool) -> float:
+        """The smallest ratio of a part's contrast to its reference (1 = as textured as when last confirmed).
+
+        A hand or an object over the mouth leaves a shape the predictor still draws there, but the
+        pixels under it go flat. ``anchor``: this shape was just confirmed, so it updates the reference.
+        """
+        c = self._parts_contrast(image, p)
+        if self._parts_ref is None:
+            self._parts_ref = c
+        elif anchor:
+            self._parts_ref = 0.5 * (self._parts_ref + c)
+        ref = self._parts_ref
+        return float(np.min(c / np.maximum(ref, 1e-6)))
 
     def _plausible(self, p: np.ndarray, image: np.ndarray, *, tracked: bool) -> bool:
         h, w = image.shape[:2]
@@ -266,7 +293,7 @@ class LandmarkTracker:
                     or inner_nme(p, self.previous) > self.jump_nme
                 if not due:
                     self.previous = p
-                    return TrackResult(p, detected=False)
+                    return TrackResult(p, detected=False, support=self._support(image, p, anchor=False))
                 checked = self._check(image, box, p)
                 if checked is not None:
                     return checked
@@ -283,7 +310,7 @@ class LandmarkTracker:
         if offset < self.same_box:
             self._alert = False
             self.previous = p
-            return TrackResult(p, detected=False, checked=True)
+            return TrackResult(p, detected=False, checked=True, support=self._support(image, p, anchor=True))
         q = self.detector.landmarks(image, fresh_box, self.previous)
         if not self._plausible(q, image, tracked=True):
             return None
@@ -295,7 +322,8 @@ class LandmarkTracker:
             self.n_reanchors += 1
             p = q
         self.previous = p
-        return TrackResult(p, detected=False, checked=True, agreement=agreement, reanchored=reanchor)
+        return TrackResult(p, detected=False, checked=True, agreement=agreement, reanchored=reanchor,
+                           support=self._support(image, p, anchor=True))
 
     def _start(self, image: np.ndarray) -> TrackResult:
         """Detect on the whole frame and start a new track."""
@@ -311,7 +339,8 @@ class LandmarkTracker:
         self._learn(box, p)
         self.previous = p
         self._contrast = self._box_contrast(image, p)
-        return TrackResult(p, detected=True, checked=True, agreement=0.0)
+        self._parts_ref = None
+        return TrackResult(p, detected=True, checked=True, agreement=0.0, support=self._support(image, p, anchor=True))
 
 
 def reference_shape(model) -> np.ndarray:
@@ -354,6 +383,8 @@ class LandmarkTrack:
     confidence : (T,) float
         :func:`landmark_confidence` in [0, 1]; 0 where invalid.
     detector_name : str
+    support : (T,) float
+        Image support of each frame (:class:`TrackResult`); NaN where invalid.
     """
 
     landmarks: np.ndarray
@@ -366,6 +397,7 @@ class LandmarkTrack:
     reanchored: np.ndarray | None = None
     confidence: np.ndarray | None = None
     detector_name: str = ""
+    support: np.ndarray | None = None
 
     @property
     def n_reanchors(self) -> int:
@@ -397,6 +429,7 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
     agreement = np.full(n_frames, np.nan)
     checked = np.zeros(n_frames, bool)
     reanchored = np.zeros(n_frames, bool)
+    support = np.full(n_frames, np.nan)
     reasons = {}
     spent = 0.0
     for i, frame in frames:
@@ -414,15 +447,18 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
         else:
             L[i], valid[i] = res.points, True
             agreement[i], checked[i], reanchored[i] = res.agreement, res.checked, res.reanchored
+            support[i] = res.support
         if progress is not None:
             progress()
-    conf = landmark_confidence(L, valid, checked, agreement, reanchored, tracker.reference)
+    conf = landmark_confidence(L, valid, checked, agreement, reanchored, tracker.reference, support)
     return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, checked, agreement, reanchored, conf,
-                         getattr(detector, "name", type(detector).__name__))
+                         getattr(detector, "name", type(detector).__name__), support)
 
 
 #: Scales of the three confidence terms (inner NME units; see docs/fitting.md, "Confidence").
-CONFIDENCE_SCALES = {"motion": 0.015, "shape": 0.15}
+CONFIDENCE_SCALES = {"motion": 0.015, "shape": 0.15, "cover": 0.4}
+#: Image support (smallest part-contrast ratio) from which a part counts as covered, fully at 0.
+SUPPORT_FLOOR = 0.5
 #: The motion scale for :func:`nonrigid_motion` with ``causal=True`` (streams).
 CAUSAL_MOTION_SCALE = 0.02
 
@@ -469,19 +505,26 @@ def nonrigid_motion(landmarks: np.ndarray, *, causal: bool = False) -> np.ndarra
     return out
 
 
-def confidence_from(motion, shape, *, causal: bool = False):
-    """``exp(-((motion / m0)^2 + (shape / s0)^2) / 2)``, with the scales of :data:`CONFIDENCE_SCALES`.
+def cover_term(support):
+    """How covered the worst part looks: 0 for image support >= :data:`SUPPORT_FLOOR`, 1 at 0 (NaN: 0)."""
+    return np.clip(1.0 - np.nan_to_num(support, nan=1.0) / SUPPORT_FLOOR, 0.0, 1.0)
 
-    ``causal`` takes the motion scale of :func:`nonrigid_motion` with ``causal=True``.
-    NaN terms count as 0.
+
+def confidence_from(motion, shape, support=None, *, causal: bool = False):
+    """``exp(-((motion / m0)^2 + (shape / s0)^2 + (cover / c0)^2) / 2)`` (scales :data:`CONFIDENCE_SCALES`).
+
+    ``cover`` is :func:`cover_term` of ``support`` (none: 0). ``causal`` takes the motion scale of
+    :func:`nonrigid_motion` with ``causal=True``. NaN terms count as 0.
     """
     m0 = CAUSAL_MOTION_SCALE if causal else CONFIDENCE_SCALES["motion"]
     z = (np.nan_to_num(motion, nan=0.0) / m0) ** 2 + (np.nan_to_num(shape, nan=0.0) / CONFIDENCE_SCALES["shape"]) ** 2
+    if support is not None:
+        z = z + (cover_term(support) / CONFIDENCE_SCALES["cover"]) ** 2
     return np.exp(-0.5 * z)
 
 
 def confidence_terms(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarray, agreement: np.ndarray,
-                     reanchored: np.ndarray, reference: np.ndarray) -> dict:
+                     reanchored: np.ndarray, reference: np.ndarray, support: np.ndarray | None = None) -> dict:
     """The per-frame signals behind :func:`landmark_confidence`.
 
     Parameters
@@ -497,6 +540,8 @@ def confidence_terms(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarr
         Checks that replaced the tracked shape by the fresh one.
     reference : (68, 2) float
         The face-likeness reference (:func:`reference_shape`).
+    support : (T,) float, optional
+        The tracker's image support (:class:`TrackResult`).
 
     Returns
     -------
@@ -505,6 +550,7 @@ def confidence_terms(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarr
         frame is from the check before (a drift is caught at the next
         check and grew since the last one). ``motion``:
         :func:`nonrigid_motion`. ``shape``: :func:`shape_residual`.
+        ``cover``: :func:`cover_term` of ``support`` (0 without it).
         NaN where invalid.
     """
     T = len(valid)
@@ -525,22 +571,24 @@ def confidence_terms(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarr
     motion = nonrigid_motion(landmarks)
     shape = np.array([shape_residual(p, reference) if v else np.nan for p, v in zip(landmarks, valid)])
     nan = ~valid
-    spread[nan], motion[nan] = np.nan, np.nan
-    return {"agreement": spread, "motion": motion, "shape": shape}
+    cover = cover_term(support) if support is not None else np.zeros(T)
+    spread[nan], motion[nan], cover[nan] = np.nan, np.nan, np.nan
+    return {"agreement": spread, "motion": motion, "shape": shape, "cover": cover}
 
 
 def landmark_confidence(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarray, agreement: np.ndarray,
-                        reanchored: np.ndarray, reference: np.ndarray) -> np.ndarray:
+                        reanchored: np.ndarray, reference: np.ndarray, support: np.ndarray | None = None
+                        ) -> np.ndarray:
     """How much each frame's landmarks can be trusted, (T,) in [0, 1]; 0 where invalid.
 
-    ``exp(-(m^2 + s^2) / 2)`` of the motion and shape
-    :func:`confidence_terms`, each divided by its scale in
-    :data:`CONFIDENCE_SCALES`. Of the three candidate terms, these two
-    predict the error against a fresh per-frame detection on the shared
-    clips (on d12: ROC AUC 0.85 and 0.77 for frames off by more than 0.05;
-    the checks' agreement 0.25, so it is left out: a check that disagrees
-    has already replaced the drifted shape). ``workbench bench track``
-    measures all three.
+    :func:`confidence_from` of the motion, shape and cover
+    :func:`confidence_terms`. The motion and shape terms predict the error
+    against a fresh per-frame detection on the shared clips (on d12: ROC AUC
+    0.85 and 0.77 for frames off by more than 0.05); the checks' agreement
+    does not (0.25: a check that disagrees has already replaced the drifted
+    shape), so it is left out. The cover term catches what neither sees: a
+    part hidden behind a hand, where the predictor still draws a plausible
+    shape. ``workbench bench track`` measures each term.
     """
-    t = confidence_terms(landmarks, valid, checked, agreement, reanchored, reference)
-    return np.where(valid, confidence_from(t["motion"], t["shape"]), 0.0)
+    t = confidence_terms(landmarks, valid, checked, agreement, reanchored, reference, support)
+    return np.where(valid, confidence_from(t["motion"], t["shape"], support), 0.0)

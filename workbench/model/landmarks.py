@@ -48,6 +48,20 @@ def normalised_error(pred: np.ndarray, ref: np.ndarray, points: np.ndarray) -> n
     return d / interocular(ref)
 
 
+def read_pts(path) -> np.ndarray:
+    """Points of an iBUG ``.pts`` file, (n, 2) float, moved to pixel centres at integers.
+
+    The format: a ``version:`` / ``n_points:`` header, ``{``, one ``x y`` line
+    per point, ``}``; its origin is the top-left pixel's corner, so 0.5 px
+    is subtracted.
+    """
+    from pathlib import Path
+
+    text = Path(path).read_text()
+    body = text[text.index("{") + 1: text.index("}")]
+    return np.array(body.split(), dtype=np.float64).reshape(-1, 2) - 0.5
+
+
 GROUPS_FILE = "landmark_groups.json"
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 def cmd_stream(args) -> int:
     from workbench.stream.pipeline import StreamSettings, stream_edit
 
-    settings = StreamSettings(background=args.background, basis=args.basis, focal=args.focal,
+    settings = StreamSettings(background=args.background, basis=args.basis, detector=args.detector, focal=args.focal,
                               queue_size=args.queue, report_every=args.report_every)
     summary = stream_edit(args.edit, args.input, args.output, settings=settings, realtime=args.realtime,
                           preview=args.preview, max_frames=args.max_frames, preset=args.preset)
@@ -34,6 +34,9 @@ def add_stream_command(sub) -> None:
     s.add_argument("--basis", default="extended", choices=("extended", "sfm"),
                    help="expression basis (the one the edit's video was fitted with)")
     s.add_argument("--max-frames", type=int, help="stop after this many input frames")
+    from workbench.cli import detector_option
+
+    detector_option(s)
     s.add_argument("--preset", default="veryfast", choices=PRESETS,
                    help="libx264 preset of the output (default veryfast; ultrafast leaves more CPU to the edit)")
     s.add_argument("--report-every", type=float, default=1.0, help="seconds between progress lines (0: none)")

@@ -68,6 +68,8 @@ class StreamSettings:
         The paper's background optimisation (MLS warp following the face outline) or none.
     basis : {"extended", "sfm"}
         Expression basis of the per-frame fit (as in ``workbench fit``).
+    detector : str or None
+        Landmark-detector plugin (default: :data:`workbench.fitting.pipeline.DEFAULT_DETECTOR`).
     focal : float or None
         Focal length (px) of the stream's camera; None: the longer image side (the identity
         fit's prior, a 53 degree field of view).
@@ -83,6 +85,7 @@ class StreamSettings:
 
     background: str = "none"
     basis: str = "extended"
+    detector: str | None = None
     focal: float | None = None
     mean_every: int = 30
     mean_frames: int = 12
@@ -180,7 +183,7 @@ class StreamEditor:
                                  f"{B.shape}: pass the basis the edit was made with")
         self.focal = float(settings.focal or max(self.width, self.height))
         self.c = np.array([(self.width - 1) / 2.0, (self.height - 1) / 2.0])
-        self.tracker = LandmarkTracker(detector or default_detector(), reference_shape(model))
+        self.tracker = LandmarkTracker(detector or default_detector(settings.detector), reference_shape(model))
         self._last_points = None
         self.fitter = FrameFitter(model, basis, self.focal, self.c, identity_vertices=edit.identity_vertices)
         self.I = np.asarray(edit.identity_vertices, np.float64)

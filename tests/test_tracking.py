@@ -1,0 +1,225 @@
+"""Landmarks that stay on the face: no drift against fresh detection, a confidence per frame, a second detector.
+
+Real clips from ../shared/data/videos and the human-annotated 300-W image; the
+MediaPipe weights are fetched by ``workbench models fetch mediapipe`` (the
+fixture runs the same code, which verifies their checksums).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import D18, DATA, IMAGE_0010, read_pts
+from workbench.fitting.landmarks import (INNER, confidence_terms, landmark_confidence, nonrigid_motion,
+                                         reference_shape, track_frames)
+from workbench.fitting.performance import LOW_CONFIDENCE
+from workbench.model.landmarks import normalised_error
+from workbench.video.io import open_frames
+
+D12 = DATA / "videos" / "liveportrait_d12.mp4"
+
+
+@pytest.fixture(scope="module")
+def mediapipe():
+    from workbench.fitting.pipeline import default_detector
+    from workbench_plugins.mediapipe_weights import fetch
+
+    fetch()  # a no-op when the verified files are there (CI fetches them in .ci/run)
+    return default_detector("mediapipe")
+
+
+def _fresh(detector, frames, step=1):
+    """The detector alone on every ``step``-th frame: its largest box, then its landmarks (NaN where none)."""
+    F = np.full((len(frames), 68, 2), np.nan)
+    for t in range(0, len(frames), step):
+        boxes = detector.detect(frames[t])
+        if len(boxes):
+            F[t] = detector.landmarks(frames[t], boxes[0])
+    return F
+
+
+def test_d12_tracked_landmarks_agree_with_fresh_detection(model):
+    """The hard clip: head turns, smiles, glasses. The earlier tracker was off on 38-43 % of its frames."""
+    from workbench.fitting.pipeline import default_detector
+
+    frames = [f for _, f in open_frames(D12).frames(0, 183)]
+    track = track_frames(enumerate(frames), len(frames), default_detector(), model)
+    fresh = _fresh(default_detector(upsample=1), frames, step=2)
+    err = normalised_error(track.landmarks, fresh, INNER)
+    err = err[np.isfinite(err)]
+    print(f"d12 tracked vs fresh (every 2nd frame, {err.size}): median {np.median(err):.4f}, "
+          f"off by > 0.05 on {100 * np.mean(err > 0.05):.1f} %, {track.n_reanchors} re-anchors")
+    assert track.valid.all() and err.size >= 90
+    assert np.median(err) <= 0.02
+    assert np.mean(err <= 0.05) >= 0.95
+    assert track.n_reanchors > 0  # the checks did catch drift here
+
+
+def test_confidence_flags_a_covered_face(model):
+    """d18 with the lower half of the face covered by a flat patch on frames 20-22."""
+    from workbench.fitting.pipeline import default_detector
+
+    frames = [f for _, f in open_frames(D18).frames(0, 40)]
+    clean = track_frames(enumerate(frames), len(frames), default_detector(), model)
+    covered = [f.copy() for f in frames]
+    for t in (20, 21, 22):
+        p = clean.landmarks[t]
+        x0, x1 = int(p[:, 0].min()) - 10, int(p[:, 0].max()) + 10
+        y0, y1 = int(p[30, 1]), int(p[:, 1].max()) + 15
+        covered[t][y0:y1, x0:x1] = covered[t][y0:y1, x0:x1].mean((0, 1)).astype(np.uint8)
+    track = track_frames(enumerate(covered), len(covered), default_detector(), model)
+    low = ~track.valid | (track.confidence < LOW_CONFIDENCE)
+    print("confidence around the cover:", np.round(track.confidence[17:26], 2).tolist())
+    assert low[20:23].all()
+    assert not low[:18].any() and not low[26:].any()
+    assert clean.confidence.min() >= LOW_CONFIDENCE
+
+
+def test_confidence_flags_shifted_landmarks(d18_fit, model):
+    """The failure the issue saw: one frame's mouth points moved onto the chin."""
+    track = d18_fit[1]
+    L = track.landmarks.copy()
+    k = 100
+    L[k, 48:68, 1] += 0.3 * np.linalg.norm(L[k, 45] - L[k, 36])
+    args = (track.valid, track.checked, track.agreement, track.reanchored, reference_shape(model))
+    before = landmark_confidence(track.landmarks, *args)
+    after = landmark_confidence(L, *args)
+    terms = confidence_terms(L, *args)
+    assert before.min() >= LOW_CONFIDENCE
+    assert after[k] < 0.05 and terms["motion"][k] > 0.05
+    # Only the frame and its two neighbours (whose second difference sees it) change.
+    others = np.r_[0:k - 1, k + 2:len(L)]
+    np.testing.assert_allclose(after[others], before[others])
+
+
+def test_nonrigid_motion_ignores_head_motion():
+    """A shape that moves, turns and scales fast has no non-rigid motion; a sliding mouth has."""
+    from workbench.model.sfm import load_model
+
+    ref = reference_shape(load_model())
+    T = 12
+    L = np.empty((T, 68, 2))
+    for t in range(T):
+        a = 0.2 * np.sin(t)
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        L[t] = (1 + 0.1 * np.cos(2 * t)) * ref @ R.T + [40.0 * t, 15.0 * (t % 3)]
+    assert nonrigid_motion(L).max() < 1e-9 and nonrigid_motion(L, causal=True).max() < 1e-9
+    L[6, 48:68] += [0.0, 8.0]
+    m = nonrigid_motion(L)
+    assert m[6] > 0.02 and np.argmax(m) == 6
+
+
+def test_low_confidence_frames_render_unedited(tmp_path, model, d18_fit, d18_bench_edit):
+    from workbench.render.compose import RenderSettings
+    from workbench.render.pipeline import render_video
+
+    perf = d18_fit[0].performance
+    low = [3, 4, 9]
+    import copy
+
+    p = copy.copy(perf)
+    p.confidence = perf.confidence.copy()
+    p.confidence[low] = 0.1
+    src = open_frames(D18)
+    out = tmp_path / "low.mp4"
+    summary = render_video(src, p, out, texcoords=model.texcoords, edit=d18_bench_edit[1],
+                           settings=RenderSettings(mode="direct"), background="none", lossless=True, frames=(0, 12))
+    assert sorted(summary.passed_through) == low
+    assert all("landmark confidence 0.10" in why for why in summary.passed_through.values())
+    rendered = [f for _, f in open_frames(out).frames(0, 12)]
+    original = [f for _, f in src.frames(0, 12)]
+    for t in range(12):
+        diff = np.abs(rendered[t].astype(int) - original[t].astype(int)).max()
+        if t in low:
+            assert diff <= 2  # lossless H.264 in YUV: colour conversion only
+        else:
+            assert diff > 20  # the edit is there
+
+
+def test_version_1_performance_files_still_load(tmp_path, d18_fit):
+    import json
+
+    from workbench.fitting.performance import ARRAYS, load_performance
+
+    perf = d18_fit[0].performance
+    path = tmp_path / "v1.perf.npz"
+    meta = dict(perf.meta, format="workbench.performance", version=1)
+    meta.pop("confidence_threshold", None)
+    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **{k: np.asarray(getattr(perf, k)) for k in ARRAYS})
+    old = load_performance(path)
+    np.testing.assert_array_equal(old.confidence, perf.valid.astype(float))
+    assert old.trusted.all() == perf.valid.all()
+    new = tmp_path / "v2.perf.npz"
+    perf.save(new)
+    np.testing.assert_allclose(load_performance(new).confidence, perf.confidence)
+
+
+def test_fit_prints_the_confidence_and_picks_trusted_frames(tmp_path, capsys, d18_fit):
+    import copy
+
+    from workbench.cli import confidence_report
+    from workbench.gui.project import most_frontal_frame
+
+    perf = d18_fit[0].performance
+    best = most_frontal_frame(perf)
+    p = copy.copy(perf)
+    p.confidence = perf.confidence.copy()
+    p.confidence[best] = 0.0
+    assert most_frontal_frame(p) != best and p.trusted[most_frontal_frame(p)]
+    text = confidence_report(p, d18_fit[1])
+    assert "1 frames below 0.30" in text and f": {best}" in text and "median" in text
+
+
+def test_mediapipe_meets_its_ground_truth_nme_on_300w(mediapipe):
+    """The second detector, on the human-annotated 300-W image: inner-51 NME <= 0.05, all 68 <= 0.06."""
+    img = cv2.imread(str(IMAGE_0010))
+    truth = read_pts(IMAGE_0010.with_suffix(".pts"))
+    boxes = mediapipe.detect(img)
+    assert len(boxes) >= 1
+    k = int(np.argmin(np.linalg.norm((boxes[:, :2] + boxes[:, 2:]) / 2 - truth.mean(0), axis=1)))
+    p = mediapipe.landmarks(img, boxes[k])
+    inner, every = normalised_error(p, truth, INNER), normalised_error(p, truth, np.arange(68))
+    print(f"mediapipe on 300-W image_0010: inner {inner:.4f}, all 68 {every:.4f}")
+    assert inner <= 0.05 and every <= 0.06
+
+
+def test_mediapipe_tracks_d18_and_fits(model, mediapipe):
+    from workbench.fitting.pipeline import fit_file
+
+    result, track = fit_file(D18, model=model, detector=mediapipe, frames=(0, 60))
+    perf = result.performance
+    assert perf.valid.all() and perf.meta["detector"] == "mediapipe"
+    nme = normalised_error(perf.fitted_landmarks, perf.landmarks, model.inner_landmarks)
+    assert np.nanmean(nme) < 0.04
+    assert track.confidence.min() >= LOW_CONFIDENCE
+
+
+def test_mapping_rows_are_convex_combinations():
+    from workbench_plugins.mediapipe_landmarks import load_mapping
+
+    W = load_mapping()
+    assert W.shape == (68, 468) and (W >= 0).all()
+    np.testing.assert_allclose(W.sum(1), 1.0, atol=1e-5)
+    assert ((W > 0).sum(1) <= 6).all()
+
+
+def test_weights_with_a_wrong_checksum_are_refused(tmp_path, mediapipe, capsys):
+    import shutil
+
+    from workbench.cli import main
+    from workbench_plugins.mediapipe_weights import model_paths
+
+    for name, path in model_paths().items():
+        shutil.copy(path, tmp_path / name)
+    with open(tmp_path / "face_landmark.tflite", "r+b") as fh:
+        fh.seek(1000)
+        fh.write(b"\0" * 16)
+    from workbench.core.errors import WorkbenchError
+
+    with pytest.raises(WorkbenchError, match="checksum differs"):
+        model_paths(tmp_path)
+    rc = main(["models", "fetch", "mediapipe", "--dir", str(tmp_path / "elsewhere"), "--wheel",
+               str(tmp_path / "face_landmark.tflite")])
+    assert rc == 2 and "SHA-256 differs" in capsys.readouterr().err
