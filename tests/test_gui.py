@@ -390,3 +390,40 @@ def test_keyboard_controls(qtbot, d18_dir):
     qtbot.waitUntil(lambda: s.frame >= start + 3, timeout=5000)  # playing
     QTest.keyClick(w.frame_view, Qt.Key.Key_Space)
     assert not w._play_timer.isActive() and w.btn_play.text() == "Play"
+
+
+def test_confidence_strip_shows_untrusted_frames_and_moves_there(qtbot, d18_fit, tmp_path):
+    """A Performance with low-confidence frames 60-79: the strip is orange there, green elsewhere."""
+    import copy
+
+    from workbench.gui.project import most_frontal_frame
+
+    perf = copy.copy(d18_fit[0].performance)
+    perf.confidence = perf.confidence.copy()
+    low = np.r_[60:80]
+    perf.confidence[low] = 0.1
+    best = most_frontal_frame(d18_fit[0].performance)
+    perf.confidence[best] = 0.05  # the frame "Most frontal" would pick is not trusted now
+    d = tmp_path / "strip"
+    d.mkdir()
+    (d / D18.name).symlink_to(D18.resolve())
+    perf.save(d / (D18.stem + ".perf.npz"))
+    w = make_window(qtbot, d / D18.name)
+    strip = w.confidence_strip
+    img = grab(strip, "confidence_strip.png")
+    W, y = img.width(), img.height() // 2
+    x_of = lambda t: (t + 0.5) / perf.n_frames * W  # noqa: E731
+    for t in (65, 72):
+        r, g, b = rgb(img, x_of(t), y)
+        assert r > 200 and 100 < g < 160 and b < 60, (t, r, g, b)  # orange
+    for t in (20, 150, 200):
+        r, g, b = rgb(img, x_of(t), y)
+        assert g > 100 and r < 80 and b < 100, (t, r, g, b)  # green
+    # A click on the strip moves the timeline there; the label says why the frame is not edited.
+    QTest.mouseClick(strip, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier,
+                     QPoint(int(x_of(70)), y))
+    qtbot.waitUntil(lambda: w.session.frame == 70, timeout=3000)
+    w.refresh_now()
+    assert "landmark confidence 0.10 is below 0.30" in w.lbl_frame.text()
+    w.goto_frontal()
+    assert w.session.frame != best and w.session.perf.trusted[w.session.frame]

@@ -222,8 +222,8 @@ class LandmarkTracker:
         if min(x1 - x0, y1 - y0) < 8:
             return None
         # Decimate by an integer step first (cheap), then resize the small crop with area averaging.
-        step = max(1, int(max(x1 - x0, y1 - y0) / (2 * self.crop_size)))
-        crop = image[y0:y1:step, x0:x1:step]
+        step = max(1, int(max(x1 - x0, y1 - y0) / self.crop_size))
+        crop = np.ascontiguousarray(image[y0:y1:step, x0:x1:step])
         scale = min(1.0, self.crop_size / max(crop.shape[:2]))
         if scale < 1.0:
             crop = cv2.resize(crop, (round(crop.shape[1] * scale), round(crop.shape[0] * scale)),
@@ -238,48 +238,54 @@ class LandmarkTracker:
         return boxes[np.argmin(np.linalg.norm(centres - [cx, cy], axis=1))]
 
     @staticmethod
-    def _box_contrast(image: np.ndarray, p: np.ndarray, margin: float = 0.0) -> float:
-        """Grey-level standard deviation inside the points' box grown by ``margin`` px (every 4th pixel)."""
+    def _contrasts(image: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Grey-level standard deviation in the landmarks' box and around each of :data:`PARTS`, (5,).
+
+        One grey copy of the face at about 48 px across serves all five (the parts' boxes grow by 0.15
+        eye distances): a few hundred pixels, whatever the frame's size.
+        """
         import cv2
 
         h, w = image.shape[:2]
-        x0, y0 = np.clip(np.floor(p.min(0) - margin).astype(int), 0, [w - 1, h - 1])
-        x1, y1 = np.clip(np.ceil(p.max(0) + margin).astype(int) + 1, 1, [w, h])
-        step = max(1, int((x1 - x0) // 24))  # about 24 samples across, whatever the face's size
-        patch = np.ascontiguousarray(image[y0:y1:step, x0:x1:step])
-        if not patch.size:
-            return 0.0
+        m = 0.15 * float(interocular(p))
+        lo = np.clip(np.floor(p.min(0) - m).astype(int), 0, [w - 1, h - 1])
+        hi = np.clip(np.ceil(p.max(0) + m).astype(int) + 1, lo + 1, [w, h])
+        step = max(1, int((hi[0] - lo[0]) // 48))
+        patch = np.ascontiguousarray(image[lo[1]:hi[1]:step, lo[0]:hi[0]:step])
         if patch.ndim == 3:
             patch = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
-        return float(cv2.meanStdDev(patch)[1][0, 0])
+        q = (p - lo) / step
+        out = np.zeros(1 + len(PARTS))
+        for k, (a, b) in enumerate([(q.min(0), q.max(0))] + [(q[g].min(0) - m / step, q[g].max(0) + m / step)
+                                                             for g in PARTS]):
+            (x0, y0), (x1, y1) = np.floor(np.maximum(a, 0)).astype(int), np.ceil(b).astype(int) + 1
+            region = patch[y0:y1, x0:x1]
+            out[k] = float(cv2.meanStdDev(region)[1][0, 0]) if region.size else 0.0
+        return out
 
-    def _parts_contrast(self, image: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """(4,) contrast around the brows, the eyes, the nose and the mouth (margin 0.15 eye distances)."""
-        m = 0.15 * float(interocular(p))
-        return np.array([self._box_contrast(image, p[g], m) for g in PARTS])
-
-    def _support(self, image: np.ndarray, p: np.ndarray, *, anchor: bool) -> float:
+    def _support(self, contrasts: np.ndarray, *, anchor: bool) -> float:
         """The smallest ratio of a part's contrast to its reference (1 = as textured as when last confirmed).
 
         A hand or an object over the mouth leaves a shape the predictor still draws there, but the
         pixels under it go flat. ``anchor``: this shape was just confirmed, so it updates the reference.
         """
-        c = self._parts_contrast(image, p)
+        c = contrasts[1:]
         if self._parts_ref is None:
             self._parts_ref = c
         elif anchor:
             self._parts_ref = 0.5 * (self._parts_ref + c)
-        ref = self._parts_ref
-        return float(np.min(c / np.maximum(ref, 1e-6)))
+        return float(np.min(c / np.maximum(self._parts_ref, 1e-6)))
 
-    def _plausible(self, p: np.ndarray, image: np.ndarray, *, tracked: bool) -> bool:
+    def _plausible(self, p: np.ndarray, image: np.ndarray, *, tracked: bool) -> np.ndarray | None:
+        """:meth:`_contrasts` of a shape that looks like a face where it is, else None."""
         h, w = image.shape[:2]
         if not np.all(np.isfinite(p)):
-            return False
+            return None
         inside = (p[:, 0] > -0.1 * w) & (p[:, 0] < 1.1 * w) & (p[:, 1] > -0.1 * h) & (p[:, 1] < 1.1 * h)
         if inside.mean() <= 0.8 or shape_residual(p, self.reference) >= self.max_residual:
-            return False
-        return not tracked or self._box_contrast(image, p) >= self.min_contrast * self._contrast
+            return None
+        c = self._contrasts(image, p)
+        return None if tracked and c[0] < self.min_contrast * self._contrast else c
 
     def update(self, image: np.ndarray) -> TrackResult:
         """Landmarks of the next frame (``(h, w, 3)`` BGR or ``(h, w)`` grey uint8)."""
@@ -287,19 +293,21 @@ class LandmarkTracker:
             box = self._box_from_previous()
             p = self.detector.landmarks(image, box, self.previous)
             self._since_check += 1
-            if self._plausible(p, image, tracked=True):
+            contrasts = self._plausible(p, image, tracked=True)
+            if contrasts is not None:
                 # Check again at once after a disagreement or a large jump: drift comes in runs.
                 due = self._alert or self._since_check >= self.verify_every \
                     or inner_nme(p, self.previous) > self.jump_nme
                 if not due:
                     self.previous = p
-                    return TrackResult(p, detected=False, support=self._support(image, p, anchor=False))
-                checked = self._check(image, box, p)
+                    return TrackResult(p, detected=False, support=self._support(contrasts, anchor=False))
+                checked = self._check(image, box, p, contrasts)
                 if checked is not None:
                     return checked
         return self._start(image)
 
-    def _check(self, image: np.ndarray, box: np.ndarray, p: np.ndarray) -> TrackResult | None:
+    def _check(self, image: np.ndarray, box: np.ndarray, p: np.ndarray, contrasts: np.ndarray
+               ) -> TrackResult | None:
         """Compare the tracked shape ``p`` with a fresh detection on a crop; None when no face is there."""
         self._since_check = 0
         fresh_box = self._detect_in_crop(image, box)
@@ -310,9 +318,10 @@ class LandmarkTracker:
         if offset < self.same_box:
             self._alert = False
             self.previous = p
-            return TrackResult(p, detected=False, checked=True, support=self._support(image, p, anchor=True))
+            return TrackResult(p, detected=False, checked=True, support=self._support(contrasts, anchor=True))
         q = self.detector.landmarks(image, fresh_box, self.previous)
-        if not self._plausible(q, image, tracked=True):
+        fresh_contrasts = self._plausible(q, image, tracked=True)
+        if fresh_contrasts is None:
             return None
         agreement = inner_nme(p, q)
         self._learn(fresh_box, q)
@@ -320,10 +329,10 @@ class LandmarkTracker:
         self._alert = reanchor
         if reanchor:
             self.n_reanchors += 1
-            p = q
+            p, contrasts = q, fresh_contrasts
         self.previous = p
         return TrackResult(p, detected=False, checked=True, agreement=agreement, reanchored=reanchor,
-                           support=self._support(image, p, anchor=True))
+                           support=self._support(contrasts, anchor=True))
 
     def _start(self, image: np.ndarray) -> TrackResult:
         """Detect on the whole frame and start a new track."""
@@ -333,14 +342,15 @@ class LandmarkTracker:
             self.previous = None
             return TrackResult(None, False, "no face detected")
         p = self.detector.landmarks(image, box)
-        if not self._plausible(p, image, tracked=False):
+        contrasts = self._plausible(p, image, tracked=False)
+        if contrasts is None:
             self.previous = None
             return TrackResult(None, True, "detected face has an implausible landmark shape")
         self._learn(box, p)
         self.previous = p
-        self._contrast = self._box_contrast(image, p)
+        self._contrast = contrasts[0]
         self._parts_ref = None
-        return TrackResult(p, detected=True, checked=True, agreement=0.0, support=self._support(image, p, anchor=True))
+        return TrackResult(p, detected=True, checked=True, agreement=0.0, support=self._support(contrasts, anchor=True))
 
 
 def reference_shape(model) -> np.ndarray:
