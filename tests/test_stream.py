@@ -162,3 +162,29 @@ def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
         with pytest.raises(InputFileError, match="camera:0"):
             CameraStream(0)
         assert main(["stream", "--edit", str(path), "--input", "camera:0"]) == 2
+
+
+def test_a_covered_face_passes_through_the_stream_unedited(model, d18_edit):
+    """d18 with the lower half of the face covered on frames 20-22: those frames come out as they went in."""
+    from workbench.stream.pipeline import StreamEditor, StreamSettings
+
+    edit, _ = d18_edit
+    frames = _frames(D18, 30)
+    ed = StreamEditor(model, edit, (480, 480), StreamSettings(report_every=0))
+    out = []
+    for t, f in enumerate(frames):
+        if t in (20, 21, 22):
+            p = ed._last_points
+            x0, x1 = int(p[:, 0].min()) - 10, int(p[:, 0].max()) + 10
+            y0, y1 = int(p[30, 1]), int(p[:, 1].max()) + 15
+            f = f.copy()
+            f[y0:y1, x0:x1] = f[y0:y1, x0:x1].mean((0, 1)).astype(np.uint8)
+            frames[t] = f
+        a = ed.analyse(f)
+        out.append((ed.compose(a), a))
+    for t, (res, a) in enumerate(out):
+        if t in (20, 21, 22):
+            assert not res.face and "landmark confidence" in res.reason, (t, res.reason)
+            assert np.array_equal(res.image, frames[t])
+        elif t < 19 or t > 24:
+            assert res.face and a.confidence >= 0.3, (t, a.confidence)

@@ -35,8 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from workbench.fitting.landmarks import (INNER, LandmarkTracker, confidence_terms, landmark_confidence,
-                                         nonrigid_motion, reference_shape, track_frames)
+from workbench.fitting.landmarks import INNER, confidence_terms, nonrigid_motion, reference_shape, track_frames
 from workbench.model.landmarks import interocular, normalised_error, read_pts
 
 OFF = 0.05  # inner NME over which a frame counts as off
@@ -125,7 +124,7 @@ def contact_sheet(frames: list, overlays: list, path: Path, *, indices=None, col
         for L, col in reversed(overlays):
             if np.isfinite(L[t]).all():
                 for q in np.round(L[t]).astype(int):
-                    cv2.circle(img, tuple(q), max(1, int(r / 90)), col, -1, cv2.LINE_AA)
+                    cv2.circle(img, tuple(q), max(2, int(r / 40)), col, -1, cv2.LINE_AA)
         x0, y0 = np.maximum((c - r).astype(int), 0)
         crop = img[y0:int(c[1] + r), x0:int(c[0] + r)]
         tile = cv2.resize(crop, (width, width), interpolation=cv2.INTER_AREA) if crop.size else \
@@ -141,15 +140,20 @@ def contact_sheet(frames: list, overlays: list, path: Path, *, indices=None, col
     cv2.imwrite(str(path), np.vstack(rows), [cv2.IMWRITE_JPEG_QUALITY, 85])
 
 
-def timed_track(frames: list, detector, model) -> tuple:
-    """(LandmarkTrack, floor ms): tracking, and one landmark call per frame on the tracked boxes."""
-    track = track_frames(enumerate(frames), len(frames), detector, model)
-    boxes = [(p.min(0), p.max(0)) for p in track.landmarks if np.isfinite(p).all()]
-    t0 = time.perf_counter()
-    for (lo, hi), f in zip(boxes, frames):
-        detector.landmarks(f, np.r_[lo, hi])
-    floor = 1000 * (time.perf_counter() - t0) / max(len(boxes), 1)
-    return track, floor
+def timed_track(frames: list, detector, model, repeats: int = 3) -> tuple:
+    """(LandmarkTrack, ms per frame, floor ms): the fastest of ``repeats`` trackings, and beside it, the
+    fastest of ``repeats`` runs of one landmark call per frame on the tracked boxes (the least any
+    tracker built on this detector pays)."""
+    best, floor = float("inf"), float("inf")
+    for _ in range(repeats):
+        track = track_frames(enumerate(frames), len(frames), detector, model)
+        best = min(best, 1000 * track.seconds / len(frames))
+        boxes = [(t, p.min(0), p.max(0)) for t, p in enumerate(track.landmarks) if np.isfinite(p).all()]
+        t0 = time.perf_counter()
+        for t, lo, hi in boxes:
+            detector.landmarks(frames[t], np.r_[lo, hi])
+        floor = min(floor, 1000 * (time.perf_counter() - t0) / max(len(boxes), 1))
+    return track, best, floor
 
 
 def run(args) -> int:
@@ -183,13 +187,13 @@ def run(args) -> int:
             fresh[n] = F
         row = {"frames": len(frames), "size": [src.width, src.height]}
         for n, d in detectors.items():
-            track, floor = timed_track(frames, d, model)
+            track, ms, floor = timed_track(frames, d, model, args.repeats)
             L = track.landmarks
             err = normalised_error(L, fresh[n], INNER)
             r = {"vs_fresh": _stats(err),
                  "vs_other_fresh": {m: _stats(normalised_error(L, fresh[m], INNER)) for m in fresh if m != n},
                  "reanchors": track.n_reanchors, "detections": track.n_detections,
-                 "ms_per_frame": 1000 * track.seconds / len(frames), "floor_ms_per_frame": floor,
+                 "ms_per_frame": ms, "floor_ms_per_frame": floor,
                  "still_jitter": still_jitter(L)}
             # Who is wrong where tracked and fresh disagree: the other detector's fresh result decides.
             others = [m for m in fresh if m != n]
@@ -203,9 +207,10 @@ def run(args) -> int:
                                       "vs_judge_tracked": _stats(d_tr), "vs_judge_fresh": _stats(d_fr)}
                 # Tracked green, own fresh detection red, the other detector's fresh result blue.
                 contact_sheet(frames, [(L, (0, 255, 0)), (fresh[n], (0, 0, 255)), (fresh[others[0]], (255, 0, 0))],
-                              out / f"{clip.stem}_{n}_disagreements.jpg", indices=off[:18])
-            terms = confidence_terms(L, track.valid, track.checked, track.agreement, track.reanchored, ref)
-            conf = landmark_confidence(L, track.valid, track.checked, track.agreement, track.reanchored, ref)
+                              out / f"{clip.stem}_{n}_disagreements.jpg", indices=off[:12], cols=4, width=300)
+            terms = confidence_terms(L, track.valid, track.checked, track.agreement, track.reanchored, ref,
+                                     track.support)
+            conf = track.confidence
             ok = np.isfinite(err)
             bad = err > OFF
             r["confidence"] = {
@@ -228,7 +233,8 @@ def run(args) -> int:
 def _print_clip(name: str, row: dict, names: list) -> None:
     print(f"\n{name} ({row['frames']} frames, {row['size'][0]}x{row['size'][1]})")
     print(f"  {'detector':10s} {'vs own fresh: median':>21s} {'p90':>6s} {'>0.05':>6s}  {'vs other':>8s}"
-          f" {'re-anch':>7s} {'ms/fr':>6s} {'floor':>6s} {'jitter':>7s}  conf AUC (motion/shape/agree/all)  flagged")
+          f" {'re-anch':>7s} {'ms/fr':>6s} {'floor':>6s} {'jitter':>7s}  conf AUC (motion/shape/cover/agree/all)"
+          f"  flagged")
     for n in names:
         r = row[n]
         v = r["vs_fresh"]
@@ -237,7 +243,7 @@ def _print_clip(name: str, row: dict, names: list) -> None:
         print(f"  {n:10s} {v.get('median', float('nan')):21.4f} {v.get('p90', float('nan')):6.3f} "
               f"{100 * v.get('off_share', float('nan')):5.1f}%  {other.get('median', float('nan')):8.4f} "
               f"{r['reanchors']:7d} {r['ms_per_frame']:6.2f} {r['floor_ms_per_frame']:6.2f} {r['still_jitter']:7.4f}"
-              f"  {a['motion']:.2f}/{a['shape']:.2f}/{a['agreement']:.2f}/{a['confidence']:.2f}"
+              f"  {a['motion']:.2f}/{a['shape']:.2f}/{a['cover']:.2f}/{a['agreement']:.2f}/{a['confidence']:.2f}"
               f"  {r['confidence']['flagged']} ({r['confidence']['flagged_and_off']} off)")
         if "disagreements" in r:
             d = r["disagreements"]
@@ -248,5 +254,6 @@ def _print_clip(name: str, row: dict, names: list) -> None:
 def _print_gt(gt: dict, names: list) -> None:
     print("\nground truth (human-annotated; inner-51 / all-68 NME, outer-eye-corner distance)")
     for img, row in gt.items():
-        cells = [("missed" if row[n] is None else f"{row[n]['inner']:.4f} / {row[n]['all']:.4f}") for n in names]
+        cells = [("missed" if row[n] is None else "a wrong box" if row[n]["inner"] > 0.5 else
+                  f"{row[n]['inner']:.4f} / {row[n]['all']:.4f}") for n in names]
         print(f"  {img:20s} " + "   ".join(f"{n}: {c:17s}" for n, c in zip(names, cells)))

@@ -81,6 +81,7 @@ def add_commands(sub) -> None:
     tr.add_argument("--detectors", nargs="+", help="detector plugins (default: every installed one)")
     tr.add_argument("--every", type=int, default=1, help="fresh detection on every N-th frame (default 1)")
     tr.add_argument("--threshold", type=float, default=0.3, help="confidence below which a frame is flagged")
+    tr.add_argument("--repeats", type=int, default=3, help="timed trackings per clip and detector (the fastest counts)")
     tr.set_defaults(func=_bench_track)
     rt = bsub.add_parser("runtime", help="the paper's runtime table (Table 2): per-step ms and FPS at 360p-1080p, "
                                          "streaming pipeline, floors and peers")

@@ -275,7 +275,7 @@ class StreamEditor:
         t0 = time.perf_counter()
         tr = self.tracker.update(frame)
         gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        conf = self._confidence(tr.points)
+        conf = self._confidence(tr)
         t1 = time.perf_counter()
         ms["landmarks"] = 1000 * (t1 - t0)
         if tr.points is None:
@@ -289,15 +289,17 @@ class StreamEditor:
         ms["fit"] = 1000 * (time.perf_counter() - t1)
         return FrameAnalysis(frame, gray, tr.points, fit, X, X_hat, ms, confidence=conf)
 
-    def _confidence(self, points) -> float:
-        """Causal landmark confidence of this frame against the last one (0 without a face)."""
+    def _confidence(self, tr) -> float:
+        """Causal landmark confidence of a :class:`TrackResult` against the last frame's (0 without a face)."""
         from workbench.fitting.landmarks import confidence_from, nonrigid_motion, shape_residual
 
+        points = tr.points
         last, self._last_points = self._last_points, points
         if points is None:
             return 0.0
         motion = 0.0 if last is None else float(nonrigid_motion(np.stack([last, points]), causal=True)[1])
-        return float(confidence_from(motion, shape_residual(points, self.tracker.reference), causal=True))
+        return float(confidence_from(motion, shape_residual(points, self.tracker.reference), tr.support,
+                                     causal=True))
 
     def compose(self, a: "FrameAnalysis") -> FrameResult:
         """Stage 2 of a frame: mean isomap upkeep, background warp, rendering (renderer and anchor state)."""
