@@ -20,11 +20,11 @@ def test_d18_every_frame_fitted_within_target(model, d18_fit):
 
 
 def test_d18_tracking_rarely_detects(d18_fit):
-    # The HOG detector runs at the first frame and for the crop checks every 4 frames only; on this easy
+    # The HOG detector runs at the first frame and for the crop checks every 6 frames only; on this easy
     # clip no check disagrees with the track, and every frame is trusted.
     _, track = d18_fit
     assert track.valid.all()
-    assert track.n_detections <= 216 // 4 + 3
+    assert track.n_detections <= 216 // 6 + 3
     assert track.n_reanchors == 0
     assert track.confidence.min() > 0.5
 

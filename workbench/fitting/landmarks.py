@@ -157,7 +157,7 @@ class LandmarkTracker:
     """
 
     def __init__(self, detector: LandmarkDetector, reference: np.ndarray, *, detect_size: int = 640,
-                 max_residual: float = 0.25, verify_every: int = 4, reanchor_nme: float = 0.03,
+                 max_residual: float = 0.25, verify_every: int = 6, reanchor_nme: float = 0.03,
                  jump_nme: float = 0.05, same_box: float = 0.08, crop_size: int = 140,
                  min_contrast: float = 0.4):
         self.detector = detector
