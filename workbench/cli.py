@@ -51,6 +51,11 @@ def cmd_fit(args) -> int:
     print(f"mean reprojection error (inner landmarks): {s['reprojection_px']:.2f} px = "
           f"{s['reprojection_nme']:.4f} of the outer-eye-corner distance")
     print(f"focal length: {s['focal_px']:.1f} px   identity fit: {s['identity_s']:.2f} s")
+    far = s["identity_norm"] > s["identity_bound"] or s["identity_max_sigma"] > 3.0
+    print(f"identity: |u| {s['identity_norm']:.1f} standard deviations (typical {s['identity_bound'] / 1.5:.1f}, "
+          f"bound {s['identity_bound']:.1f}); largest vertex deviation {s['identity_max_sigma']:.1f} sd"
+          + ("  -- outside the model's plausible range: the 3D face is not to be trusted (docs/fitting.md)"
+             if far else ""))
     print(confidence_report(perf, track))
     print(f"time per frame: tracking {s['tracking_ms_per_frame']:.2f} ms + fitting {s['fit_ms_per_frame']:.2f} ms")
     return 0

@@ -102,6 +102,88 @@ def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still
     return out
 
 
+#: Rendered synthetic videos the 3D table reports on: (seed, texture photo under ../shared/data).
+REPORT_CASES = ((21, "faces/eos_300w/image_0010.png"), (22, "portraits/face_recognition_obama.jpg"),
+                (23, "portraits/face_recognition_biden.jpg"), (24, "faces/eos_300w/image_0010.png"),
+                (25, "portraits/face_recognition_obama.jpg"), (26, "portraits/face_recognition_biden.jpg"))
+#: Rendered videos for choosing weights (never reported as results): other seeds, another texture too.
+TUNING_CASES = ((4, "faces/eos_300w/image_0010.png"), (7, "portraits/face_recognition_obama.jpg"),
+                (11, "portraits/3ddfa_v2_JianzhuGuo.jpg"))
+
+
+def rendered_table(model: FaceModel, peer=None, cases=REPORT_CASES, *, options=None) -> list:
+    """:func:`workbench.evaluate.fit3d.rendered_case` for each (seed, texture) (90 frames, yaw up to 40 deg)."""
+    from workbench.evaluate.fit3d import rendered_case
+
+    basis = expression_basis(model, "extended")
+    data = shared_dir() / "data"
+    return [rendered_case(model, basis, seed=seed, texture=data / tex, peer=peer, options=options)
+            for seed, tex in cases]
+
+
+def real_clips_3d(model: FaceModel, peer=None) -> list:
+    """Per clip in ../shared/data/videos: |u|, the largest vertex deviation in sigma, the two halves'
+    agreement, inner and jaw NME (ours), eos per frame on every 5th frame: inner NME and |u| (eos has no
+    vertex for the sliding jaw points, so no jaw NME)."""
+    from workbench.evaluate.fit3d import halves_agreement, plausibility
+    from workbench.fitting.pipeline import fit_file
+    from workbench.model.landmarks import JAW
+
+    basis = expression_basis(model, "extended")
+    rows = []
+    for clip in sorted((shared_dir() / "data" / "videos").glob("*.mp4")):
+        result, track = fit_file(clip, model=model)
+        perf = result.performance
+        row = {"clip": clip.name, "frames": int(perf.n_frames), **plausibility(model, perf.identity),
+               "halves_mm": halves_agreement(model, basis, track, perf.image_size)["mean_mm"],
+               "nme_inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
+                                                              model.inner_landmarks))),
+               "nme_jaw": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks, JAW)))}
+        if peer is not None:
+            idx = np.flatnonzero(perf.valid)[::5]
+            fits = [peer.fit(perf.landmarks[t], perf.image_size) for t in idx]
+            fl = np.array([f.fitted_landmarks for f in fits])
+            row["nme_inner_eos"] = float(np.nanmean(normalised_error(fl, perf.landmarks[idx], model.inner_landmarks)))
+            row["u_norm_eos"] = float(np.mean([np.linalg.norm(f.identity) for f in fits]))
+        rows.append(row)
+    return rows
+
+
+def _print_3d(rows: list, clips: list) -> None:
+    print("\n== 3D: rendered synthetic videos (90 frames, yaw up to 40 deg), tracked by dlib, then fitted ==")
+    print("identity error after similarity alignment, mm: mean / p95 (scale the fit needed)")
+    print(f"{'seed':>4s} {'texture':28s} {'ours':>18s} {'mean face':>18s} {'eos per frame':>18s} "
+          f"{'eos averaged':>18s} {'rot med/p90':>12s} {'eos':>12s} {'focal':>7s} {'|u|':>5s}")
+    cell = lambda e: f"{e['mean_mm']:5.2f}/{e['p95_mm']:5.2f} ({e['scale']:.3f})"  # noqa: E731
+    dash = f"{'-':>18s}"
+    for r in rows:
+        eos = r.get("eos_per_frame"), r.get("eos_averaged"), r.get("rotation_deg_eos")
+        print(f"{r['seed']:4d} {r['texture']:28s} {cell(r['ours']):>18s} {cell(r['mean_face']):>18s} "
+              f"{cell(eos[0]) if eos[0] else dash:>18s} {cell(eos[1]) if eos[1] else dash:>18s} "
+              f"{r['rotation_deg']['median']:5.2f}/{r['rotation_deg']['p90']:5.2f} "
+              + (f"{eos[2]['median']:5.2f}/{eos[2]['p90']:5.2f}" if eos[2] else f"{'-':>11s}")
+              + f" {100 * r['focal_error']:+6.1f}% {r['plausibility']['norm']:5.1f}")
+    ours = np.mean([r["ours"]["mean_mm"] for r in rows])
+    mean = np.mean([r["mean_face"]["mean_mm"] for r in rows])
+    line = f"mean over videos: ours {ours:.2f} mm, mean face {mean:.2f} mm (ratio {ours / mean:.2f}; target <= 0.7)"
+    if all("eos_per_frame" in r for r in rows):
+        eos = np.mean([r["eos_per_frame"]["mean_mm"] for r in rows])
+        line += f", eos per frame {eos:.2f} mm (ratio {ours / eos:.2f}; target <= 0.7)"
+    print(line)
+    print("targets: never worse than the mean face; scale within 3 %; rotation median <= 2, p90 <= 5 deg, below "
+          "eos; focal within 5 %")
+    print("\n== 3D: real clips (one identity per video) ==")
+    print(f"{'clip':24s} {'frames':>6s} {'|u|':>6s} {'bound':>6s} {'>3sd':>5s} {'max vertex sd':>13s} "
+          f"{'halves mm':>9s} {'NME inner':>9s} {'eos':>7s} {'jaw':>7s} {'eos |u|':>7s}")
+    for c in clips:
+        e = lambda k: f"{c[k]:7.4f}" if k in c else "      -"  # noqa: E731
+        print(f"{c['clip']:24s} {c['frames']:6d} {c['norm']:6.1f} {c['bound']:6.1f} {c['beyond_3sigma']:5d} "
+              f"{c['max_vertex_sigma']:13.1f} {c['halves_mm']:9.2f} {c['nme_inner']:9.4f} {e('nme_inner_eos')} "
+              f"{c['nme_jaw']:7.4f} {e('u_norm_eos')}")
+    print("targets: |u| <= 1.5 sqrt(K); no vertex beyond 3 sd; halves within 1.0 mm on d13 and d18; inner NME on "
+          "d18 <= 0.025 and below eos on every clip")
+
+
 def _jitter(lms: np.ndarray, model: FaceModel) -> float:
     """Mean frame-to-frame motion (px) of the inner landmarks of (T, 68, 2) points."""
     d = np.linalg.norm(np.diff(lms[:, model.inner_landmarks], axis=0), axis=-1)
@@ -172,6 +254,9 @@ def run(args) -> int:
     if peer is not None:
         ratio = np.mean([r["identity_error_mm"] / r["identity_error_mm_eos"] for r in rows])
         print(f"mean identity-error ratio ours/eos {ratio:.2f} (target <= 0.5); rotation target < 2 deg median")
+
+    if not args.no_3d:
+        _print_3d(rendered_table(model, peer), real_clips_3d(model, peer))
 
     print("\n== speed, ms per frame (d18 rescaled and padded to 16:9; identity known) ==")
     print(f"{'size':>10s} {'tracking':>9s} {'fit':>7s} {'total':>7s} {'paper':>7s} {'ratio':>6s} {'eos':>7s}")

@@ -18,12 +18,14 @@ from workbench.model.sfm import FaceModel
 @dataclass
 class EosFrame:
     """One eos fit. ``fitted_landmarks`` (68, 2) (NaN where no fixed vertex), ``vertices`` (N, 3)
-    neutral identity mesh, ``rotation`` (3, 3) model-to-camera in OpenCV axes, ``seconds``."""
+    neutral identity mesh, ``rotation`` (3, 3) model-to-camera in OpenCV axes, ``seconds``, ``identity``
+    (K,) shape coefficients."""
 
     fitted_landmarks: np.ndarray
     identity_vertices: np.ndarray
     rotation: np.ndarray
     seconds: float
+    identity: np.ndarray | None = None  # (K,) shape coefficients, standard deviations
 
 
 class EosPeer:
@@ -75,7 +77,7 @@ class EosPeer:
         R = np.diag([1.0, -1.0, -1.0]) @ np.asarray(pose.get_rotation_matrix()
                                                     if hasattr(pose, "get_rotation_matrix")
                                                     else _quat_to_matrix(pose.get_rotation()), dtype=np.float64)
-        return EosFrame(fitted, identity, R, seconds)
+        return EosFrame(fitted, identity, R, seconds, np.asarray(shape_coeffs, dtype=np.float64))
 
 
 def _quat_to_matrix(q) -> np.ndarray:

@@ -378,6 +378,7 @@ def make_synthetic(
     texture=None,
     still_frames: int = 0,
     noise_px: float = 0.0,
+    pose_limits=POSE_LIMITS,
 ) -> Synthetic:
     """Generate a synthetic performance with known ground truth.
 
@@ -402,6 +403,8 @@ def make_synthetic(
         motion eases in over :data:`EASE_FRAMES` frames after them.
     noise_px : float
         Standard deviation (pixels) of the noise of ``noisy_landmarks``.
+    pose_limits : (3,) float
+        Largest |yaw|, |pitch|, |roll| in degrees (default :data:`POSE_LIMITS`).
 
     Returns
     -------
@@ -437,7 +440,8 @@ def make_synthetic(
     expression[:, idx] = (amp[:, None] * sig * env[None, :]).T
     expression = np.clip(expression, basis.lower, basis.upper)
 
-    angles = POSE_LIMITS[:, None] * _smooth_signals(rng, 3, tau, (40.0, 120.0)) * env[None, :]
+    limits = np.asarray(pose_limits, dtype=np.float64)
+    angles = limits[:, None] * _smooth_signals(rng, 3, tau, (40.0, 120.0)) * env[None, :]
     R = np.stack([_head_rotation(*a) for a in angles.T])
     # Depth that makes the identity mesh FACE_HEIGHT_FRACTION of the frame height.
     Z = focal * np.ptp(I[:, 1]) / (FACE_HEIGHT_FRACTION * h)
@@ -456,7 +460,7 @@ def make_synthetic(
     meta = dict(format=FORMAT, version=FORMAT_VERSION, software=__version__, model=model.name,
                 model_checksum=model.checksum, expression_basis=basis.name, expression_names=list(basis.names),
                 n_frames=T, image_size=[w, h], fps=FPS, seed=int(seed), still_frames=int(still_frames),
-                noise_px=float(noise_px), texture=source, identity_sigma=IDENTITY_SIGMA,
+                noise_px=float(noise_px), pose_limits=limits.tolist(), texture=source, identity_sigma=IDENTITY_SIGMA,
                 face_height_fraction=FACE_HEIGHT_FRACTION, pivot=PIVOT.tolist(), supersample=SUPERSAMPLE,
                 landmark_definition="SFM mapping; 60/64 = 48/54 vertices; jaw: outline points by arc length")
     syn = Synthetic(identity=u, expression=expression, rotation=R, translation=translation, focal=float(focal),

@@ -48,6 +48,35 @@ class FitOptions:
     identity_iterations: int = 12
 
 
+def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
+    """How far an identity lies from the model's prior.
+
+    Parameters
+    ----------
+    model : FaceModel
+    u : (K,) float
+        Identity coefficients, in standard deviations.
+
+    Returns
+    -------
+    dict
+        ``norm``: |u| (sqrt(K) is typical); ``bound``: 1.5 sqrt(K);
+        ``beyond_3sigma``: coefficients with |u_k| > 3; ``max_vertex_sigma``:
+        the largest deviation of a vertex from the mean face, in that
+        vertex's own standard deviation along the deviation's direction (the
+        model's 3-sigma envelope is 3).
+    """
+    u = np.asarray(u, dtype=np.float64)
+    K = len(u)
+    B = model.identity_basis[:K]  # (K, N, 3): one standard deviation each
+    dev = np.tensordot(u, B, axes=1)
+    length = np.linalg.norm(dev, axis=1)
+    n = dev / np.maximum(length, 1e-12)[:, None]
+    sd = np.sqrt((np.einsum("knd,nd->kn", B, n) ** 2).sum(0))
+    return {"norm": float(np.linalg.norm(u)), "bound": 1.5 * float(np.sqrt(K)),
+            "beyond_3sigma": int(np.sum(np.abs(u) > 3)), "max_vertex_sigma": float((length / np.maximum(sd, 1e-9)).max())}
+
+
 def _pnp_state(model: FaceModel, lm: np.ndarray, f: float, c: np.ndarray, E: int) -> FrameState:
     """Pose of the mean face from the fixed inner landmarks (EPnP, then LM refinement)."""
     idx = model.inner_landmarks
@@ -310,6 +339,7 @@ def fit_landmarks(
         model=model.name, model_checksum=model.checksum, expression_basis=basis.name,
         expression_names=list(basis.names), keyframes=[int(k) for k in keys],
         weights=W.__dict__, identity_cost=float(key_cost),
+        identity_max_sigma=identity_plausibility(model, u)["max_vertex_sigma"],
     )
     perf = Performance(
         landmarks=lms, fitted_landmarks=fitted, valid=valid, identity=u, expression=ex, rotation=R,

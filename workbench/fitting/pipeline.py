@@ -109,6 +109,9 @@ def summary(perf, timings: dict) -> dict:
         "confidence_percentiles": {str(q): float(np.percentile(conf, q)) if conf.size else float("nan")
                                    for q in (5, 25, 50)},
         "confidence_threshold": perf.confidence_threshold,
+        "identity_norm": float(np.linalg.norm(perf.identity)),
+        "identity_bound": 1.5 * float(np.sqrt(len(perf.identity))),
+        "identity_max_sigma": float(perf.meta.get("identity_max_sigma", float("nan"))),
         "tracking_ms_per_frame": 1000 * timings.get("tracking", 0.0) / max(perf.n_frames, 1),
         "fit_ms_per_frame": timings.get("per_frame_ms", float("nan")),
         "identity_s": timings.get("identity", float("nan")),

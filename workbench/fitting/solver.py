@@ -46,6 +46,8 @@ class FitWeights:
     #: Prior on log focal length (mm^2 per log-unit^2) towards ``focal_prior_factor`` x the image's longer side.
     focal: float = 20.0
     focal_prior_factor: float = 1.0
+    #: The identity and focal priors are per frame of a joint fit (multiplied by the keyframe count).
+    per_frame_priors: bool = False
 
 
 def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -219,6 +221,10 @@ def gauss_newton(
     E = lmodel.basis.size
     lo, hi = lmodel.basis.lower, lmodel.basis.upper
     K = len(u) if fit_identity else 0
+    # The shared unknowns' priors count once per frame fitted jointly: the frames share one
+    # detector's bias, which does not average out, so more keyframes must not drown the prior.
+    n_shared = len(states) if weights.per_frame_priors else 1
+    lam_u, lam_f = weights.identity * n_shared, weights.focal * n_shared
     Ks = K + int(fit_focal)  # shared unknowns: identity, then log focal
     log_f0 = np.log(focal_prior) if focal_prior else np.log(f)
     npf = 6 + E
@@ -284,9 +290,9 @@ def gauss_newton(
                     J[:, :, npf + K] = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - c) * w)
                 blocks.append(J.reshape(2 * m, npf + Ks))
         if fit_identity:
-            total += weights.identity * (uu @ uu)
+            total += lam_u * (uu @ uu)
         if fit_focal:
-            total += weights.focal * (np.log(f) - log_f0) ** 2
+            total += lam_f * (np.log(f) - log_f0) ** 2
         return total, rs, blocks
 
     for it in range(iterations):
@@ -296,8 +302,8 @@ def gauss_newton(
         cost, rs, blocks = residuals(states, u, f, True)
         # Normal equations in blocks: A_i (per frame), B_i (frame-identity), C (identity).
         A, B, g_f = [], [], []
-        C = np.diag(np.r_[np.full(K, weights.identity), [weights.focal] * fit_focal]) if Ks else None
-        g_u = np.r_[weights.identity * u, [weights.focal * (np.log(f) - log_f0)] * fit_focal] if Ks else None
+        C = np.diag(np.r_[np.full(K, lam_u), [lam_f] * fit_focal]) if Ks else None
+        g_u = np.r_[lam_u * u, [lam_f * (np.log(f) - log_f0)] * fit_focal] if Ks else None
         for i, (r, J) in enumerate(zip(rs, blocks)):
             s = states[i]
             Jf, Ju = J[:, :npf], J[:, npf:]

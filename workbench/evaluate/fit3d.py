@@ -1,0 +1,147 @@
+"""The fit judged in 3D: identity error against known truth, plausibility and consistency on real clips.
+
+* :func:`similarity_align` / :func:`identity_error`: a fitted neutral face
+  against the true one after the best similarity (rotation, translation,
+  scale), as a face scanned at an unknown distance would be compared;
+* :func:`rendered_case`: a synthetic video *rendered* with a real face's
+  texture and head turns, tracked by the shipped detector (not given exact
+  projections), fitted, and compared with the truth; beside it the unfitted
+  mean face, eos per frame and eos's per-frame identities averaged;
+* :func:`plausibility`: |u| and the largest deviation of a fitted identity
+  in the model's own standard deviations;
+* :func:`halves_agreement`: the identities fitted from two disjoint halves of
+  one video, compared after alignment.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core.camera import rotation_angle
+
+
+def similarity_align(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, float]:
+    """``X`` (N, 3) moved onto ``Y`` (N, 3) by the least-squares similarity (Umeyama 1991).
+
+    Returns
+    -------
+    aligned : (N, 3) float
+        ``s R X + t``.
+    scale : float
+        ``s``: how much ``X`` had to be enlarged (> 1: ``X`` is too small).
+    """
+    mx, my = X.mean(0), Y.mean(0)
+    A, B = X - mx, Y - my
+    U, S, Vt = np.linalg.svd(B.T @ A / len(X))
+    d = np.sign(np.linalg.det(U @ Vt))
+    D = np.diag([1.0, 1.0, d])
+    R = U @ D @ Vt
+    s = float(np.trace(np.diag(S) @ D) / (A**2).sum(1).mean())
+    return s * A @ R.T + my, s
+
+
+def identity_error(fitted: np.ndarray, truth: np.ndarray) -> dict:
+    """Per-vertex distance (mm) of ``fitted`` to ``truth`` after :func:`similarity_align`.
+
+    Returns
+    -------
+    dict
+        ``mean_mm``, ``p95_mm``, ``scale`` (the factor the fit needed).
+    """
+    aligned, s = similarity_align(fitted, truth)
+    d = np.linalg.norm(aligned - truth, axis=1)
+    return {"mean_mm": float(d.mean()), "p95_mm": float(np.percentile(d, 95)), "scale": s}
+
+
+def plausibility(model, u: np.ndarray) -> dict:
+    """:func:`workbench.fitting.fit.identity_plausibility` (kept here under the bench's name)."""
+    from workbench.fitting.fit import identity_plausibility
+
+    return identity_plausibility(model, u)
+
+
+def halves_agreement(model, basis, track, image_size, *, options=None) -> dict:
+    """Identity error between fits of the first and the second half of a landmark track.
+
+    Parameters
+    ----------
+    track : LandmarkTrack
+    image_size : (2,) int
+    """
+    from workbench.fitting.fit import FitOptions, fit_landmarks
+
+    options = options or FitOptions()
+    T = len(track.valid)
+    meshes = []
+    for a, b in ((0, T // 2), (T // 2, T)):
+        conf = None if track.confidence is None else track.confidence[a:b]
+        perf = fit_landmarks(model, basis, track.landmarks[a:b], track.valid[a:b], image_size, options=options,
+                             confidence=conf).performance
+        meshes.append(perf.identity_vertices)
+    return identity_error(meshes[0], meshes[1])
+
+
+def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: float = 40.0,
+                  size: tuple = (480, 480), peer=None, options=None, workdir=None) -> dict:
+    """Render, track with the shipped detector, fit, and compare with the truth.
+
+    Parameters
+    ----------
+    texture : path-like
+        A real face photo (its fitted isomap textures the synthetic face).
+    yaw : float
+        Largest |yaw| of the head turns, degrees (pitch 10, roll 5).
+    peer : EosPeer, optional
+        Adds eos per frame (mean of the frames' identity errors) and eos's per-frame identities averaged.
+    options : FitOptions, optional
+
+    Returns
+    -------
+    dict
+        ``ours``, ``mean_face``, ``eos_per_frame``, ``eos_averaged``: identity errors
+        (:func:`identity_error`); ``rotation_deg`` (median, p90) for ours and eos;
+        ``focal_error`` (relative); ``nme`` (inner, jaw) of ours against the tracked landmarks;
+        ``valid`` frames.
+    """
+    from workbench.evaluate.synth import make_synthetic, write_synthetic
+    from workbench.fitting.fit import FitOptions, fit_landmarks
+    from workbench.fitting.landmarks import track_frames
+    from workbench.fitting.pipeline import default_detector
+    from workbench.model.landmarks import JAW, normalised_error
+    from workbench.video.io import open_frames
+
+    options = options or FitOptions()
+    syn = make_synthetic(model, basis, n_frames=n_frames, size=size, seed=seed, texture=str(texture),
+                         pose_limits=(yaw, 10.0, 5.0))
+    truth = model.identity_mesh(syn.identity)
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        video, _ = write_synthetic(syn, tmp)
+        src = open_frames(video)
+        track = track_frames(src.frames(0, src.frame_count), src.frame_count, default_detector(), model)
+    perf = fit_landmarks(model, basis, track.landmarks, track.valid, size, options=options,
+                         confidence=track.confidence).performance
+    v = perf.valid
+    rot = rotation_angle(perf.rotation[v], syn.rotation[v])
+    out = {
+        "seed": seed, "texture": Path(texture).name, "yaw": yaw, "valid": int(v.sum()), "frames": n_frames,
+        "ours": identity_error(perf.identity_vertices, truth),
+        "mean_face": identity_error(model.mean, truth),
+        "rotation_deg": {"median": float(np.median(rot)), "p90": float(np.percentile(rot, 90))},
+        "focal_error": float(perf.focal / syn.focal - 1.0),
+        "nme": {"inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
+                                                           model.inner_landmarks))),
+                "jaw": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks, JAW)))},
+        "plausibility": plausibility(model, perf.identity),
+        "true_yaw_range": float(np.ptp(np.degrees(np.arcsin(np.clip(syn.rotation[:, 0, 2], -1, 1))))),
+    }
+    if peer is not None:
+        fits = [peer.fit(track.landmarks[t], size) for t in np.flatnonzero(v)]
+        errs = [identity_error(f.identity_vertices, truth) for f in fits]
+        out["eos_per_frame"] = {k: float(np.mean([e[k] for e in errs])) for k in errs[0]}
+        out["eos_averaged"] = identity_error(np.mean([f.identity_vertices for f in fits], axis=0), truth)
+        erot = np.array([rotation_angle(f.rotation, R) for f, R in zip(fits, syn.rotation[v])])
+        out["rotation_deg_eos"] = {"median": float(np.median(erot)), "p90": float(np.percentile(erot, 90))}
+    return out
