@@ -223,3 +223,25 @@ def test_weights_with_a_wrong_checksum_are_refused(tmp_path, mediapipe, capsys):
     rc = main(["models", "fetch", "mediapipe", "--dir", str(tmp_path / "elsewhere"), "--wheel",
                str(tmp_path / "face_landmark.tflite")])
     assert rc == 2 and "SHA-256 differs" in capsys.readouterr().err
+
+
+def test_a_plugin_with_the_two_argument_protocol_still_tracks(model):
+    """A detector written before ``previous`` was added: landmarks(image, box) is called without it."""
+    from workbench.fitting.pipeline import default_detector
+
+    inner = default_detector()
+
+    class Old:
+        name = "old"
+
+        def detect(self, image):
+            return inner.detect(image)
+
+        def landmarks(self, image, box):
+            return inner.landmarks(image, box)
+
+    frames = [f for _, f in open_frames(D18).frames(0, 20)]
+    track = track_frames(enumerate(frames), len(frames), Old(), model)
+    ref = track_frames(enumerate(frames), len(frames), inner, model)
+    assert track.valid.all()
+    np.testing.assert_allclose(track.landmarks, ref.landmarks)

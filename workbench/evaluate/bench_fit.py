@@ -125,7 +125,8 @@ def real_clips_3d(model: FaceModel, peer=None) -> list:
     """Per clip in ../shared/data/videos: |u|, the largest vertex deviation in sigma, the two halves'
     agreement, inner and jaw NME (ours), eos per frame on every 5th frame: inner NME and |u| (eos has no
     vertex for the sliding jaw points, so no jaw NME)."""
-    from workbench.evaluate.fit3d import halves_agreement, plausibility
+    from workbench.evaluate.fit3d import halves_agreement
+    from workbench.fitting.fit import identity_plausibility
     from workbench.fitting.pipeline import fit_file
     from workbench.model.landmarks import JAW
 
@@ -134,7 +135,7 @@ def real_clips_3d(model: FaceModel, peer=None) -> list:
     for clip in sorted((shared_dir() / "data" / "videos").glob("*.mp4")):
         result, track = fit_file(clip, model=model)
         perf = result.performance
-        row = {"clip": clip.name, "frames": int(perf.n_frames), **plausibility(model, perf.identity),
+        row = {"clip": clip.name, "frames": int(perf.n_frames), **identity_plausibility(model, perf.identity),
                "halves_mm": halves_agreement(model, basis, track, perf.image_size)["mean_mm"],
                "nme_inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
                                                               model.inner_landmarks))),

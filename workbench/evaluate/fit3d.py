@@ -7,8 +7,9 @@
   texture and head turns, tracked by the shipped detector (not given exact
   projections), fitted, and compared with the truth; beside it the unfitted
   mean face, eos per frame and eos's per-frame identities averaged;
-* :func:`plausibility`: |u| and the largest deviation of a fitted identity
-  in the model's own standard deviations;
+* :func:`workbench.fitting.fit.identity_plausibility` (used here): |u| and
+  the largest deviation of a fitted identity in the model's own standard
+  deviations;
 * :func:`halves_agreement`: the identities fitted from two disjoint halves of
   one video, compared after alignment.
 """
@@ -56,13 +57,6 @@ def identity_error(fitted: np.ndarray, truth: np.ndarray) -> dict:
     return {"mean_mm": float(d.mean()), "p95_mm": float(np.percentile(d, 95)), "scale": s}
 
 
-def plausibility(model, u: np.ndarray) -> dict:
-    """:func:`workbench.fitting.fit.identity_plausibility` (kept here under the bench's name)."""
-    from workbench.fitting.fit import identity_plausibility
-
-    return identity_plausibility(model, u)
-
-
 def halves_agreement(model, basis, track, image_size, *, options=None) -> dict:
     """Identity error between fits of the first and the second half of a landmark track.
 
@@ -107,7 +101,7 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         ``valid`` frames.
     """
     from workbench.evaluate.synth import make_synthetic, write_synthetic
-    from workbench.fitting.fit import FitOptions, fit_landmarks
+    from workbench.fitting.fit import FitOptions, fit_landmarks, identity_plausibility
     from workbench.fitting.landmarks import track_frames
     from workbench.fitting.pipeline import default_detector
     from workbench.model.landmarks import JAW, normalised_error
@@ -134,7 +128,7 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         "nme": {"inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
                                                            model.inner_landmarks))),
                 "jaw": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks, JAW)))},
-        "plausibility": plausibility(model, perf.identity),
+        "plausibility": identity_plausibility(model, perf.identity),
         "true_yaw_range": float(np.ptp(np.degrees(np.arcsin(np.clip(syn.rotation[:, 0, 2], -1, 1))))),
     }
     if peer is not None:

@@ -10,6 +10,7 @@ shape stops looking like a face (:func:`shape_residual`).
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -178,6 +179,17 @@ class LandmarkTracker:
         self._relation: tuple | None = None  # box centre and half-size in the face frame
         self.n_detections = 0
         self.n_reanchors = 0
+        # Plugins written for the two-argument protocol (image, box) keep working.
+        try:
+            self._takes_previous = len(inspect.signature(detector.landmarks).parameters) >= 3
+        except (TypeError, ValueError):
+            self._takes_previous = False
+
+    def _landmarks(self, image: np.ndarray, box: np.ndarray) -> np.ndarray:
+        """The detector's landmarks in ``box``, given the last frame's when the plugin takes them."""
+        if self._takes_previous:
+            return self.detector.landmarks(image, box, self.previous)
+        return self.detector.landmarks(image, box)
 
     def reset(self) -> None:
         """Forget the track (a cut, an undecodable frame): the next frame starts from a detection."""
@@ -291,7 +303,7 @@ class LandmarkTracker:
         """Landmarks of the next frame (``(h, w, 3)`` BGR or ``(h, w)`` grey uint8)."""
         if self.previous is not None:
             box = self._box_from_previous()
-            p = self.detector.landmarks(image, box, self.previous)
+            p = self._landmarks(image, box)
             self._since_check += 1
             contrasts = self._plausible(p, image, tracked=True)
             if contrasts is not None:
@@ -319,7 +331,7 @@ class LandmarkTracker:
             self._alert = False
             self.previous = p
             return TrackResult(p, detected=False, checked=True, support=self._support(contrasts, anchor=True))
-        q = self.detector.landmarks(image, fresh_box, self.previous)
+        q = self._landmarks(image, fresh_box)
         fresh_contrasts = self._plausible(q, image, tracked=True)
         if fresh_contrasts is None:
             return None
