@@ -418,7 +418,9 @@ class StreamSummary:
     edited : int
         Frames with a face, re-rendered.
     passed_through : int
-        Frames without a face, written unedited.
+        Frames written unedited: without a face, or with landmarks not trusted.
+    low_confidence : int
+        Of those, the frames with a face whose landmark confidence was below the threshold.
     seconds : float
         Wall time from the first frame read to the last frame written.
     fps : float
@@ -445,6 +447,7 @@ class StreamSummary:
     dropped: int = 0
     edited: int = 0
     passed_through: int = 0
+    low_confidence: int = 0
     seconds: float = 0.0
     fps: float = 0.0
     ms: dict = field(default_factory=dict)
@@ -628,6 +631,7 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
                 summary.edited += 1
             else:
                 summary.passed_through += 1
+                summary.low_confidence += res.reason.startswith("landmark confidence")
             if index > warmup:
                 for k, v in res.ms.items():
                     times[k].add(v)
@@ -713,7 +717,8 @@ def final_report(s: StreamSummary) -> str:
     busy = cpu.get("total", 0.0) + cpu.get("encoder_process", 0.0)
     split = ", ".join(f"{k} {v:.1f}s" for k, v in cpu.items() if k != "total")
     return (f"stream: {s.frames_in} frames in, {s.frames_out} out, {s.dropped} dropped, {s.edited} edited, "
-            f"{s.passed_through} without a face; {s.fps:.1f} FPS over {s.seconds:.1f} s\n"
+            f"{s.passed_through - s.low_confidence} without a face, {s.low_confidence} with low landmark confidence "
+            f"(unedited); {s.fps:.1f} FPS over {s.seconds:.1f} s\n"
             f"  median ms per frame: {steps}; decode {ms.get('decode', float('nan')):.2f} and encode "
             f"{ms.get('encode', float('nan')):.2f} in their own threads\n"
             f"  CPU: {split} (process + encoder {busy:.1f}s over {s.seconds:.1f}s wall = "
