@@ -32,3 +32,39 @@ def test_identity_plausibility_in_standard_deviations(model):
     assert one["norm"] == 2.0 and 1.0 < one["max_vertex_sigma"] <= 2.0 + 1e-9
     wild = identity_plausibility(model, np.full(63, 4.0))
     assert wild["beyond_3sigma"] == 63 and wild["norm"] > wild["bound"] and wild["max_vertex_sigma"] > 3.0
+
+
+def test_learnt_landmark_offsets_recover_a_known_detector_bias(model):
+    """A 'detector' that marks each inner landmark 2 mm off its SFM vertex (a fixed 3D offset in the model
+    frame): the offsets are learnt back from 40 frames of head turns, and a fit that knows them finds the
+    face again, where a fit that does not bends it."""
+    from types import SimpleNamespace
+
+    from workbench.core.camera import project
+    from workbench.evaluate.fit3d import learn_landmark_offsets
+    from workbench.evaluate.synth import make_synthetic
+    from workbench.fitting.fit import FitOptions, fit_landmarks
+    from workbench.model.expressions import expression_basis
+
+    basis = expression_basis(model, "extended")
+    flat = np.full((64, 64, 3), 128.0, np.float32)
+    syn = make_synthetic(model, basis, n_frames=40, seed=3, texture=flat, pose_limits=(40, 10, 5))
+    L = model.landmark_to_vertex
+    inner = [k for k in range(17, 68) if L[k] >= 0]
+    truth = np.zeros((68, 3))
+    truth[inner] = np.random.default_rng(5).normal(0, 2.0, (len(inner), 3))
+    lms = syn.landmarks.copy()
+    for t in range(syn.n_frames):
+        X = syn.camera_vertices(t)[L[inner]] + truth[inner] @ syn.rotation[t].T
+        lms[t, inner] = project(X, syn.focal, syn.principal_point)
+    track = SimpleNamespace(landmarks=lms, valid=np.ones(syn.n_frames, bool))
+    learnt = learn_landmark_offsets(model, [(syn, track)])
+    assert np.abs(learnt - truth).max() < 0.2  # mm (the depth component is the least certain: 0.1 mm)
+    gt = model.identity_mesh(syn.identity)
+    errs = {}
+    for name, off in (("none", None), ("learnt", learnt)):
+        perf = fit_landmarks(model, basis, lms, track.valid, syn.image_size,
+                             options=FitOptions(landmark_offsets=off)).performance
+        errs[name] = identity_error(perf.identity_vertices, gt)["mean_mm"]
+    print("identity error without / with the offsets:", errs)
+    assert errs["learnt"] < 1.5 < errs["none"]

@@ -150,6 +150,50 @@ def real_clips_3d(model: FaceModel, peer=None) -> list:
     return rows
 
 
+def correspondence_sweep(model: FaceModel, priors=((1.0, 20.0, False), (1.0, 1.0, True), (4.0, 1.0, True))) -> None:
+    """Print the identity prior and the learnt landmark offsets against the 3D error and the real clips.
+
+    Offsets are learnt on :data:`TUNING_CASES` (never on the reported renders); each setting is fitted
+    to the same tracks of :data:`REPORT_CASES` and of d13 and d18.
+    """
+    from workbench.evaluate.fit3d import halves_agreement, learn_landmark_offsets, render_and_track, rendered_case
+    from workbench.fitting.fit import FitOptions, identity_plausibility
+    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.solver import FitWeights
+
+    basis = expression_basis(model, "extended")
+    data = shared_dir() / "data"
+    tuning = [render_and_track(model, basis, seed=sd, texture=data / tx) for sd, tx in TUNING_CASES]
+    offsets = learn_landmark_offsets(model, tuning)
+    norm = np.linalg.norm(offsets, axis=1)[17:]
+    print(f"\n== sweep: identity prior and learnt landmark offsets (offsets: median {np.median(norm):.1f} mm, "
+          f"max {norm.max():.1f} mm, learnt on seeds {[c[0] for c in TUNING_CASES]}) ==")
+    report = [((sd, tx), render_and_track(model, basis, seed=sd, texture=data / tx)) for sd, tx in REPORT_CASES]
+    clips = {}
+    for name in ("liveportrait_d13.mp4", "liveportrait_d18.mp4"):
+        result, track = fit_file(data / "videos" / name, model=model)
+        clips[name] = (track, result.performance.image_size)
+    print(f"{'prior u / f':>12s} {'per kf':>6s} {'offsets':>7s} {'renders id mm (mean face)':>44s} "
+          + " ".join(f"{n[13:16]}: |u| maxsd halves NME" for n in clips))
+    for lam, foc, per in priors:
+        for off in (None, offsets):
+            opt = FitOptions(weights=FitWeights(identity=lam, focal=foc, per_frame_priors=per), landmark_offsets=off)
+            rows = [rendered_case(model, basis, seed=sd, texture=data / tx, options=opt, cached=c)
+                    for (sd, tx), c in report]
+            ids = " ".join(f"{r['ours']['mean_mm']:.2f}" for r in rows)
+            ratio = np.mean([r["ours"]["mean_mm"] / r["mean_face"]["mean_mm"] for r in rows])
+            cells = []
+            for name, (track, size) in clips.items():
+                perf = fit_landmarks(model, basis, track.landmarks, track.valid, size, options=opt,
+                                     confidence=track.confidence).performance
+                p = identity_plausibility(model, perf.identity)
+                h = halves_agreement(model, basis, track, size, options=opt)["mean_mm"]
+                nme = np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks, model.inner_landmarks))
+                cells.append(f"{p['norm']:5.1f} {p['max_vertex_sigma']:5.1f} {h:5.2f} {nme:.4f}")
+            print(f"{lam:5.1f} / {foc:4.1f} {'yes' if per else 'no':>6s} {'learnt' if off is not None else 'none':>7s} "
+                  f"{ids} (x{ratio:.2f} mean face) " + "   ".join(cells))
+
+
 def _print_3d(rows: list, clips: list) -> None:
     print("\n== 3D: rendered synthetic videos (90 frames, yaw up to 40 deg), tracked by dlib, then fitted ==")
     print("identity error after similarity alignment, mm: mean / p95 (scale the fit needed)")
@@ -258,6 +302,8 @@ def run(args) -> int:
 
     if not args.no_3d:
         _print_3d(rendered_table(model, peer), real_clips_3d(model, peer))
+    if args.sweep:
+        correspondence_sweep(model)
 
     print("\n== speed, ms per frame (d18 rescaled and padded to 16:9; identity known) ==")
     print(f"{'size':>10s} {'tracking':>9s} {'fit':>7s} {'total':>7s} {'paper':>7s} {'ratio':>6s} {'eos':>7s}")

@@ -59,6 +59,8 @@ def add_commands(sub) -> None:
     f.add_argument("--frames", type=int, default=120, help="frames per resolution in the speed table")
     f.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="synthetic sequences")
     f.add_argument("--no-3d", action="store_true", help="skip the 3D tables (rendered videos, real clips)")
+    f.add_argument("--sweep", action="store_true", help="also sweep the identity prior and learnt landmark offsets "
+                                                        "(docs/fitting.md, 'The fit in 3D'; about 5 minutes)")
     f.set_defaults(func=_bench_fit)
     s = bsub.add_parser("sketch", help="stroke benchmark: HMM against the two baselines")
     s.add_argument("--every", type=int, default=12, help="use every N-th frame of d18 and d13")

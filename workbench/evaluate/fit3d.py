@@ -78,8 +78,61 @@ def halves_agreement(model, basis, track, image_size, *, options=None) -> dict:
     return identity_error(meshes[0], meshes[1])
 
 
+def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: float = 40.0,
+                     size: tuple = (480, 480), workdir=None):
+    """(Synthetic, LandmarkTrack): a rendered synthetic video (:func:`make_synthetic`, head turns up to
+    ``yaw`` degrees, pitch 10, roll 5) written as H.264 and tracked by the shipped detector."""
+    from workbench.evaluate.synth import make_synthetic, write_synthetic
+    from workbench.fitting.landmarks import track_frames
+    from workbench.fitting.pipeline import default_detector
+    from workbench.video.io import open_frames
+
+    syn = make_synthetic(model, basis, n_frames=n_frames, size=size, seed=seed, texture=str(texture),
+                         pose_limits=(yaw, 10.0, 5.0))
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        video, _ = write_synthetic(syn, tmp)
+        src = open_frames(video)
+        track = track_frames(src.frames(0, src.frame_count), src.frame_count, default_detector(), model)
+    return syn, track
+
+
+def learn_landmark_offsets(model, cases, *, ridge: float = 1e-2) -> np.ndarray:
+    """Where a detector puts each fixed inner landmark relative to its SFM vertex: (68, 3) mm, model frame.
+
+    For each landmark, the offset ``d`` minimises over the frames of the given
+    renders ``sum_t |pi(X_t,k + R_t d) - l_t,k|^2`` (true mesh ``X_t`` and pose
+    ``R_t`` known, ``l_t,k`` the tracked landmark), linearised once at
+    ``d = 0``: a 3x3 linear solve with a small ridge. Head turns make the
+    depth component observable. Jaw points (sliding) and landmarks without a
+    vertex get 0.
+
+    Parameters
+    ----------
+    cases : list of (Synthetic, LandmarkTrack)
+        From :func:`render_and_track`.
+    """
+    from workbench.core.camera import project, project_jacobian
+
+    L = model.landmark_to_vertex
+    ks = [k for k in range(17, 68) if L[k] >= 0]
+    AtA = {k: ridge * np.eye(3) for k in ks}
+    Aty = {k: np.zeros(3) for k in ks}
+    for syn, track in cases:
+        for t in np.flatnonzero(track.valid):
+            X = syn.camera_vertices(t)[L[ks]]
+            J = project_jacobian(X, syn.focal) @ syn.rotation[t]  # (k, 2, 3): pixels per model-frame mm
+            r = track.landmarks[t, ks] - project(X, syn.focal, syn.principal_point)
+            for j, k in enumerate(ks):
+                AtA[k] += J[j].T @ J[j]
+                Aty[k] += J[j].T @ r[j]
+    out = np.zeros((68, 3))
+    for k in ks:
+        out[k] = np.linalg.solve(AtA[k], Aty[k])
+    return out
+
+
 def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: float = 40.0,
-                  size: tuple = (480, 480), peer=None, options=None, workdir=None) -> dict:
+                  size: tuple = (480, 480), peer=None, options=None, workdir=None, cached=None) -> dict:
     """Render, track with the shipped detector, fit, and compare with the truth.
 
     Parameters
@@ -91,6 +144,8 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
     peer : EosPeer, optional
         Adds eos per frame (mean of the frames' identity errors) and eos's per-frame identities averaged.
     options : FitOptions, optional
+    cached : (Synthetic, LandmarkTrack), optional
+        A render already tracked (:func:`render_and_track`), to fit again with other options.
 
     Returns
     -------
@@ -100,21 +155,14 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         ``focal_error`` (relative); ``nme`` (inner, jaw) of ours against the tracked landmarks;
         ``valid`` frames.
     """
-    from workbench.evaluate.synth import make_synthetic, write_synthetic
     from workbench.fitting.fit import FitOptions, fit_landmarks, identity_plausibility
-    from workbench.fitting.landmarks import track_frames
-    from workbench.fitting.pipeline import default_detector
     from workbench.model.landmarks import JAW, normalised_error
-    from workbench.video.io import open_frames
 
     options = options or FitOptions()
-    syn = make_synthetic(model, basis, n_frames=n_frames, size=size, seed=seed, texture=str(texture),
-                         pose_limits=(yaw, 10.0, 5.0))
+    syn, track = (cached if cached is not None else
+                  render_and_track(model, basis, seed=seed, texture=texture, n_frames=n_frames, yaw=yaw, size=size,
+                                   workdir=workdir))
     truth = model.identity_mesh(syn.identity)
-    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
-        video, _ = write_synthetic(syn, tmp)
-        src = open_frames(video)
-        track = track_frames(src.frames(0, src.frame_count), src.frame_count, default_detector(), model)
     perf = fit_landmarks(model, basis, track.landmarks, track.valid, size, options=options,
                          confidence=track.confidence).performance
     v = perf.valid

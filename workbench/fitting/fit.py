@@ -39,6 +39,12 @@ class FitOptions:
         Known focal length in pixels; None estimates it.
     frame_iterations : int
         Gauss-Newton iterations per frame.
+    identity_iterations : int
+        Gauss-Newton iterations of the identity fit.
+    landmark_offsets : (68, 3) float or None
+        Where the detector's landmarks sit relative to their SFM vertices (mm,
+        model frame; :class:`workbench.fitting.solver.LandmarkModel`). None:
+        on the vertices (an experiment of docs/fitting.md, "The fit in 3D").
     """
 
     weights: FitWeights = field(default_factory=FitWeights)
@@ -46,6 +52,7 @@ class FitOptions:
     focal: float | None = None
     frame_iterations: int = 6
     identity_iterations: int = 12
+    landmark_offsets: np.ndarray | None = None
 
 
 def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
@@ -182,7 +189,7 @@ class FrameFitter:
         if (identity is None) == (identity_vertices is None):
             raise ValueError("give exactly one of identity (coefficients) or identity_vertices")
         self.model, self.basis = model, basis
-        self.lmodel = landmark_model or LandmarkModel(model, basis)
+        self.lmodel = landmark_model or LandmarkModel(model, basis, options.landmark_offsets)
         self.focal = float(focal)
         self.c = np.asarray(c, dtype=np.float64)
         self.options = options
@@ -196,7 +203,7 @@ class FrameFitter:
             self.identity_vertices = I
             # With the identity fixed the solver only reads the landmark candidates' positions.
             self.u = np.zeros(0)
-            self.lmodel.pin_identity(self.u, I[self.lmodel.vertices])
+            self.lmodel.pin_identity(self.u, I)
         self.previous: FrameState | None = None
 
     def reset(self) -> None:
@@ -217,7 +224,7 @@ class FrameFitter:
         fitted = np.full((68, 2), np.nan)
         has = s.lm_index >= 0
         lm_vertices[has] = self.lmodel.vertices[s.lm_index[has]]
-        V = self.identity_vertices[lm_vertices[has]] + np.tensordot(
+        V = self.identity_vertices[lm_vertices[has]] + self.lmodel.row_offsets[s.lm_index[has]] + np.tensordot(
             s.e, self.basis.shapes[:, lm_vertices[has]], axes=1)
         fitted[has] = project(V @ s.R.T + s.t, self.focal, self.c)
         return FrameFit(s.R, s.t, s.e, lm_vertices, fitted)
@@ -275,7 +282,7 @@ def fit_landmarks(
     c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
     E = basis.size
     W = options.weights
-    lmodel = LandmarkModel(model, basis)
+    lmodel = LandmarkModel(model, basis, options.landmark_offsets)
     vidx = np.flatnonzero(valid)
     timings = {}
     t0 = time.perf_counter()
@@ -341,6 +348,8 @@ def fit_landmarks(
         weights=W.__dict__, identity_cost=float(key_cost),
         identity_max_sigma=identity_plausibility(model, u)["max_vertex_sigma"],
     )
+    if options.landmark_offsets is not None:
+        info["landmark_offsets"] = np.round(np.asarray(options.landmark_offsets, dtype=np.float64), 4).tolist()
     perf = Performance(
         landmarks=lms, fitted_landmarks=fitted, valid=valid, identity=u, expression=ex, rotation=R,
         translation=tr, focal=focal, principal_point=c, image_size=np.array([w, h]),

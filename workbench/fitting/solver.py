@@ -65,9 +65,16 @@ class LandmarkModel:
     ----------
     model : FaceModel
     basis : ExpressionBasis
+    offsets : (68, 3) float, optional
+        Where a detector's fixed landmarks sit relative to their SFM vertices,
+        in the model frame (mm; learnt by
+        :func:`workbench.evaluate.fit3d.learn_landmark_offsets`). A landmark
+        with an offset gets a candidate row of its own: the vertex's position,
+        identity and expression rows, shifted by the offset, so it moves with
+        the face. Default: none (the landmarks are the vertices).
     """
 
-    def __init__(self, model: FaceModel, basis: ExpressionBasis):
+    def __init__(self, model: FaceModel, basis: ExpressionBasis, offsets: np.ndarray | None = None):
         self.model, self.basis = model, basis
         V = model.mean
         L = model.landmark_to_vertex
@@ -76,13 +83,21 @@ class LandmarkModel:
         # Vertices where the jaw-side silhouette can fall: outer cheeks and jaw.
         band = np.flatnonzero((np.abs(V[:, 0]) > 30.0) & (V[:, 1] < 50.0) & (V[:, 1] > -90.0))
         band = np.union1d(np.union1d(band, chain), model.boundary_loop[V[model.boundary_loop, 1] < 50.0])
-        self.vertices = np.union1d(fixed, band)  # (C,) candidate vertex ids
-        pos = {int(v): i for i, v in enumerate(self.vertices)}
+        real = np.union1d(fixed, band)
+        pos = {int(v): i for i, v in enumerate(real)}
         self.fixed_index = np.array([pos[int(v)] if v >= 0 else -1 for v in L])  # (68,)
-        in_band = np.isin(self.vertices, band)
+        shifted = [] if offsets is None else [k for k in range(68) if L[k] >= 0 and np.any(offsets[k] != 0)]
+        #: (C,) the model vertex of each candidate row (a vertex repeats for a landmark with an offset).
+        self.vertices = np.r_[real, L[shifted]].astype(np.int64)
+        #: (C, 3) what each row adds to its vertex (mm, model frame).
+        self.row_offsets = np.zeros((len(self.vertices), 3))
+        for j, k in enumerate(shifted):
+            self.fixed_index[k] = len(real) + j
+            self.row_offsets[len(real) + j] = offsets[k]
+        in_band = np.r_[np.isin(real, band), np.zeros(len(shifted), bool)]
         self.is_right = in_band & (V[self.vertices, 0] < 0)  # (C,) jaw candidates of the subject's right
         self.is_left = in_band & (V[self.vertices, 0] > 0)
-        self.mean = V[self.vertices]
+        self.mean = V[self.vertices] + self.row_offsets
         self.id_basis = np.ascontiguousarray(model.identity_basis[:, self.vertices])
         self.exp_basis = np.ascontiguousarray(basis.shapes[:, self.vertices])
         self.normals = _vertex_normals(V, model.triangles)[self.vertices]
@@ -98,13 +113,14 @@ class LandmarkModel:
             self._identity_key = key
         return self._identity
 
-    def pin_identity(self, u: np.ndarray, positions: np.ndarray) -> None:
-        """Use ``positions`` (C, 3) as the neutral identity of the candidate vertices for coefficients ``u``.
+    def pin_identity(self, u: np.ndarray, mesh: np.ndarray) -> None:
+        """Use the neutral identity ``mesh`` (N, 3) for coefficients ``u``.
 
         For an identity given as a mesh (an edited or refined identity need not lie in the PCA span):
-        :meth:`identity_positions` returns ``positions`` while it is called with these ``u``.
+        :meth:`identity_positions` returns its candidate rows (offsets included) while it is called
+        with these ``u``.
         """
-        positions = np.asarray(positions, dtype=np.float64)
+        positions = np.asarray(mesh, dtype=np.float64)[self.vertices] + self.row_offsets
         if positions.shape != self.mean.shape:
             raise ValueError(f"positions {positions.shape} do not match the candidate vertices {self.mean.shape}")
         self._identity_key, self._identity = np.asarray(u, dtype=np.float64).tobytes(), positions
