@@ -427,3 +427,18 @@ def test_confidence_strip_shows_untrusted_frames_and_moves_there(qtbot, d18_fit,
     assert "landmark confidence 0.10 is below 0.30" in w.lbl_frame.text()
     w.goto_frontal()
     assert w.session.frame != best and w.session.perf.trusted[w.session.frame]
+
+
+def test_the_window_refuses_to_write_over_its_inputs(qtbot, d18_dir):
+    """Saving the project or rendering onto the video or the Performance is refused; nothing is touched."""
+    w = make_window(qtbot, d18_dir / D18.name)
+    s = w.session
+    before = s.performance_path.read_bytes()
+    assert w.save_project_to(s.performance_path) is None
+    assert "same file as the input" in w.last_error and str(s.performance_path) in w.last_error
+    w.start_render(d18_dir / D18.name)
+    assert w.jobs.running("render") is None and "same file as the input" in w.last_error
+    assert s.performance_path.read_bytes() == before
+    # The project itself may be saved again in place.
+    proj = w.save_project_to(d18_dir / "p.wbproj")
+    assert proj is not None and w.save_project_to(proj) == proj

@@ -45,6 +45,64 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None) -> Iterat
         raise
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """``a`` and ``b`` name one file: the same path, a symlink to it, or a hard link."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return a.resolve() == b.resolve()
+
+
+def check_outputs(outputs, inputs=()) -> None:
+    """Before any work: refuse outputs that are inputs, and check that every output can be written.
+
+    Parameters
+    ----------
+    outputs : iterable of path-like
+        What a command will write. A path without a suffix is a folder (a PNG sequence, a bench's
+        output directory); any other is a file.
+    inputs : iterable of path-like
+        What it reads (paths that do not exist, such as ``camera:0``, are ignored).
+
+    Raises
+    ------
+    InputFileError
+        An output resolves to an input (same path, symlink or hard link) or to another output; or
+        the folder it goes in cannot be written (a file stands where a folder should be, or creating
+        a file there fails); or a file output is an existing folder. Nothing has been written.
+    """
+    from workbench.core.errors import InputFileError
+
+    outs = [Path(o) for o in outputs if o is not None]
+    ins = [Path(i) for i in inputs if i is not None and Path(i).exists()]
+    for k, o in enumerate(outs):
+        for i in ins:
+            if _same_file(o, i):
+                raise InputFileError(o, f"is the same file as the input {i}: writing it would destroy the input; "
+                                        f"choose another output (nothing was written)")
+        for other in outs[:k]:
+            if _same_file(o, other):
+                raise InputFileError(o, f"is given twice as an output (also as {other}); nothing was written")
+        folder_output = o.suffix == ""
+        if not folder_output and o.is_dir():
+            raise InputFileError(o, "is a folder, but a file is to be written there")
+        target = o if folder_output else o.parent
+        existing = target
+        while not existing.exists() and existing != existing.parent:
+            existing = existing.parent
+        if not existing.is_dir():
+            raise InputFileError(o, f"cannot be written: {existing} is a file, not a folder")
+        try:
+            fd, probe = tempfile.mkstemp(prefix=".workbench-probe-", dir=existing)
+        except OSError as exc:
+            raise InputFileError(o, f"cannot be written: creating a file in {existing} fails "
+                                    f"({exc.strerror or exc}); nothing was done") from None
+        os.close(fd)
+        os.unlink(probe)
+
+
 def file_checksum(path: str | os.PathLike) -> str:
     """First 16 hex digits of a file's SHA-256 (links derived files to the file they were made from)."""
     h = hashlib.sha256()
@@ -167,3 +225,51 @@ def read_format_json(path: str | os.PathLike, fmt: str, version: int, what: str)
         raise FormatVersionError(path, f"{what} version {doc.get('version')!r} is not supported "
                                        f"(this workbench reads version {version})")
     return doc
+
+
+def frame_range(text: str) -> tuple:
+    """``--frames`` of the command line: ``A:B`` (frames A to B-1), ``A:`` (A to the end), ``:B``, or
+    ``N`` (the first N frames). Non-negative numbers only; an empty range is refused.
+
+    Returns
+    -------
+    (start, stop) : (int, int)
+        ``stop`` is 10**9 for "to the end"; the command clips it to the video's length and refuses a
+        start past the end (:func:`check_frame_range`).
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+    """
+    import argparse
+
+    a, sep, b = text.partition(":")
+    try:
+        start, stop = (0, int(a)) if not sep else (int(a) if a else 0, int(b) if b else 10**9)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give A:B, A:, :B or N with whole numbers") from None
+    if start < 0 or stop < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: frame numbers count from 0 (negative ones are not accepted)")
+    if stop <= start:
+        raise argparse.ArgumentTypeError(f"{text!r} is an empty range: the stop frame must be after the start "
+                                         f"(A:B covers frames A to B-1)")
+    return start, stop
+
+
+def check_frame_range(path, frames, frame_count: int) -> tuple:
+    """``frames`` (start, stop) clipped to a video of ``frame_count`` frames; refused if it starts past the end.
+
+    Raises
+    ------
+    InputFileError
+    """
+    if frames is None:
+        return 0, frame_count
+    start, stop = int(frames[0]), min(int(frames[1]), frame_count)
+    if start >= frame_count:
+        from workbench.core.errors import InputFileError
+
+        raise InputFileError(path, f"has {frame_count} frames (0-{frame_count - 1}): --frames starts at {start}, "
+                                   f"past the end")
+    return start, stop
+

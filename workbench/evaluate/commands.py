@@ -73,7 +73,7 @@ def add_commands(sub) -> None:
     r = bsub.add_parser("render", help="re-rendering: round-trip quality, speed, content distance against the 2D baseline")
     r.add_argument("-o", "--output", default="out/bench_render", help="folder for the rendered videos and curves")
     r.add_argument("--no-content", action="store_true", help="skip the content-distance part (the slowest)")
-    r.set_defaults(func=_bench_render)
+    r.set_defaults(func=_bench_render, io=((), ("output",)))
     c = bsub.add_parser("contours", help="contour extraction time per view, refinement solve time")
     c.add_argument("--size", type=int, default=800)
     c.add_argument("--repeats", type=int, default=5)
@@ -85,7 +85,7 @@ def add_commands(sub) -> None:
     tr.add_argument("--every", type=int, default=1, help="fresh detection on every N-th frame (default 1)")
     tr.add_argument("--threshold", type=float, default=0.3, help="confidence below which a frame is flagged")
     tr.add_argument("--repeats", type=int, default=3, help="timed trackings per clip and detector (the fastest counts)")
-    tr.set_defaults(func=_bench_track)
+    tr.set_defaults(func=_bench_track, io=((), ("output",)))
     rt = bsub.add_parser("runtime", help="the paper's runtime table (Table 2): per-step ms and FPS at 360p-1080p, "
                                          "streaming pipeline, floors and peers")
     rt.add_argument("-o", "--output", default="out/bench_runtime", help="folder for runtime.json, runtime.png, clips")
@@ -100,4 +100,4 @@ def add_commands(sub) -> None:
                     help="also stream this many minutes of 1080p (d13 looped) and report resident memory")
     rt.add_argument("--memory-only", action="store_true",
                     help="only the long stream (--long-minutes, default 10): OUTPUT/memory.json")
-    rt.set_defaults(func=_bench_runtime)
+    rt.set_defaults(func=_bench_runtime, io=((), ("output", "json")))

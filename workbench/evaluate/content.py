@@ -357,12 +357,7 @@ def write_curves(curves: Mapping[str, np.ndarray], png_path, csv_path) -> None:
 
 # -- command line -------------------------------------------------------------------------------
 
-def _range(text: str) -> tuple:
-    a, sep, b = text.partition(":")
-    if not sep:  # "N": the first N frames
-        return 0, int(a)
-    return int(a or 0), int(b) if b else 10**9
-
+from workbench.core.io import frame_range  # noqa: E402  (the command line only)
 
 def cmd_content_distance(args) -> int:
     """``workbench evaluate content-distance``: curves of one or more videos, plot and CSV."""
@@ -419,7 +414,7 @@ def add_evaluate_command(sub) -> None:
     c.add_argument("--labels", nargs="+", metavar="LABEL", help="one label per video (default: file names)")
     c.add_argument("-o", "--output", required=True, help="plot to write (.png)")
     c.add_argument("--csv", help="table to write (default: the plot's name with .csv)")
-    c.add_argument("--frames", type=_range,
+    c.add_argument("--frames", type=frame_range,
                    help="frame range start:stop, or N for the first N frames (the curve's reference "
                         "is the range's first frame)")
-    c.set_defaults(func=cmd_content_distance)
+    c.set_defaults(func=cmd_content_distance, io=(("videos",), ("output", "csv")))

@@ -540,4 +540,4 @@ def add_synth_command(sub) -> None:
     p.add_argument("--noise", type=float, default=0.0, help="std. dev. (px) of the noisy landmarks")
     p.add_argument("--basis", default="extended", choices=("extended", "sfm"), help="expression basis")
     p.add_argument("--texture", help="photo whose fitted face textures the model (default: 300-W image_0010)")
-    p.set_defaults(func=cmd_synth)
+    p.set_defaults(func=cmd_synth, io=((), ("output",)))

@@ -12,6 +12,7 @@ from workbench.fitting.fit import FitOptions, FitResult, fit_landmarks
 from workbench.fitting.landmarks import LandmarkDetector, LandmarkTrack, track_frames
 from workbench.model.expressions import expression_basis
 from workbench.model.sfm import FaceModel, load_model
+from workbench.core.io import check_frame_range
 from workbench.video.io import open_frames
 
 
@@ -66,7 +67,7 @@ def fit_file(
     path = Path(path)
     model = model or load_model()
     src = open_frames(path)
-    start, stop = (0, src.frame_count) if frames is None else (frames[0], min(frames[1], src.frame_count))
+    start, stop = check_frame_range(path, frames, src.frame_count)
     detector = default_detector(detector) if detector is None or isinstance(detector, str) else detector
     track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
                          model, progress=on_frame)

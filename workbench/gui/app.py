@@ -572,9 +572,24 @@ class MainWindow(QMainWindow):
         if path:
             self.start_render(path)
 
+    def _writable(self, title: str, output, *, project: bool = True) -> bool:
+        """The pre-flight of the command line (docs/safety.md): False, with the error shown, when ``output``
+        is one of the session's files (the project file too, unless ``project`` is False: saving a project
+        rewrites it in place, atomically) or cannot be written."""
+        from workbench.core.io import check_outputs
+
+        s = self.session
+        inputs = [] if s is None else [s.video, s.performance_path] + ([s.project_path] if project else [])
+        try:
+            check_outputs([output], inputs)
+        except WorkbenchError as exc:
+            self.show_error(title, str(exc))
+            return False
+        return True
+
     def start_render(self, output) -> None:
         s = self.session
-        if s is None or self.jobs.running("render"):
+        if s is None or self.jobs.running("render") or not self._writable("Render", output):
             return
         self.status(f"rendering {output}")
         self._start(Job("render", render_edit, s.video, s.perf, output, s.edit, s.params, s.model.texcoords,
@@ -1128,6 +1143,8 @@ class MainWindow(QMainWindow):
 
     def save_project_to(self, path) -> Path | None:
         s = self.session
+        if not self._writable("Save project", path, project=False):
+            return None
         s.view = self.view_settings()
         try:
             out = s.save(path)
@@ -1162,7 +1179,7 @@ class MainWindow(QMainWindow):
         if self.session is None:
             return
         path, _ = QFileDialog.getSaveFileName(self, "Save the strokes", "strokes.json", "Stroke files (*.json)")
-        if path:
+        if path and self._writable("Save strokes", path):
             self.session.sketch.save(path)
             self.status(f"saved {path}")
 

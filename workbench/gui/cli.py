@@ -63,4 +63,4 @@ def add_gui_command(sub) -> None:
                                             "or a project file (.wbproj)")
     g.add_argument("--screenshot", metavar="PNG", help="render the three views, save a picture of the window, exit")
     g.add_argument("--size", type=_size, default=(1500, 820), help="window size WIDTHxHEIGHT (default 1500x820)")
-    g.set_defaults(func=cmd_gui)
+    g.set_defaults(func=cmd_gui, io=(("input",), ("screenshot",)))

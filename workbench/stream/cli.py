@@ -40,4 +40,4 @@ def add_stream_command(sub) -> None:
     s.add_argument("--preset", default="veryfast", choices=PRESETS,
                    help="libx264 preset of the output (default veryfast; ultrafast leaves more CPU to the edit)")
     s.add_argument("--report-every", type=float, default=1.0, help="seconds between progress lines (0: none)")
-    s.set_defaults(func=cmd_stream)
+    s.set_defaults(func=cmd_stream, io=(("edit", "input"), ("output",)))
