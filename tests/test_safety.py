@@ -140,3 +140,114 @@ def test_frames_past_the_end_are_refused_and_first_frame_is_row_0(tmp_path, caps
     assert main(["fit", str(D18), "--frames", "210:", "-o", str(tmp_path / "tail.npz")]) == 0
     perf = load_performance(tmp_path / "tail.npz")
     assert perf.meta["first_frame"] == 210 and perf.n_frames == 6
+
+
+def _bad_edit(path, edit, n, perf_checksum):
+    """``edit`` saved with ``n`` vertices: 3000 cuts the mesh (its triangles then point past the end);
+    3548 adds 100 unused vertices (consistent on its own, but not the face model's)."""
+    import json
+
+    import numpy as np
+
+    from workbench.transfer.edit import ARRAYS
+
+    arrays = {k: np.asarray(getattr(edit, k)) for k in ARRAYS}
+    for k in ("identity_vertices", "edited_identity_vertices"):
+        V = arrays[k]
+        arrays[k] = V[:n] if n < len(V) else np.vstack([V, V[: n - len(V)] + 1.0])
+    meta = dict(edit.meta, format="workbench.identity_edit", version=1, performance_checksum=perf_checksum)
+    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+
+
+@pytest.mark.parametrize("n", [3000, 3548])
+def test_identity_edits_of_the_wrong_size_are_refused_by_every_command(tmp_path, capsys, d18_fit, d18_bench_edit, n):
+    from workbench.core.io import file_checksum
+
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    bad = tmp_path / f"edit_{n}.npz"
+    _bad_edit(bad, d18_bench_edit[1], n, file_checksum(perf))
+    erase, redraw = tmp_path / "erase.json", tmp_path / "redraw.json"
+    erase.write_text('{"polygon": [[0, 0], [10, 0], [10, 10]]}')
+    redraw.write_text('{"points": [[0, 0], [5, 5]]}')
+    before = bad.read_bytes()
+    for argv in (["contours", str(bad), "-o", str(tmp_path / "c.png")],
+                 ["export-mesh", str(bad), "-o", str(tmp_path / "m.obj")],
+                 ["render", str(D18), str(perf), str(bad), "-o", str(tmp_path / "r.mp4")],
+                 ["show", str(perf), "--edit", str(bad), "--frame", "3", "-o", str(tmp_path / "s.png")],
+                 ["refine", str(bad), "--erase", str(erase), "--redraw", str(redraw), "-o", str(tmp_path / "f.npz")],
+                 ["stream", "--edit", str(bad), "--input", str(D18), "--max-frames", "2", "-o", str(tmp_path / "x.mp4")]):
+        rc, err = _run(capsys, argv)
+        assert rc == 2, (argv[0], err)
+        assert str(bad) in err and ("vertices" in err or "indices outside" in err), (argv[0], err)
+        assert "Traceback" not in err
+    assert bad.read_bytes() == before
+    assert not any((tmp_path / f).exists() for f in ("c.png", "m.obj", "r.mp4", "s.png", "f.npz", "x.mp4"))
+
+
+@pytest.fixture(scope="module")
+def other_footage(tmp_path_factory):
+    """Another clip with d18's frame size and frame count: d13's first 216 frames, squeezed to 480x480."""
+    import cv2
+
+    from workbench.video.io import open_frames
+
+    path = tmp_path_factory.mktemp("footage") / "other.avi"
+    src = open_frames(D18.parent / "liveportrait_d13.mp4")
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (480, 480))
+    for _, f in src.frames(0, 216):
+        w.write(cv2.resize(f, (480, 480), interpolation=cv2.INTER_AREA))
+    w.release()
+    return path
+
+
+def test_a_performance_of_other_footage_is_refused_unless_forced(tmp_path, capsys, d18_fit, other_footage):
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    out = tmp_path / "r.mp4"
+    rc, err = _run(capsys, ["render", str(other_footage), str(perf), "-o", str(out), "--background", "none"])
+    assert rc == 2 and "is not the footage the Performance was fitted on" in err and "--force" in err
+    assert not out.exists()
+    rc, err = _run(capsys, ["show", str(perf), "--video", str(other_footage), "--frame", "3", "-o", str(tmp_path / "s.png")])
+    assert rc == 2 and "is not the footage" in err
+    rc, err = _run(capsys, ["show", str(perf), "--video", str(other_footage), "--frame", "3", "-o",
+                            str(tmp_path / "s.png"), "--force"])
+    assert rc == 0 and "warning:" in err and (tmp_path / "s.png").exists()
+    # The footage it was fitted on, re-encoded (MJPG), is the same footage.
+    import cv2
+
+    from workbench.video.io import open_frames
+
+    copy = tmp_path / "copy.avi"
+    w = cv2.VideoWriter(str(copy), cv2.VideoWriter_fourcc(*"MJPG"), 30, (480, 480))
+    for _, f in open_frames(D18).frames(0, 216):
+        w.write(f)
+    w.release()
+    assert _run(capsys, ["show", str(perf), "--video", str(copy), "--frame", "3", "-o", str(tmp_path / "c.png")])[0] == 0
+
+
+def test_a_performance_shorter_than_the_video_says_so(tmp_path, capsys):
+    perf = tmp_path / "head.perf.npz"
+    assert main(["fit", str(D18), "--frames", "0:8", "-o", str(perf)]) == 0
+    capsys.readouterr()
+    assert main(["render", str(D18), str(perf), "-o", str(tmp_path / "r.mp4"), "--background", "none"]) == 0
+    assert "the Performance covers frames 0-7 of the video's 216: only those were written" in capsys.readouterr().out
+
+
+def test_a_sketch_edit_of_another_performance_is_refused_by_show(tmp_path, capsys, d18_fit):
+    import copy
+
+    from workbench.core.paths import demo_strokes
+
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    other = copy.copy(d18_fit[0].performance)
+    other.meta = dict(other.meta, note="another fit")
+    other_path = tmp_path / "other.perf.npz"
+    other.save(other_path)
+    sk = tmp_path / "sketch.json"
+    assert main(["sketch", str(perf), "--strokes", str(demo_strokes()), "-o", str(sk)]) == 0
+    capsys.readouterr()
+    rc, err = _run(capsys, ["show", str(other_path), "--edit", str(sk), "-o", str(tmp_path / "m.png")])
+    assert rc == 2 and "was made for another Performance file" in err and str(sk) in err
+    assert main(["show", str(perf), "--edit", str(sk), "-o", str(tmp_path / "m.png")]) == 0

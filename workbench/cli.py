@@ -161,10 +161,7 @@ def cmd_edit(args) -> int:
             return rc
     else:
         sketch_path = Path(args.sketch)
-    doc = load_edit(sketch_path)
-    if doc.get("performance_checksum") != perf_sum:
-        raise InputFileError(sketch_path, f"was made for another Performance file (checksum "
-                                          f"{doc.get('performance_checksum')}; {args.performance} has {perf_sum})")
+    doc = load_edit(sketch_path, performance_checksum=perf_sum)
     t0 = int(doc["frame"])
     L = np.asarray(doc["landmarks"], dtype=float)
     Lh = np.asarray(doc["edited_landmarks"], dtype=float)
@@ -207,7 +204,9 @@ def cmd_export_mesh(args) -> int:
     from workbench.core.meshio import write_mesh
     from workbench.transfer.edit import load_identity_edit
 
-    edit = load_identity_edit(args.edit)
+    from workbench.model.sfm import load_model
+
+    edit = load_identity_edit(args.edit, model=load_model())
     V = edit.edited_identity_vertices if args.which == "edited" else edit.identity_vertices
     if args.frame is not None:
         from workbench.fitting.performance import load_performance
@@ -231,17 +230,21 @@ def cmd_render(args) -> int:
 
     src = open_frames(args.video)
     perf = load_performance(args.performance)
+    model = load_model()
     edit = None
     if args.edit:
-        edit = load_identity_edit(args.edit, performance_checksum=file_checksum(args.performance))
-    model = load_model()
+        edit = load_identity_edit(args.edit, performance_checksum=file_checksum(args.performance), model=model)
     bar = _progress(perf.n_frames, "rendering")
     summary = render_video(src, perf, args.output, texcoords=model.texcoords,
                            edit=edit, settings=RenderSettings(mode=args.mode), background=args.background,
-                           method=args.method, lossless=args.lossless, progress=bar.update)
+                           method=args.method, lossless=args.lossless, progress=bar.update, force=args.force)
     bar.close()
     print(f"wrote {args.output}: {summary.frames} frames, {summary.edited} re-rendered, "
           f"{len(summary.passed_through)} passed through unedited")
+    first = int(perf.meta.get("first_frame", 0))
+    if summary.frames < src.frame_count:
+        print(f"  the Performance covers frames {first}-{first + perf.n_frames - 1} of the video's "
+              f"{src.frame_count}: only those were written")
     for t, why in sorted(summary.passed_through.items())[:10]:
         print(f"  frame {t}: {why}")
     ms = summary.ms
@@ -279,7 +282,7 @@ def cmd_contours(args) -> int:
     if args.mesh.endswith(".npz"):
         from workbench.transfer.edit import load_identity_edit
 
-        edit = load_identity_edit(args.mesh)
+        edit = load_identity_edit(args.mesh, model=model)
         V, F = (edit.identity_vertices if args.original else edit.edited_identity_vertices), edit.triangles
     else:
         from workbench.core.meshio import read_obj
@@ -311,7 +314,9 @@ def cmd_refine(args) -> int:
     from workbench.core.io import read_json
     from workbench.transfer.edit import load_identity_edit
 
-    edit = load_identity_edit(args.edit)
+    from workbench.model.sfm import load_model
+
+    edit = load_identity_edit(args.edit, model=load_model())
     if args.undo:
         out = undo_refinement(edit)
     else:
@@ -339,17 +344,21 @@ def cmd_show(args) -> int:
     from workbench.video.io import VideoWriter, open_frames
     from workbench.viz.overlay import draw_overlay
 
+    from workbench.fitting.performance import check_match
+
     perf = load_performance(args.performance)
     video = args.video or perf.meta.get("video")
     src = open_frames(video)
-    first = int(perf.meta.get("first_frame", 0))
+    first = check_match(src, perf, force=args.force)
     out = Path(args.output)
     identity = basis = None
     if args.edit and Path(args.edit).suffix.lower() == ".npz":
         from workbench.core.io import file_checksum
         from workbench.transfer.edit import load_identity_edit
 
-        ie = load_identity_edit(args.edit, performance_checksum=file_checksum(args.performance))
+        from workbench.model.sfm import load_model
+
+        ie = load_identity_edit(args.edit, performance_checksum=file_checksum(args.performance), model=load_model())
         identity, basis = ie.edited_identity_vertices, ie.edited_expression_basis
     if args.frame is not None or out.suffix.lower() in (".png", ".jpg"):
         import cv2
@@ -361,7 +370,9 @@ def cmd_show(args) -> int:
             from workbench.sketch.edit import load_edit
             from workbench.viz.sketch_view import draw_sketch
 
-            edit = load_edit(args.edit)
+            from workbench.core.io import file_checksum
+
+            edit = load_edit(args.edit, performance_checksum=file_checksum(args.performance))
             t = edit["frame"] if args.frame is None else args.frame
             img = draw_sketch(src.read(first + t), edit, load_groups().names)
         else:
@@ -507,6 +518,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--video", help="video file (default: the one named in the Performance file)")
     s.add_argument("--frame", type=int, help="one frame (PNG output)")
     s.add_argument("--frames", type=frame_range, help="frame range A:B, A: or :B (video output)")
+    s.add_argument("--force", action="store_true",
+                   help="draw even if the video is not the footage the Performance was fitted on (a warning)")
     s.add_argument("--edit", help="a sketch-edit file (.json): draw the strokes and the landmark edit; "
                                   "an identity-edit file (.npz): draw the edited mesh")
     s.set_defaults(func=cmd_show, io=(("performance", "video", "edit"), ("output",)))
@@ -548,6 +561,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--method", default="3d",
                    help="3d (ours, default) or a 2D warper plugin: 2d-mls (the paper's 2D baseline), 2d-tps")
     r.add_argument("--lossless", action="store_true", help="bit-exact output (large files)")
+    r.add_argument("--force", action="store_true",
+                   help="render even if VIDEO is not the footage the Performance was fitted on (a warning)")
     r.set_defaults(func=cmd_render, io=(("video", "performance", "edit"), ("output",)))
 
     c = sub.add_parser("contours", help="line drawing of a mesh from a viewpoint: PNG, SVG and JSON contour maps")

@@ -170,3 +170,33 @@ def load_performance(path: str | os.PathLike, *, model_checksum: str | None = No
                                        f"{model_checksum}; refit or point WORKBENCH_MODEL_DIR at that model")
     data["focal"] = float(data["focal"])
     return Performance(meta=meta, **data)
+
+
+def check_match(src, perf: Performance, *, force: bool = False) -> int:
+    """First frame of ``src`` that row 0 of ``perf`` describes; refuses a video the Performance does not fit.
+
+    The Performance's footage fingerprint (:func:`workbench.video.io.footage_fingerprint`: frame count,
+    frame size, thumbnails of 8 frames) must match; ``force`` turns that refusal into a warning on
+    stderr. Files fitted before the fingerprint existed are not checked.
+    """
+    import sys
+
+    from workbench.core.errors import InputFileError
+    from workbench.video.io import footage_mismatch
+
+    w, h = (int(v) for v in perf.image_size)
+    if (src.width, src.height) != (w, h):
+        raise InputFileError(src.path, f"is {src.width}x{src.height} but the Performance was fitted on {w}x{h}")
+    why = footage_mismatch(src, perf.meta.get("footage"))
+    if why:
+        fitted = perf.meta.get("video", "another video")
+        if not force:
+            raise InputFileError(src.path, f"is not the footage the Performance was fitted on ({fitted}): {why}; "
+                                           f"give --force to use it anyway")
+        print(f"warning: {src.path} is not the footage the Performance was fitted on ({fitted}): {why}",
+              file=sys.stderr)
+    first = int(perf.meta.get("first_frame", 0))
+    if first + perf.n_frames > src.frame_count:
+        raise InputFileError(src.path, f"has {src.frame_count} frames but the Performance covers frames "
+                                       f"{first}-{first + perf.n_frames - 1}")
+    return first

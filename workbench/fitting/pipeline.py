@@ -78,7 +78,10 @@ def fit_file(
                                    f"decoded (the file declares {src.frame_count} frames)")
     if not track.valid.any():
         raise InputFileError(path, f"no face found in any of its {stop - start} frames")
+    from workbench.video.io import footage_fingerprint
+
     meta = dict(video=str(path.resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
+                footage=footage_fingerprint(src, start, stop),
                 reasons={str(k): v for k, v in track.reasons.items()}, detector=detector.name,
                 detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,

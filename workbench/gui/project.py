@@ -414,7 +414,7 @@ def open_project(path: str | os.PathLike) -> Session:
     s.params = Parameters.from_json(doc.get("parameters", {}))
     edit = None
     if doc.get("edit"):
-        edit = load_identity_edit(doc["edit"], performance_checksum=s.performance_checksum)
+        edit = load_identity_edit(doc["edit"], performance_checksum=s.performance_checksum, model=s.model)
     sketch = parse_sketch(doc["strokes"], path) if doc.get("strokes") else s.sketch
     s.state = EditState(sketch, edit, "open", s.params if (edit is not None and doc.get("applied")) else None)
     if doc.get("mean_isomap") and Path(doc["mean_isomap"]).is_file():

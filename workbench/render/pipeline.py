@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from workbench.core.errors import InputFileError
-from workbench.fitting.performance import Performance
+from workbench.fitting.performance import Performance, check_match
 from workbench.render.background import VideoAnchors
 from workbench.render.compose import FaceRenderer, MeanIsomap, RenderSettings, facing_weight
 from workbench.render.isomap import extract_isomap, fill_holes
@@ -92,18 +92,6 @@ def _output(output, src: FrameSource, lossless: bool):
     return VideoEncoder(output, src.fps, (src.width, src.height), lossless=lossless, audio_from=src.path)
 
 
-def check_match(src: FrameSource, perf: Performance) -> int:
-    """First frame of ``src`` that row 0 of ``perf`` describes; refuses a video the Performance does not fit."""
-    w, h = (int(v) for v in perf.image_size)
-    if (src.width, src.height) != (w, h):
-        raise InputFileError(src.path, f"is {src.width}x{src.height} but the Performance was fitted on {w}x{h}")
-    first = int(perf.meta.get("first_frame", 0))
-    if first + perf.n_frames > src.frame_count:
-        raise InputFileError(src.path, f"has {src.frame_count} frames but the Performance covers frames "
-                                       f"{first}-{first + perf.n_frames - 1}")
-    return first
-
-
 def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size: int, *,
                 max_frames: int = 60) -> tuple[np.ndarray, np.ndarray]:
     """The video's visibility-weighted mean isomap (hole-free) and the texels ever seen.
@@ -163,7 +151,8 @@ def stabilised(perf: Performance, sigma: float) -> Performance:
 
 def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, edit=None,
                  settings: RenderSettings = RenderSettings(), background: str = "warp", method: str = "3d",
-                 lossless: bool = False, frames: tuple | None = None, progress=None) -> RenderSummary:
+                 lossless: bool = False, frames: tuple | None = None, progress=None,
+                 force: bool = False) -> RenderSummary:
     """Render the edited face into every frame and encode the result.
 
     Parameters
@@ -190,8 +179,10 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         Render only these rows of the Performance (default all).
     progress : callable, optional
         Called once per frame.
+    force : bool
+        Render even if ``src`` is not the footage the Performance was fitted on (:func:`check_match`).
     """
-    first = check_match(src, perf)
+    first = check_match(src, perf, force=force)
     perf = stabilised(perf, settings.stabilise_sigma)
     summary = RenderSummary()
     f, c = perf.focal, perf.principal_point

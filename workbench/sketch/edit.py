@@ -133,6 +133,36 @@ def map_sketch(landmarks: np.ndarray, sketch: Sketch, *, matcher: StrokeMatcher 
                       matcher=matcher.name, performance_checksum=performance_checksum, groups=groups)
 
 
-def load_edit(path: str | os.PathLike) -> dict:
-    """Read an edit file (returns the JSON document after checking format and version)."""
-    return read_format_json(path, EDIT_FORMAT, EDIT_VERSION, "sketch-edit file")
+def load_edit(path: str | os.PathLike, *, performance_checksum: str | None = None) -> dict:
+    """Read a sketch-edit file: the JSON document, after checking its format, version and arrays.
+
+    Parameters
+    ----------
+    performance_checksum : str, optional
+        The file must have been made for the Performance with this checksum.
+
+    Raises
+    ------
+    InputFileError
+        Not a sketch-edit file; ``landmarks`` / ``edited_landmarks`` not (68, 2), or not finite where
+        edited; ``frame`` not a frame index; made for another Performance.
+    """
+    import numpy as np
+
+    from workbench.core.errors import InputFileError
+
+    doc = read_format_json(path, EDIT_FORMAT, EDIT_VERSION, "sketch-edit file")
+    try:
+        L = np.asarray(doc["landmarks"], dtype=float)
+        Lh = np.asarray(doc["edited_landmarks"], dtype=float)
+        frame = doc["frame"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFileError(path, f"not a complete sketch-edit file ({exc})") from None
+    if L.shape != (68, 2) or Lh.shape != (68, 2):
+        raise InputFileError(path, f"landmarks {L.shape} and edited_landmarks {Lh.shape} must be (68, 2)")
+    if not isinstance(frame, int) or frame < 0:
+        raise InputFileError(path, f"frame {frame!r} is not a frame index")
+    if performance_checksum is not None and doc.get("performance_checksum") != performance_checksum:
+        raise InputFileError(path, f"was made for another Performance file (checksum "
+                                   f"{doc.get('performance_checksum')}, this one is {performance_checksum})")
+    return doc

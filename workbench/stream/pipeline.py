@@ -93,28 +93,6 @@ class StreamSettings:
     report_every: float = 1.0
 
 
-def check_edit(edit, model, path="identity edit") -> None:
-    """Refuse an identity edit that does not belong to ``model``.
-
-    Raises
-    ------
-    InputFileError
-        Vertex count or triangles differ from the model's (made with another face model).
-    """
-    n = model.n_vertices
-    for name in ("identity_vertices", "edited_identity_vertices"):
-        a = np.asarray(getattr(edit, name))
-        if a.shape != (n, 3):
-            raise InputFileError(path, f"{name} is {a.shape}, but the face model {model.name} has ({n}, 3): "
-                                       "the edit was made with another face model")
-        if not np.all(np.isfinite(a)):
-            raise InputFileError(path, f"{name} contains NaN or infinite values")
-    F = np.asarray(edit.triangles)
-    if F.shape != model.triangles.shape or not np.array_equal(F, model.triangles):
-        raise InputFileError(path, f"its triangles ({F.shape}) are not the face model's {model.triangles.shape}: "
-                                   "the edit was made with another face model")
-
-
 @dataclass
 class FrameResult:
     """What :meth:`StreamEditor.process` did with one frame.
@@ -168,6 +146,8 @@ class StreamEditor:
         from workbench.fitting.pipeline import default_detector
         from workbench.model.expressions import expression_basis
         from workbench.render.compose import RenderSettings
+
+        from workbench.transfer.edit import check_edit
 
         check_edit(edit, model, edit_path or "identity edit")
         if settings.background not in ("none", "warp"):
@@ -756,8 +736,8 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
     from workbench.transfer.edit import load_identity_edit
     from workbench.video.encode import VideoEncoder
 
-    edit = load_identity_edit(edit_path)
     model = model or load_model()
+    edit = load_identity_edit(edit_path, model=model)
     sinks = [_Preview(str(input_spec))] if preview else []  # fails early without a GUI
     source = open_stream(input_spec, realtime=realtime, max_frames=max_frames)
     try:

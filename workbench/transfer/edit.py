@@ -105,15 +105,80 @@ class IdentityEdit:
                                     **{k: np.asarray(getattr(self, k)) for k in ARRAYS})
 
 
-def load_identity_edit(path: str | os.PathLike, *, performance_checksum: str | None = None) -> IdentityEdit:
-    """Read an edit result file; with ``performance_checksum``, check it was made for that Performance."""
+def load_identity_edit(path: str | os.PathLike, *, performance_checksum: str | None = None,
+                       model=None) -> IdentityEdit:
+    """Read an edit result file, checking that its arrays fit together (and, given them, its Performance
+    and face model) before any of them reaches a solver or native code.
+
+    Parameters
+    ----------
+    performance_checksum : str, optional
+        The file must have been made for the Performance with this checksum.
+    model : FaceModel, optional
+        The file must have this model's vertex count and triangles (:func:`check_edit`).
+
+    Raises
+    ------
+    InputFileError
+        Not an identity-edit file; arrays of the wrong shape or type, triangle or vertex indices out
+        of range, NaN or infinite values; another Performance or face model.
+    """
+    from workbench.core.errors import InputFileError
+
     path = Path(path)
     data, meta = read_versioned_npz(path, FORMAT, FORMAT_VERSION, "identity-edit", ARRAYS)
     if performance_checksum is not None and meta.get("performance_checksum") != performance_checksum:
         raise FormatVersionError(path, f"was made for another Performance file (checksum "
                                        f"{meta.get('performance_checksum')}, this one is {performance_checksum})")
-    return IdentityEdit(meta=meta, edited_expression_basis=data.pop("edited_expression_basis", None),
-                        **{k: data[k] for k in ARRAYS})
+    V = data["identity_vertices"]
+    if V.ndim != 2 or V.shape[1] != 3 or not np.issubdtype(V.dtype, np.floating):
+        raise InputFileError(path, f"identity_vertices is {V.shape} {V.dtype}, not (N, 3) float")
+    n = len(V)
+    shapes = {"edited_identity_vertices": (n, 3), "triangles": (None, 3), "constraint_bary": (None, 3),
+              "targets": (None, 3), "targets_2d": (68, 2), "landmarks": (68, 2), "edited_landmarks": (68, 2)}
+    for name, want in shapes.items():
+        got = data[name].shape
+        if len(got) != len(want) or any(w is not None and g != w for g, w in zip(got, want)):
+            raise InputFileError(path, f"{name} is {got}, but {tuple('n' if w is None else w for w in want)} "
+                                       f"is needed with its {n} vertices")
+    for name in ("identity_vertices", "edited_identity_vertices", "constraint_bary", "targets"):
+        if not np.all(np.isfinite(data[name])):
+            raise InputFileError(path, f"{name} contains NaN or infinite values")
+    for name in ("triangles", "constraint_vertices", "fixed_vertices"):
+        a = data[name]
+        if a.size and (not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= n):
+            raise InputFileError(path, f"{name} has indices outside 0..{n - 1} (the file's vertices)")
+    basis = data.pop("edited_expression_basis", None)
+    if basis is not None and (basis.ndim != 3 or basis.shape[1:] != (n, 3) or not np.all(np.isfinite(basis))):
+        raise InputFileError(path, f"edited_expression_basis is {basis.shape}, not (E, {n}, 3) finite")
+    edit = IdentityEdit(meta=meta, edited_expression_basis=basis, **{k: data[k] for k in ARRAYS})
+    if model is not None:
+        check_edit(edit, model, path)
+    return edit
+
+
+def check_edit(edit, model, path="identity edit") -> None:
+    """Refuse an identity edit that does not belong to ``model``.
+
+    Raises
+    ------
+    InputFileError
+        Vertex count or triangles differ from the model's (made with another face model).
+    """
+    from workbench.core.errors import InputFileError
+
+    n = model.n_vertices
+    for name in ("identity_vertices", "edited_identity_vertices"):
+        a = np.asarray(getattr(edit, name))
+        if a.shape != (n, 3):
+            raise InputFileError(path, f"{name} is {a.shape}, but the face model {model.name} has ({n}, 3): "
+                                       "the edit was made with another face model")
+        if not np.all(np.isfinite(a)):
+            raise InputFileError(path, f"{name} contains NaN or infinite values")
+    F = np.asarray(edit.triangles)
+    if F.shape != model.triangles.shape or not np.array_equal(F, model.triangles):
+        raise InputFileError(path, f"its triangles ({F.shape}) are not the face model's {model.triangles.shape}: "
+                                   "the edit was made with another face model")
 
 
 def related_unedited(edited: np.ndarray, groups=None) -> np.ndarray:

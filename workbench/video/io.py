@@ -216,3 +216,58 @@ class VideoWriter:
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(exc)
 
+
+#: Side of the grey thumbnails that fingerprint a video's frames (pixels), and how many frames get one.
+THUMB, THUMBS = 16, 8
+#: Mean absolute difference of the thumbnails (grey levels, averaged over the sampled frames) above
+#: which two videos show different pictures. A re-encoded copy of d18 measures 0.9; d18 played
+#: backwards (the same man against the same wall, the frames in another order) 2.7.
+THUMB_TOLERANCE = 1.8
+
+
+def footage_fingerprint(src: FrameSource, start: int = 0, stop: int | None = None) -> dict:
+    """What identifies the footage a Performance was fitted on: file size, frame count, frame size, and
+    16x16 grey thumbnails of 8 frames spread over the fitted range (JSON-ready)."""
+    stop = src.frame_count if stop is None else stop
+    picks = sorted({int(round(v)) for v in np.linspace(start, stop - 1, THUMBS)})
+    thumbs = {}
+    for i in picks:
+        try:
+            frame = src.read(i)
+        except InputFileError:
+            continue
+        thumbs[str(i)] = _thumbnail(frame).tolist()
+    size = src.path.stat().st_size if src.path.is_file() else None
+    return {"bytes": size, "frame_count": int(src.frame_count), "size": [int(src.width), int(src.height)],
+            "thumbs": thumbs}
+
+
+def _thumbnail(frame: np.ndarray) -> np.ndarray:
+    gray = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    return np.round(cv2.resize(gray, (THUMB, THUMB), interpolation=cv2.INTER_AREA)).astype(int)
+
+
+def footage_mismatch(src: FrameSource, fingerprint: dict | None) -> str:
+    """Why ``src`` is not the footage of ``fingerprint`` ("" when it is, or when there is no fingerprint)."""
+    if not fingerprint:
+        return ""
+    w, h = fingerprint.get("size", [src.width, src.height])
+    if (src.width, src.height) != (w, h):
+        return f"it is {src.width}x{src.height}, the Performance's footage was {w}x{h}"
+    n = fingerprint.get("frame_count", src.frame_count)
+    if src.frame_count != n:
+        return f"it has {src.frame_count} frames, the Performance's footage had {n}"
+    diffs = {}
+    for i, thumb in fingerprint.get("thumbs", {}).items():
+        try:
+            frame = src.read(int(i))
+        except InputFileError:
+            return f"its frame {i} cannot be decoded, the Performance's footage had it"
+        diffs[i] = float(np.abs(_thumbnail(frame) - np.asarray(thumb)).mean())
+    mean = float(np.mean(list(diffs.values()))) if diffs else 0.0
+    if mean > THUMB_TOLERANCE:
+        worst = max(diffs, key=diffs.get)
+        return (f"its frames show other pictures (thumbnails of {len(diffs)} frames differ by {mean:.1f} grey "
+                f"levels on average, frame {worst} by {diffs[worst]:.1f})")
+    return ""
+
