@@ -251,3 +251,32 @@ def test_a_sketch_edit_of_another_performance_is_refused_by_show(tmp_path, capsy
     rc, err = _run(capsys, ["show", str(other_path), "--edit", str(sk), "-o", str(tmp_path / "m.png")])
     assert rc == 2 and "was made for another Performance file" in err and str(sk) in err
     assert main(["show", str(perf), "--edit", str(sk), "-o", str(tmp_path / "m.png")]) == 0
+
+
+@pytest.mark.parametrize("damage", ["vertices", "triangles", "frames", "nan"])
+def test_a_performance_whose_arrays_do_not_fit_is_refused(tmp_path, capsys, d18_fit, damage):
+    import json
+
+    import numpy as np
+
+    from workbench.fitting.performance import ARRAYS, OPTIONAL
+
+    perf = d18_fit[0].performance
+    arrays = {k: np.asarray(getattr(perf, k)) for k in ARRAYS + OPTIONAL}
+    if damage == "vertices":
+        arrays["identity_vertices"] = arrays["identity_vertices"][:3000]
+    elif damage == "triangles":
+        arrays["triangles"] = arrays["triangles"] + 5000
+    elif damage == "frames":
+        arrays["rotation"] = arrays["rotation"][:10]
+    else:
+        arrays["identity_vertices"] = arrays["identity_vertices"].copy()
+        arrays["identity_vertices"][7] = np.nan
+    bad = tmp_path / "bad.perf.npz"
+    meta = dict(perf.meta, format="workbench.performance", version=2)
+    np.savez_compressed(bad, meta=np.array(json.dumps(meta)), **arrays)
+    for argv in (["show", str(bad), "--frame", "3", "-o", str(tmp_path / "s.png")],
+                 ["render", str(D18), str(bad), "-o", str(tmp_path / "r.mp4")],
+                 ["sketch", str(bad), "--strokes", str(tmp_path / "none.json"), "-o", str(tmp_path / "k.json")]):
+        rc, err = _run(capsys, argv)
+        assert rc == 2 and str(bad) in err and "Traceback" not in err, (argv[0], err)

@@ -151,6 +151,36 @@ class Performance:
                 np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
 
 
+def _check_arrays(path: Path, data: dict) -> None:
+    """Refuse a Performance whose arrays do not fit together (before any reaches a solver or native code)."""
+    from workbench.core.errors import InputFileError
+
+    T = len(data["valid"])
+    N = len(data["identity_vertices"])
+    E = data["expression"].shape[1] if data["expression"].ndim == 2 else -1
+    want = {"landmarks": (T, 68, 2), "fitted_landmarks": (T, 68, 2), "valid": (T,), "expression": (T, E),
+            "rotation": (T, 3, 3), "translation": (T, 3), "principal_point": (2,), "image_size": (2,),
+            "residual": (T, 68, 2), "identity_vertices": (N, 3), "expression_basis": (E, N, 3),
+            "landmark_vertices": (T, 68), "confidence": (T,)}
+    for name, shape in want.items():
+        if name in data and data[name].shape != shape:
+            raise InputFileError(path, f"{name} is {data[name].shape}, but {shape} is needed with its {T} frames, "
+                                       f"{N} vertices and {E} expression shapes")
+    F = data["triangles"]
+    if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer) or (F.size and (F.min() < 0 or F.max() >= N)):
+        raise InputFileError(path, f"triangles {F.shape} must be (F, 3) indices of its {N} vertices")
+    lv = data["landmark_vertices"]
+    if lv.size and (lv.min() < -1 or lv.max() >= N):
+        raise InputFileError(path, f"landmark_vertices has indices outside -1..{N - 1}")
+    valid = data["valid"].astype(bool)
+    for name in ("identity_vertices", "expression_basis", "rotation", "translation"):
+        a = data[name][valid] if name in ("rotation", "translation") else data[name]
+        if not np.all(np.isfinite(a)):
+            raise InputFileError(path, f"{name} contains NaN or infinite values")
+    if int(np.prod(data["image_size"])) <= 0 or not np.isfinite(float(data["focal"])) or float(data["focal"]) <= 0:
+        raise InputFileError(path, "image_size and focal must be positive")
+
+
 def load_performance(path: str | os.PathLike, *, model_checksum: str | None = None) -> Performance:
     """Read a Performance file, checking its format version (and model checksum if given).
 
@@ -164,6 +194,7 @@ def load_performance(path: str | os.PathLike, *, model_checksum: str | None = No
     path = Path(path)
     data, meta = read_versioned_npz(path, FORMAT, READ_VERSIONS, "Performance", ARRAYS, "; refit the video")
     data = {k: v for k, v in data.items() if k in ARRAYS + OPTIONAL}
+    _check_arrays(path, data)
     if model_checksum is not None and meta.get("model_checksum") != model_checksum:
         raise FormatVersionError(path, f"fitted with model {meta.get('model')} checksum "
                                        f"{meta.get('model_checksum')}, but the loaded model has checksum "
