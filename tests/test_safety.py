@@ -280,3 +280,25 @@ def test_a_performance_whose_arrays_do_not_fit_is_refused(tmp_path, capsys, d18_
                  ["sketch", str(bad), "--strokes", str(tmp_path / "none.json"), "-o", str(tmp_path / "k.json")]):
         rc, err = _run(capsys, argv)
         assert rc == 2 and str(bad) in err and "Traceback" not in err, (argv[0], err)
+
+
+def test_several_faces_the_choice_is_said_and_can_be_made(tmp_path, capsys):
+    """dlib_examples/bald_guys.jpg: a group photo."""
+    import numpy as np
+
+    from workbench.fitting.performance import load_performance
+
+    photo = D18.parents[1] / "faces" / "dlib_examples" / "bald_guys.jpg"
+    xs = {}
+    for face in ("largest", "1", "2"):
+        out = tmp_path / f"{face}.perf.npz"
+        assert main(["fit", str(photo), "--face", face, "-o", str(out)]) == 0
+        text = capsys.readouterr().out
+        assert "faces found, fitted" in text and "from the left" in text
+        perf = load_performance(out)
+        assert perf.meta["faces_found"] > 1 and perf.meta["face"] >= 1
+        xs[face] = float(np.nanmean(perf.landmarks[0, :, 0]))
+    assert xs["1"] < xs["2"]  # counted from the left
+    n = load_performance(tmp_path / "largest.perf.npz").meta["faces_found"]
+    rc, err = _run(capsys, ["fit", str(photo), "--face", str(n + 1), "-o", str(tmp_path / "x.npz")])
+    assert rc == 2 and f"{n} faces were found" in err and not (tmp_path / "x.npz").exists()

@@ -43,13 +43,17 @@ def cmd_fit(args) -> int:
 
     options = FitOptions(focal=args.focal) if args.focal else FitOptions()
     result, track = fit_file(args.input, basis=args.basis, options=options, frames=args.frames,
-                             detector=args.detector, on_frame=bar.update, on_fit=on_fit)
+                             detector=args.detector, face=args.face, on_frame=bar.update, on_fit=on_fit)
     (fit_bar or bar).close()
     perf = result.performance
     perf.save(args.output)
     s = summary(perf, result.timings)
     print(f"wrote {args.output}")
     print(f"frames fitted: {s['fitted']}/{s['frames']}   without a face: {s['without_face']}")
+    if track.faces_found and track.faces_found > 1:
+        how = {"largest": "the largest, ", "center": "the one nearest the centre, "}.get(args.face, "")
+        print(f"{track.faces_found} faces found, fitted {how}#{track.face_rank} from the left "
+              f"(--face largest|center|N chooses)")
     for k, why in sorted(track.reasons.items())[:10]:
         print(f"  frame {k}: {why}")
     print(f"mean reprojection error (inner landmarks): {s['reprojection_px']:.2f} px = "
@@ -488,6 +492,19 @@ def side_by_side(original, edited, video_out, png_out, *, frames: tuple = (0,)) 
         cv2.imwrite(str(tmp), np.vstack(rows))
 
 
+def _face(text: str):
+    """``--face``: "largest", "center" or a positive whole number."""
+    if text in ("largest", "center"):
+        return text
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give largest, center or a face number from 1 (left to right)")
+    return n
+
+
 def detector_option(parser) -> None:
     """``--detector NAME``: one of the installed landmark-detector plugins."""
     from workbench.fitting.pipeline import DEFAULT_DETECTOR
@@ -510,6 +527,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--focal", type=float, help="known focal length in pixels (default: estimated)")
     f.add_argument("--frames", type=frame_range, help="frame range A:B (frames A to B-1), A: or :B")
     detector_option(f)
+    f.add_argument("--face", type=_face, default="largest",
+                   help="with several faces: largest (default), center, or N (the N-th from the left, from 1)")
     f.set_defaults(func=cmd_fit, io=(("input",), ("output",)))
 
     s = sub.add_parser("show", help="draw landmarks and the fitted mesh on the video (PNG or MP4)")

@@ -155,12 +155,14 @@ class LandmarkTracker:
         The track is lost when the grey-level standard deviation inside the
         landmarks' box falls below this fraction of its value at the last
         detection (a covered lens, a blank or faded frame).
+    face : {"largest", "center"} or int
+        Which face to follow when a frame has several (:meth:`_choose`).
     """
 
     def __init__(self, detector: LandmarkDetector, reference: np.ndarray, *, detect_size: int = 640,
                  max_residual: float = 0.25, verify_every: int = 6, reanchor_nme: float = 0.03,
                  jump_nme: float = 0.05, same_box: float = 0.08, crop_size: int = 140,
-                 min_contrast: float = 0.4):
+                 min_contrast: float = 0.4, face="largest"):
         self.detector = detector
         self.reference = np.asarray(reference, dtype=np.float64)
         self.detect_size = detect_size
@@ -179,6 +181,11 @@ class LandmarkTracker:
         self._relation: tuple | None = None  # box centre and half-size in the face frame
         self.n_detections = 0
         self.n_reanchors = 0
+        self.face = face
+        #: Faces in the first frame with one, and the chosen one's place from the left (1-based).
+        self.faces_found: int | None = None
+        self.face_rank: int | None = None
+        self._last_centre: np.ndarray | None = None
         # Plugins written for the two-argument protocol (image, box) keep working.
         try:
             self._takes_previous = len(inspect.signature(detector.landmarks).parameters) >= 3
@@ -196,6 +203,7 @@ class LandmarkTracker:
         self.previous = None
 
     def _learn(self, box: np.ndarray, p: np.ndarray) -> None:
+        self._last_centre = p[RIGID].mean(0)
         o, a = _face_frame(p)
         c = complex((box[0] + box[2]) / 2, (box[1] + box[3]) / 2)
         self._relation = ((c - o) / a, (box[2] - box[0]) / 2 / abs(a), (box[3] - box[1]) / 2 / abs(a))
@@ -220,7 +228,35 @@ class LandmarkTracker:
             scale = 1.0
         if len(boxes) == 0:
             return None
-        return np.asarray(boxes[0], dtype=np.float64) / scale
+        return self._choose(np.asarray(boxes, dtype=np.float64) / scale, image.shape)
+
+    def _choose(self, boxes: np.ndarray, shape: tuple) -> np.ndarray:
+        """The face to track among ``boxes`` (n, 4).
+
+        Once a face has been tracked, the box nearest its last position (the same person, after a
+        cut or a lost track). Before that, by :attr:`face`: ``"largest"``, ``"center"`` (nearest the
+        frame's centre) or ``k`` (the k-th face from the left, counting from 1).
+        """
+        centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        if self._last_centre is not None:
+            k = int(np.argmin(np.linalg.norm(centres - self._last_centre, axis=1)))
+        elif self.face == "largest":
+            k = int(np.argmax((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])))
+        elif self.face == "center":
+            k = int(np.argmin(np.linalg.norm(centres - np.array([shape[1], shape[0]]) / 2, axis=1)))
+        else:
+            order = np.argsort(centres[:, 0])
+            n = int(self.face)
+            if not 1 <= n <= len(boxes):
+                from workbench.core.errors import WorkbenchError
+
+                raise WorkbenchError(f"--face {n}: {len(boxes)} faces were found in the first frame with a face "
+                                     f"(count from 1, left to right)")
+            k = int(order[n - 1])
+        if self.faces_found is None:
+            self.faces_found = len(boxes)
+            self.face_rank = int(np.flatnonzero(np.argsort(centres[:, 0]) == k)[0]) + 1
+        return boxes[k]
 
     def _detect_in_crop(self, image: np.ndarray, box: np.ndarray) -> np.ndarray | None:
         """The detector on a crop of 1.5x ``box``, scaled to ``crop_size``: the box nearest ``box``, or None."""
@@ -407,6 +443,8 @@ class LandmarkTrack:
     detector_name : str
     support : (T,) float
         Image support of each frame (:class:`TrackResult`); NaN where invalid.
+    faces_found, face_rank : int or None
+        Faces in the first frame with one, and the followed face's place from the left (1-based).
     """
 
     landmarks: np.ndarray
@@ -420,6 +458,8 @@ class LandmarkTrack:
     confidence: np.ndarray | None = None
     detector_name: str = ""
     support: np.ndarray | None = None
+    faces_found: int | None = None
+    face_rank: int | None = None
 
     @property
     def n_reanchors(self) -> int:
@@ -427,7 +467,7 @@ class LandmarkTrack:
 
 
 def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None,
-                 tracker: LandmarkTracker | None = None) -> LandmarkTrack:
+                 tracker: LandmarkTracker | None = None, face="largest") -> LandmarkTrack:
     """Track landmarks through an iterable of ``(index, BGR frame)``.
 
     Parameters
@@ -441,11 +481,13 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
     progress : callable, optional
         Called once per frame.
     tracker : LandmarkTracker, optional
-        A configured tracker (default: :class:`LandmarkTracker` with its defaults).
+        A configured tracker (default: :class:`LandmarkTracker` with its defaults and ``face``).
+    face : {"largest", "center"} or int
+        Which face to follow where there are several (:class:`LandmarkTracker`).
     """
     import time
 
-    tracker = tracker or LandmarkTracker(detector, reference_shape(model))
+    tracker = tracker or LandmarkTracker(detector, reference_shape(model), face=face)
     L = np.full((n_frames, 68, 2), np.nan)
     valid = np.zeros(n_frames, bool)
     agreement = np.full(n_frames, np.nan)
@@ -474,7 +516,8 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
             progress()
     conf = landmark_confidence(L, valid, checked, agreement, reanchored, tracker.reference, support)
     return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, checked, agreement, reanchored, conf,
-                         getattr(detector, "name", type(detector).__name__), support)
+                         getattr(detector, "name", type(detector).__name__), support, tracker.faces_found,
+                         tracker.face_rank)
 
 
 #: Scales of the three confidence terms (inner NME units; see docs/fitting.md, "Confidence").

@@ -38,6 +38,7 @@ def fit_file(
     detector: LandmarkDetector | None = None,
     options: FitOptions = FitOptions(),
     frames: tuple | None = None,
+    face="largest",
     on_frame=None,
     on_fit=None,
 ) -> tuple[FitResult, LandmarkTrack]:
@@ -56,6 +57,9 @@ def fit_file(
     options : FitOptions
     frames : (start, stop), optional
         Fit only this range of frames.
+    face : {"largest", "center"} or int
+        Which face to fit where there are several: the largest, the one nearest the centre, or the
+        k-th from the left (from 1), chosen on the first frame with a face and followed.
     on_frame, on_fit : callable, optional
         Progress callbacks (one call per tracked frame; per fitted frame count).
 
@@ -70,7 +74,7 @@ def fit_file(
     start, stop = check_frame_range(path, frames, src.frame_count)
     detector = default_detector(detector) if detector is None or isinstance(detector, str) else detector
     track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
-                         model, progress=on_frame)
+                         model, progress=on_frame, face=face)
     bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
     if bad and bad[-1] == stop - start - 1 and bad == list(range(bad[0], stop - start)):
         # Undecodable from some frame to the end: the file is cut short, not damaged in one place.
@@ -83,7 +87,8 @@ def fit_file(
     meta = dict(video=str(path.resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
                 footage=footage_fingerprint(src, start, stop),
                 reasons={str(k): v for k, v in track.reasons.items()}, detector=detector.name,
-                detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image)
+                detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image,
+                faces_found=track.faces_found, face=track.face_rank, face_choice=str(face))
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
                            (src.width, src.height), options=options, meta=meta, progress=on_fit,
                            confidence=track.confidence)
