@@ -302,3 +302,28 @@ def test_several_faces_the_choice_is_said_and_can_be_made(tmp_path, capsys):
     n = load_performance(tmp_path / "largest.perf.npz").meta["faces_found"]
     rc, err = _run(capsys, ["fit", str(photo), "--face", str(n + 1), "-o", str(tmp_path / "x.npz")])
     assert rc == 2 and f"{n} faces were found" in err and not (tmp_path / "x.npz").exists()
+
+
+def test_export_mesh_refuses_another_videos_performance(tmp_path, capsys, d18_fit, d18_bench_edit):
+    import copy
+
+    from workbench.core.io import file_checksum
+
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    other = copy.copy(d18_fit[0].performance)
+    other.meta = dict(other.meta, note="another fit")
+    other_path = tmp_path / "other.perf.npz"
+    other.save(other_path)
+    edit = copy.copy(d18_bench_edit[1])
+    edit.meta = dict(edit.meta, performance_checksum=file_checksum(perf))
+    edit_path = tmp_path / "edit.npz"
+    edit.save(edit_path)
+    rc, err = _run(capsys, ["export-mesh", str(edit_path), "--frame", "3", "--performance", str(other_path),
+                            "-o", str(tmp_path / "m.obj")])
+    assert rc == 2 and "was made for another Performance file" in err and not (tmp_path / "m.obj").exists()
+    rc, err = _run(capsys, ["export-mesh", str(edit_path), "--frame", "999", "--performance", str(perf),
+                            "-o", str(tmp_path / "m.obj")])
+    assert rc == 2 and "has no frame 999" in err
+    assert main(["export-mesh", str(edit_path), "--frame", "3", "--performance", str(perf),
+                 "-o", str(tmp_path / "m.obj")]) == 0

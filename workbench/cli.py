@@ -205,17 +205,25 @@ def cmd_edit(args) -> int:
 
 
 def cmd_export_mesh(args) -> int:
+    from workbench.core.io import file_checksum
     from workbench.core.meshio import write_mesh
-    from workbench.transfer.edit import load_identity_edit
-
     from workbench.model.sfm import load_model
+    from workbench.transfer.edit import load_identity_edit
 
     edit = load_identity_edit(args.edit, model=load_model())
     V = edit.edited_identity_vertices if args.which == "edited" else edit.identity_vertices
     if args.frame is not None:
+        from workbench.core.errors import InputFileError
         from workbench.fitting.performance import load_performance
 
-        perf = load_performance(args.performance or edit.meta.get("performance"))
+        perf_path = args.performance or edit.meta.get("performance")
+        if not perf_path:
+            raise InputFileError(args.edit, "does not name its Performance file: give --performance with --frame")
+        perf = load_performance(perf_path)
+        # The edit must have been made for this Performance (the identity-edit format records its checksum).
+        load_identity_edit(args.edit, performance_checksum=file_checksum(perf_path))
+        if not 0 <= args.frame < perf.n_frames:
+            raise InputFileError(perf_path, f"has no frame {args.frame} (it has {perf.n_frames})")
         V = perf.vertices(args.frame, V, edit.edited_expression_basis if args.which == "edited" else None)
     write_mesh(args.output, V, edit.triangles)
     print(f"wrote {args.output} ({args.which} identity" + (f", frame {args.frame})" if args.frame is not None
