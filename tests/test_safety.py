@@ -234,17 +234,22 @@ def test_a_performance_shorter_than_the_video_says_so(tmp_path, capsys):
     assert "the Performance covers frames 0-7 of the video's 216: only those were written" in capsys.readouterr().out
 
 
-def test_a_sketch_edit_of_another_performance_is_refused_by_show(tmp_path, capsys, d18_fit):
+def _two_performances(tmp_path, d18_fit):
+    """d18's Performance saved, and another file of it with a different checksum (another fit)."""
     import copy
-
-    from workbench.core.paths import demo_strokes
 
     perf = tmp_path / "d18.perf.npz"
     d18_fit[0].performance.save(perf)
     other = copy.copy(d18_fit[0].performance)
     other.meta = dict(other.meta, note="another fit")
-    other_path = tmp_path / "other.perf.npz"
-    other.save(other_path)
+    other.save(tmp_path / "other.perf.npz")
+    return perf, tmp_path / "other.perf.npz"
+
+
+def test_a_sketch_edit_of_another_performance_is_refused_by_show(tmp_path, capsys, d18_fit):
+    from workbench.core.paths import demo_strokes
+
+    perf, other_path = _two_performances(tmp_path, d18_fit)
     sk = tmp_path / "sketch.json"
     assert main(["sketch", str(perf), "--strokes", str(demo_strokes()), "-o", str(sk)]) == 0
     capsys.readouterr()
@@ -309,12 +314,7 @@ def test_export_mesh_refuses_another_videos_performance(tmp_path, capsys, d18_fi
 
     from workbench.core.io import file_checksum
 
-    perf = tmp_path / "d18.perf.npz"
-    d18_fit[0].performance.save(perf)
-    other = copy.copy(d18_fit[0].performance)
-    other.meta = dict(other.meta, note="another fit")
-    other_path = tmp_path / "other.perf.npz"
-    other.save(other_path)
+    perf, other_path = _two_performances(tmp_path, d18_fit)
     edit = copy.copy(d18_bench_edit[1])
     edit.meta = dict(edit.meta, performance_checksum=file_checksum(perf))
     edit_path = tmp_path / "edit.npz"
