@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 
 from _common import SMALL_FRAMES, example_args, wrote  # noqa: E402
 from workbench.core.paths import demo_video, shared_dir  # noqa: E402
-from workbench.evaluate.bench_track import contact_sheet, detect_fresh  # noqa: E402
+from workbench.evaluate.bench_track import contact_sheet, fresh_track  # noqa: E402
 from workbench.fitting.landmarks import INNER, track_frames  # noqa: E402
 from workbench.fitting.performance import LOW_CONFIDENCE  # noqa: E402
 from workbench.fitting.pipeline import default_detector  # noqa: E402
@@ -38,8 +38,7 @@ frames = [f for _, f in src.frames(0, stop or src.frame_count)]
 track = track_frames(enumerate(frames), len(frames), default_detector(args.detector), load_model())
 # The reference: the detector alone on every frame (dlib: HOG with upsample 1 on the whole frame).
 fresh_detector = default_detector(args.detector, **({"upsample": 1} if args.detector == "dlib" else {}))
-fresh = np.array([p if (p := detect_fresh(fresh_detector, f)) is not None else np.full((68, 2), np.nan)
-                  for f in frames])
+fresh = fresh_track(fresh_detector, frames)
 err = normalised_error(track.landmarks, fresh, INNER)
 ok = np.isfinite(err)
 print(f"{name}, {args.detector}: tracked vs fresh median {np.median(err[ok]):.4f}, "

@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from workbench.core.paths import shared_dir
+from workbench.model.landmarks import read_pts  # noqa: F401 (tests import it from here)
 
 DATA = shared_dir() / "data"
 D18 = DATA / "videos" / "liveportrait_d18.mp4"
 IMAGE_0010 = DATA / "faces" / "eos_300w" / "image_0010.png"
-
-
-from workbench.model.landmarks import read_pts  # noqa: E402,F401 (tests import it from here)
 
 
 @pytest.fixture(scope="session")

@@ -30,23 +30,15 @@ def mediapipe():
     return default_detector("mediapipe")
 
 
-def _fresh(detector, frames, step=1):
-    """The detector alone on every ``step``-th frame: its largest box, then its landmarks (NaN where none)."""
-    F = np.full((len(frames), 68, 2), np.nan)
-    for t in range(0, len(frames), step):
-        boxes = detector.detect(frames[t])
-        if len(boxes):
-            F[t] = detector.landmarks(frames[t], boxes[0])
-    return F
-
-
 def test_d12_tracked_landmarks_agree_with_fresh_detection(model):
     """The hard clip: head turns, smiles, glasses. The earlier tracker was off on 38-43 % of its frames."""
     from workbench.fitting.pipeline import default_detector
 
     frames = [f for _, f in open_frames(D12).frames(0, 183)]
     track = track_frames(enumerate(frames), len(frames), default_detector(), model)
-    fresh = _fresh(default_detector(upsample=1), frames, step=2)
+    from workbench.evaluate.bench_track import fresh_track
+
+    fresh = fresh_track(default_detector(upsample=1), frames, step=2)
     err = normalised_error(track.landmarks, fresh, INNER)
     err = err[np.isfinite(err)]
     print(f"d12 tracked vs fresh (every 2nd frame, {err.size}): median {np.median(err):.4f}, "
@@ -83,10 +75,10 @@ def test_confidence_flags_shifted_landmarks(d18_fit, model):
     L = track.landmarks.copy()
     k = 100
     L[k, 48:68, 1] += 0.3 * np.linalg.norm(L[k, 45] - L[k, 36])
-    args = (track.valid, track.checked, track.agreement, track.reanchored, reference_shape(model))
-    before = landmark_confidence(track.landmarks, *args)
-    after = landmark_confidence(L, *args)
-    terms = confidence_terms(L, *args)
+    ref = reference_shape(model)
+    before = landmark_confidence(track.landmarks, track.valid, ref)
+    after = landmark_confidence(L, track.valid, ref)
+    terms = confidence_terms(L, track.valid, track.checked, track.agreement, track.reanchored, ref)
     assert before.min() >= LOW_CONFIDENCE
     assert after[k] < 0.05 and terms["motion"][k] > 0.05
     # Only the frame and its two neighbours (whose second difference sees it) change.

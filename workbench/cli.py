@@ -205,7 +205,7 @@ def cmd_edit(args) -> int:
 
 
 def cmd_export_mesh(args) -> int:
-    from workbench.core.io import file_checksum
+    from workbench.core.io import check_performance, file_checksum
     from workbench.core.meshio import write_mesh
     from workbench.model.sfm import load_model
     from workbench.transfer.edit import load_identity_edit
@@ -221,7 +221,7 @@ def cmd_export_mesh(args) -> int:
             raise InputFileError(args.edit, "does not name its Performance file: give --performance with --frame")
         perf = load_performance(perf_path)
         # The edit must have been made for this Performance (the identity-edit format records its checksum).
-        load_identity_edit(args.edit, performance_checksum=file_checksum(perf_path))
+        check_performance(edit.meta, file_checksum(perf_path), args.edit)
         if not 0 <= args.frame < perf.n_frames:
             raise InputFileError(perf_path, f"has no frame {args.frame} (it has {perf.n_frames})")
         V = perf.vertices(args.frame, V, edit.edited_expression_basis if args.which == "edited" else None)

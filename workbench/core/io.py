@@ -112,6 +112,22 @@ def file_checksum(path: str | os.PathLike) -> str:
     return h.hexdigest()[:16]
 
 
+def check_performance(meta: dict, performance_checksum: str, path) -> None:
+    """Refuse an edit (its ``meta``) made for another Performance than the one with ``performance_checksum``.
+
+    Sketch edits and identity edits record the checksum of the Performance they were made from.
+
+    Raises
+    ------
+    FormatVersionError
+    """
+    from workbench.core.errors import FormatVersionError
+
+    if meta.get("performance_checksum") != performance_checksum:
+        raise FormatVersionError(path, f"was made for another Performance file (checksum "
+                                       f"{meta.get('performance_checksum')}, this one is {performance_checksum})")
+
+
 def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int | tuple, what: str, arrays: tuple,
                        hint: str = "") -> tuple[dict, dict]:
     """Read a workbench ``.npz`` with a JSON ``meta`` entry, checking its format, version and arrays.

@@ -64,6 +64,16 @@ def detect_fresh(detector, image: np.ndarray, near: np.ndarray | None = None) ->
     return detector.landmarks(image, boxes[k])
 
 
+def fresh_track(detector, frames: list, step: int = 1) -> np.ndarray:
+    """(T, 68, 2) :func:`detect_fresh` on every ``step``-th frame; NaN elsewhere and where it finds nothing."""
+    F = np.full((len(frames), 68, 2), np.nan)
+    for t in range(0, len(frames), step):
+        p = detect_fresh(detector, frames[t])
+        if p is not None:
+            F[t] = p
+    return F
+
+
 def gt_nme(detectors: dict, shared: Path) -> dict:
     """NME (inner 51 and all 68 points) of each detector on each ground-truth image; None where it misses."""
     out = {}
@@ -177,14 +187,7 @@ def run(args) -> int:
     for clip in clips:
         src = open_frames(clip)
         frames = [f for _, f in src.frames(0, src.frame_count)]
-        fresh = {}
-        for n, d in fresh_detectors.items():
-            F = np.full((len(frames), 68, 2), np.nan)
-            for t in range(0, len(frames), args.every):
-                p = detect_fresh(d, frames[t])
-                if p is not None:
-                    F[t] = p
-            fresh[n] = F
+        fresh = {n: fresh_track(d, frames, args.every) for n, d in fresh_detectors.items()}
         row = {"frames": len(frames), "size": [src.width, src.height]}
         for n, d in detectors.items():
             track, ms, floor = timed_track(frames, d, model, args.repeats)

@@ -16,7 +16,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from workbench.model.landmarks import interocular
+from workbench.model.landmarks import interocular, normalised_error
 
 
 @runtime_checkable
@@ -71,8 +71,8 @@ def shape_residual(points: np.ndarray, reference: np.ndarray) -> float:
 
 
 def inner_nme(a: np.ndarray, b: np.ndarray) -> float:
-    """Mean inner-point (17-67) distance between two (68, 2) shapes over ``b``'s outer-eye-corner distance."""
-    return float(np.linalg.norm(a[INNER] - b[INNER], axis=1).mean() / interocular(b))
+    """:func:`normalised_error` of two (68, 2) shapes over the inner points 17-67 (``b`` the reference)."""
+    return float(normalised_error(a, b, INNER))
 
 
 def _face_frame(p: np.ndarray) -> tuple[complex, complex]:
@@ -238,6 +238,7 @@ class LandmarkTracker:
         frame's centre) or ``k`` (the k-th face from the left, counting from 1).
         """
         centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        order = np.argsort(centres[:, 0])  # left to right
         if self._last_centre is not None:
             k = int(np.argmin(np.linalg.norm(centres - self._last_centre, axis=1)))
         elif self.face == "largest":
@@ -245,7 +246,6 @@ class LandmarkTracker:
         elif self.face == "center":
             k = int(np.argmin(np.linalg.norm(centres - np.array([shape[1], shape[0]]) / 2, axis=1)))
         else:
-            order = np.argsort(centres[:, 0])
             n = int(self.face)
             if not 1 <= n <= len(boxes):
                 from workbench.core.errors import WorkbenchError
@@ -255,7 +255,7 @@ class LandmarkTracker:
             k = int(order[n - 1])
         if self.faces_found is None:
             self.faces_found = len(boxes)
-            self.face_rank = int(np.flatnonzero(np.argsort(centres[:, 0]) == k)[0]) + 1
+            self.face_rank = int(np.flatnonzero(order == k)[0]) + 1
         return boxes[k]
 
     def _detect_in_crop(self, image: np.ndarray, box: np.ndarray) -> np.ndarray | None:
@@ -514,7 +514,7 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
             support[i] = res.support
         if progress is not None:
             progress()
-    conf = landmark_confidence(L, valid, checked, agreement, reanchored, tracker.reference, support)
+    conf = landmark_confidence(L, valid, tracker.reference, support)
     return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, checked, agreement, reanchored, conf,
                          getattr(detector, "name", type(detector).__name__), support, tracker.faces_found,
                          tracker.face_rank)
@@ -634,26 +634,30 @@ def confidence_terms(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarr
         spread = np.where(inside & (t != nxt_c), ag[nxt_c] * ramp, 0.0)
         spread[checks] = np.where(reanchored[checks], 0.0, ag[checks])
     motion = nonrigid_motion(landmarks)
-    shape = np.array([shape_residual(p, reference) if v else np.nan for p, v in zip(landmarks, valid)])
+    shape = _shape_residuals(landmarks, valid, reference)
     nan = ~valid
     cover = cover_term(support) if support is not None else np.zeros(T)
     spread[nan], motion[nan], cover[nan] = np.nan, np.nan, np.nan
     return {"agreement": spread, "motion": motion, "shape": shape, "cover": cover}
 
 
-def landmark_confidence(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarray, agreement: np.ndarray,
-                        reanchored: np.ndarray, reference: np.ndarray, support: np.ndarray | None = None
-                        ) -> np.ndarray:
+def _shape_residuals(landmarks: np.ndarray, valid: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """(T,) :func:`shape_residual` of each valid frame, NaN elsewhere."""
+    return np.array([shape_residual(p, reference) if v else np.nan for p, v in zip(landmarks, valid)])
+
+
+def landmark_confidence(landmarks: np.ndarray, valid: np.ndarray, reference: np.ndarray,
+                        support: np.ndarray | None = None) -> np.ndarray:
     """How much each frame's landmarks can be trusted, (T,) in [0, 1]; 0 where invalid.
 
-    :func:`confidence_from` of the motion, shape and cover
+    :func:`confidence_from` of the motion, shape and cover terms of
     :func:`confidence_terms`. The motion and shape terms predict the error
     against a fresh per-frame detection on the shared clips (on d12: ROC AUC
-    0.85 and 0.77 for frames off by more than 0.05); the checks' agreement
-    does not (0.25: a check that disagrees has already replaced the drifted
+    0.80 and 0.60 for frames off by more than 0.05); the checks' agreement
+    does not (0.29: a check that disagrees has already replaced the drifted
     shape), so it is left out. The cover term catches what neither sees: a
     part hidden behind a hand, where the predictor still draws a plausible
     shape. ``workbench bench track`` measures each term.
     """
-    t = confidence_terms(landmarks, valid, checked, agreement, reanchored, reference, support)
-    return np.where(valid, confidence_from(t["motion"], t["shape"], support), 0.0)
+    motion = nonrigid_motion(landmarks)
+    return np.where(valid, confidence_from(motion, _shape_residuals(landmarks, valid, reference), support), 0.0)

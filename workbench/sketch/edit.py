@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.core.io import atomic_path, read_format_json
+from workbench.core.io import atomic_path, check_performance, read_format_json
 from workbench.model.landmarks import LandmarkGroups, load_groups
 from workbench.sketch.deform import WEIGHT, deform_group
 from workbench.sketch.keypoints import denormalise, face_frame, normalise
@@ -162,7 +162,6 @@ def load_edit(path: str | os.PathLike, *, performance_checksum: str | None = Non
         raise InputFileError(path, f"landmarks {L.shape} and edited_landmarks {Lh.shape} must be (68, 2)")
     if not isinstance(frame, int) or frame < 0:
         raise InputFileError(path, f"frame {frame!r} is not a frame index")
-    if performance_checksum is not None and doc.get("performance_checksum") != performance_checksum:
-        raise InputFileError(path, f"was made for another Performance file (checksum "
-                                   f"{doc.get('performance_checksum')}, this one is {performance_checksum})")
+    if performance_checksum is not None:
+        check_performance(doc, performance_checksum, path)
     return doc

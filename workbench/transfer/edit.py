@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench import __version__
-from workbench.core.errors import FormatVersionError, WorkbenchError
-from workbench.core.io import atomic_path, read_versioned_npz
+from workbench.core.errors import WorkbenchError
+from workbench.core.io import atomic_path, check_performance, read_versioned_npz
 from workbench.fitting.performance import Performance
 from workbench.transfer.lift import LandmarkTargets, lift_edit
 from workbench.transfer.solvers import Constraints, TransferWeights, make_solver
@@ -127,9 +127,8 @@ def load_identity_edit(path: str | os.PathLike, *, performance_checksum: str | N
 
     path = Path(path)
     data, meta = read_versioned_npz(path, FORMAT, FORMAT_VERSION, "identity-edit", ARRAYS)
-    if performance_checksum is not None and meta.get("performance_checksum") != performance_checksum:
-        raise FormatVersionError(path, f"was made for another Performance file (checksum "
-                                       f"{meta.get('performance_checksum')}, this one is {performance_checksum})")
+    if performance_checksum is not None:
+        check_performance(meta, performance_checksum, path)
     V = data["identity_vertices"]
     if V.ndim != 2 or V.shape[1] != 3 or not np.issubdtype(V.dtype, np.floating):
         raise InputFileError(path, f"identity_vertices is {V.shape} {V.dtype}, not (N, 3) float")
