@@ -13,6 +13,7 @@ import pytest
 
 from conftest import D18, DATA
 from workbench.cli import main
+from workbench.fitting.performance import load_performance
 
 
 def _run(capsys, argv):
@@ -178,9 +179,16 @@ def test_corrupt_frame_in_the_middle_is_reported_and_passed_through(tmp_path, mo
     assert open_frames(out).frame_count == 20
 
 
-def test_video_cut_short_is_an_error(tmp_path, model, capsys):
+def test_video_cut_short_is_fitted_up_to_the_cut(tmp_path, model, capsys):
     video = tmp_path / "cut.avi"
     _corrupt_mjpeg(video, n=12, bad=(8, 9, 10, 11))
     out = tmp_path / "cut.perf.npz"
-    rc, err = _run(capsys, ["fit", str(video), "-o", str(out)])
-    assert rc != 0 and str(video) in err and "truncated or corrupt video: frames 8-11" in err and not out.exists()
+    assert main(["fit", str(video), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "cut short: frames 8-11 cannot be decoded (it declares 12); fitted frames 0-7" in text
+    perf = load_performance(out)
+    assert perf.n_frames == 8 and perf.valid.all() and perf.meta["cut_short"]["undecodable_from"] == 8
+    # A range with no decodable frame at all is refused.
+    rc, err = _run(capsys, ["fit", str(video), "--frames", "8:12", "-o", str(tmp_path / "none.npz")])
+    assert rc == 2 and str(video) in err and "truncated or corrupt video: frames 8-11" in err
+    assert not (tmp_path / "none.npz").exists()

@@ -327,3 +327,29 @@ def test_export_mesh_refuses_another_videos_performance(tmp_path, capsys, d18_fi
     assert rc == 2 and "has no frame 999" in err
     assert main(["export-mesh", str(edit_path), "--frame", "3", "--performance", str(perf),
                  "-o", str(tmp_path / "m.obj")]) == 0
+
+
+def test_a_truncated_faststart_mp4_fits_every_decodable_frame_at_its_true_index(tmp_path, capsys, d18_fit):
+    """The index (moov) precedes the data, so a cut file still opens and declares 216 frames. Before, a
+    seek past the first undecodable frame landed on an earlier one, and later frames were fitted to
+    the wrong pictures (1.8-9.8 px off); now each index comes from the frame's timestamp."""
+    import imageio_ffmpeg
+    import numpy as np
+
+    from workbench.fitting.performance import load_performance
+
+    whole = tmp_path / "faststart.mp4"
+    subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(D18), "-c", "copy",
+                    "-movflags", "+faststart", str(whole)], check=True)
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(whole.read_bytes()[:int(whole.stat().st_size * 0.75)])
+    before = cut.read_bytes()
+    out = tmp_path / "cut.perf.npz"
+    assert main(["fit", str(cut), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "cut short: frames 150-215 cannot be decoded (it declares 216); fitted frames 0-149" in text
+    perf, full = load_performance(out), d18_fit[0].performance
+    assert perf.n_frames == 150 and perf.valid.all() and cut.read_bytes() == before
+    # The tracked landmarks of every fitted frame are those of the whole video's fit of that frame.
+    px = np.linalg.norm(perf.landmarks - full.landmarks[:150], axis=-1)
+    assert np.nanmax(px) < 0.5

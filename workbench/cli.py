@@ -49,6 +49,10 @@ def cmd_fit(args) -> int:
     perf.save(args.output)
     s = summary(perf, result.timings)
     print(f"wrote {args.output}")
+    cut = perf.meta.get("cut_short")
+    if cut:
+        print(f"the video is cut short: frames {cut['undecodable_from']}-{cut['declared_stop'] - 1} cannot be "
+              f"decoded (it declares {src.frame_count}); fitted frames {start}-{cut['undecodable_from'] - 1}")
     print(f"frames fitted: {s['fitted']}/{s['frames']}   without a face: {s['without_face']}")
     if track.faces_found and track.faces_found > 1:
         how = {"largest": "the largest, ", "center": "the one nearest the centre, "}.get(args.face, "")

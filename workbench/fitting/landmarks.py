@@ -11,6 +11,7 @@ shape stops looking like a face (:func:`shape_residual`).
 from __future__ import annotations
 
 import inspect
+import dataclasses
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -464,6 +465,12 @@ class LandmarkTrack:
     @property
     def n_reanchors(self) -> int:
         return int(self.reanchored.sum()) if self.reanchored is not None else 0
+
+    def head(self, n: int) -> "LandmarkTrack":
+        """The track of the first ``n`` frames (a video cut short keeps the frames it has)."""
+        cut = {f: (None if getattr(self, f) is None else getattr(self, f)[:n])
+               for f in ("landmarks", "valid", "checked", "agreement", "reanchored", "confidence", "support")}
+        return dataclasses.replace(self, reasons={k: v for k, v in self.reasons.items() if k < n}, **cut)
 
 
 def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None,

@@ -66,7 +66,8 @@ def fit_file(
     Raises
     ------
     InputFileError
-        The file cannot be decoded, or no frame has a face.
+        The file cannot be decoded, or no frame has a face. A file cut short (undecodable from some frame
+        to its end) is fitted up to the cut, and ``meta["cut_short"]`` says where it is.
     """
     path = Path(path)
     model = model or load_model()
@@ -76,10 +77,16 @@ def fit_file(
     track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
                          model, progress=on_frame, face=face)
     bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
-    if bad and bad[-1] == stop - start - 1 and bad == list(range(bad[0], stop - start)):
-        # Undecodable from some frame to the end: the file is cut short, not damaged in one place.
-        raise InputFileError(path, f"truncated or corrupt video: frames {start + bad[0]}-{stop - 1} cannot be "
-                                   f"decoded (the file declares {src.frame_count} frames)")
+    cut_short = None
+    if bad and bad == list(range(bad[0], stop - start)):
+        # Undecodable from some frame to the end: the file is cut short (an interrupted download or
+        # copy), not damaged in one place. The frames before the cut are fitted, at their true indices,
+        # and the Performance ends there, so that a render does not pad the video with repeated frames.
+        if bad[0] == 0:
+            raise InputFileError(path, f"truncated or corrupt video: frames {start}-{stop - 1} cannot be "
+                                       f"decoded (the file declares {src.frame_count} frames)")
+        cut_short = dict(undecodable_from=start + bad[0], declared_stop=stop)
+        track, stop = track.head(bad[0]), start + bad[0]
     if not track.valid.any():
         raise InputFileError(path, f"no face found in any of its {stop - start} frames")
     from workbench.video.io import footage_fingerprint
@@ -88,7 +95,7 @@ def fit_file(
                 footage=footage_fingerprint(src, start, stop),
                 reasons={str(k): v for k, v in track.reasons.items()}, detector=detector.name,
                 detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image,
-                faces_found=track.faces_found, face=track.face_rank, face_choice=str(face))
+                faces_found=track.faces_found, face=track.face_rank, face_choice=str(face), cut_short=cut_short)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
                            (src.width, src.height), options=options, meta=meta, progress=on_fit,
                            confidence=track.confidence)

@@ -17,6 +17,9 @@ import numpy as np
 
 from workbench.core.errors import InputFileError
 
+# Failed reads in a row before a frame counts as undecodable (the decoder may still flush buffered frames).
+_READ_RETRIES = 3
+
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff", ".webp"}
 
 
@@ -78,7 +81,15 @@ class FrameSource:
 
     def frames_tolerant(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray | None]]:
         """Like :meth:`frames`, but a frame that cannot be decoded is yielded as ``None`` and reading goes
-        on with the next one (a corrupt frame in the middle of a video does not end the stream)."""
+        on with the next one (a corrupt frame in the middle of a video does not end the stream).
+
+        Every frame is yielded at its true index. A failed read is retried before it counts: a decoder
+        that has just met a damaged packet still holds the frames it buffered (B-frame delay). Past a
+        damaged stretch the reader seeks, and a seek in a damaged file can land on an earlier frame.
+        So after a seek or a failed read each frame's index is read from its own presentation time
+        (``CAP_PROP_POS_MSEC`` times the frame rate), never counted: OpenCV's own frame number, too, is
+        only counted after a failed read.
+        """
         if self.is_image:
             yield from self.frames(start, stop)
             return
@@ -86,14 +97,27 @@ class FrameSource:
         if start:
             cap.set(cv2.CAP_PROP_POS_FRAMES, start)
         end = self.frame_count if stop is None else min(stop, self.frame_count)
+        i, misses, timed = start, 0, bool(start)
         try:
-            for i in range(start, end):
+            while i < end:
                 ok, frame = cap.read()
-                if not ok or frame is None or frame.shape[:2] != (self.height, self.width):
-                    yield i, None
-                    cap.set(cv2.CAP_PROP_POS_FRAMES, i + 1)  # skip past the damaged frame
+                if ok and frame is not None and frame.shape[:2] == (self.height, self.width):
+                    j = round(cap.get(cv2.CAP_PROP_POS_MSEC) * self.fps / 1000) if timed else i
+                    if j < i:  # a seek landed before the damage: frames already yielded
+                        continue
+                    for k in range(i, min(j, end)):
+                        yield k, None
+                    if j >= end:
+                        return
+                    yield j, frame
+                    i, misses = j + 1, 0
                     continue
-                yield i, frame
+                misses, timed = misses + 1, True  # a failed read may have consumed a frame: count no more
+                if misses < _READ_RETRIES:
+                    continue
+                yield i, None  # skip past the damaged frame
+                i, misses = i + 1, 0
+                cap.set(cv2.CAP_PROP_POS_FRAMES, i)
         finally:
             cap.release()
 
