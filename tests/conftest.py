@@ -43,3 +43,19 @@ def d18_bench_edit(model, d18_fit):
     from workbench.evaluate.bench_transfer import bench_edit
 
     return bench_edit(d18_fit[0].performance, 40, model)
+
+
+@pytest.fixture(scope="session")
+def other_footage(tmp_path_factory):
+    """Another clip with d18's frame size and frame count: d13's first 216 frames, squeezed to 480x480."""
+    import cv2
+
+    from workbench.video.io import open_frames
+
+    path = tmp_path_factory.mktemp("footage") / "other.avi"
+    src = open_frames(D18.parent / "liveportrait_d13.mp4")
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (480, 480))
+    for _, f in src.frames(0, 216):
+        w.write(cv2.resize(f, (480, 480), interpolation=cv2.INTER_AREA))
+    w.release()
+    return path

@@ -22,7 +22,7 @@ from qtpy.QtTest import QTest  # noqa: E402
 
 from workbench.core.paths import demo_strokes  # noqa: E402
 
-from conftest import D18  # noqa: E402
+from conftest import D18, DATA  # noqa: E402
 
 SHOTS = Path("out") / "test_gui"
 T0 = 40  # the demo strokes' frame
@@ -312,12 +312,14 @@ def test_fit_and_render_in_workers_with_cancel(qtbot, tmp_path):
     vw.release()
     w = make_window(qtbot)
     w.open_path(clip)
-    assert w.jobs.running("fit") is not None and w.btn_cancel.isVisible()
+    qtbot.waitUntil(lambda: w.jobs.running("fit") is not None, timeout=30000)  # after the face search
+    assert w.btn_cancel.isVisible()
     qtbot.mouseClick(w.btn_cancel, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: not w.jobs.busy, timeout=30000)
     assert w.session is None and "cancelled" in w.statusBar().currentMessage()
     assert not (tmp_path / "clip.perf.npz").exists()
     w.open_path(clip)
+    qtbot.waitUntil(lambda: w.jobs.running("fit") is not None, timeout=30000)
     seen = []
     w.jobs.running("fit").progress.connect(lambda d, t, txt: seen.append((d, t)))
     qtbot.waitUntil(lambda: w.session is not None, timeout=60000)
@@ -442,3 +444,50 @@ def test_the_window_refuses_to_write_over_its_inputs(qtbot, d18_dir):
     # The project itself may be saved again in place.
     proj = w.save_project_to(d18_dir / "p.wbproj")
     assert proj is not None and w.save_project_to(proj) == proj
+
+
+def test_several_faces_are_offered_and_the_clicked_one_is_fitted(qtbot, tmp_path):
+    """bald_guys.jpg has 12 faces that dlib finds: the window shows them numbered as ``fit --face N``
+    and fits the one clicked (a real mouse click on the dialog's picture)."""
+    from workbench.gui.faces import OTHER
+
+    image = tmp_path / "bald_guys.jpg"
+    image.symlink_to((DATA / "faces" / "dlib_examples" / "bald_guys.jpg").resolve())
+    w = make_window(qtbot)
+    assert w.open_path(image)
+    qtbot.waitUntil(lambda: w._face_picker is not None and w._face_picker.isVisible(), timeout=60000)
+    canvas = w._face_picker.canvas
+    assert len(canvas.boxes) == 12 and np.all(np.diff(canvas.boxes[:, 0] + canvas.boxes[:, 2]) >= 0)
+    r = canvas.box_rect(2)
+    picture = canvas.grab().toImage()
+    assert np.abs(rgb(picture, r.left(), r.center().y()) - np.array(OTHER.getRgb()[:3])).max() < 40
+    QTest.mouseClick(canvas, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier,
+                     QPoint(int(r.center().x()), int(r.center().y())))
+    qtbot.waitUntil(lambda: w.session is not None, timeout=120000)
+    perf = w.session.perf
+    assert perf.meta["faces_found"] == 12 and perf.meta["face"] == 3 and perf.meta["face_choice"] == "3"
+    x0, y0, x1, y1 = canvas.boxes[2]
+    nose = perf.landmarks[0, 30]
+    assert x0 < nose[0] < x1 and y0 < nose[1] < y1
+    assert "face #3 from the left of 12" in w.statusBar().currentMessage()
+
+
+def test_the_window_refuses_a_performance_of_other_footage(qtbot, d18_fit, other_footage, tmp_path):
+    """A project whose video was replaced by other footage (same name, size and frame count) is refused
+    with the footage check that render applies; ``gui --force`` opens it with a warning."""
+    import shutil
+
+    video = tmp_path / D18.name
+    shutil.copyfile(D18, video)
+    d18_fit[0].performance.save(tmp_path / (D18.stem + ".perf.npz"))
+    w = make_window(qtbot, video)
+    project = w.save_project_to(tmp_path / "p.wbproj")
+    assert project is not None
+    shutil.copyfile(other_footage, video)  # the user replaced the video under the same name
+    w2 = make_window(qtbot)
+    assert not w2.open_path(project)
+    assert "is not the footage the Performance was fitted on" in w2.last_error and D18.name in w2.last_error
+    assert w2.session is None
+    w2._error_box.close()
+    w2.force = True
+    assert w2.open_path(project), w2.last_error

@@ -185,22 +185,6 @@ def test_identity_edits_of_the_wrong_size_are_refused_by_every_command(tmp_path,
     assert not any((tmp_path / f).exists() for f in ("c.png", "m.obj", "r.mp4", "s.png", "f.npz", "x.mp4"))
 
 
-@pytest.fixture(scope="module")
-def other_footage(tmp_path_factory):
-    """Another clip with d18's frame size and frame count: d13's first 216 frames, squeezed to 480x480."""
-    import cv2
-
-    from workbench.video.io import open_frames
-
-    path = tmp_path_factory.mktemp("footage") / "other.avi"
-    src = open_frames(D18.parent / "liveportrait_d13.mp4")
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (480, 480))
-    for _, f in src.frames(0, 216):
-        w.write(cv2.resize(f, (480, 480), interpolation=cv2.INTER_AREA))
-    w.release()
-    return path
-
-
 def test_a_performance_of_other_footage_is_refused_unless_forced(tmp_path, capsys, d18_fit, other_footage):
     perf = tmp_path / "d18.perf.npz"
     d18_fit[0].performance.save(perf)
@@ -353,3 +337,74 @@ def test_a_truncated_faststart_mp4_fits_every_decodable_frame_at_its_true_index(
     # The tracked landmarks of every fitted frame are those of the whole video's fit of that frame.
     px = np.linalg.norm(perf.landmarks - full.landmarks[:150], axis=-1)
     assert np.nanmax(px) < 0.5
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 512 KB tmpfs (a real file system that is nearly full for a video); skipped where mounting is not allowed."""
+    where = tmp_path / "small"
+    where.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(where)], capture_output=True).returncode:
+        pytest.skip("mounting a tmpfs is not allowed here")
+    yield where
+    subprocess.run(["umount", str(where)], check=True)
+
+
+def test_a_render_too_big_for_the_disk_is_refused_before_the_work(tmp_path, capsys, d18_fit, d18_bench_edit, small_disk):
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    import copy
+
+    from workbench.core.io import file_checksum
+
+    ident = tmp_path / "ident.npz"
+    edit = copy.copy(d18_bench_edit[1])
+    edit.meta = dict(edit.meta, performance_checksum=file_checksum(perf))
+    edit.save(ident)
+    out = small_disk / "edited.mp4"
+    t0 = time.perf_counter()
+    rc, err = _run(capsys, ["render", str(D18), str(perf), str(ident), "-o", str(out)])
+    assert rc == 2 and time.perf_counter() - t0 < 1.0
+    assert str(out) in err and "216 frames of 480x480 need about 1.0 MB" in err and "MB free" in err
+    assert not any(small_disk.iterdir())
+    rc, err = _run(capsys, ["stream", "--edit", str(ident), "--input", str(D18), "-o", str(out)])
+    assert rc == 2 and "216 frames of 480x480 need about" in err and not any(small_disk.iterdir())
+    # Fewer frames fit.
+    assert main(["stream", "--edit", str(ident), "--input", str(D18), "-o", str(out), "--max-frames", "20"]) == 0
+    assert out.is_file()
+
+
+def test_free_space_is_asked_of_the_real_file_system(tmp_path):
+    from workbench.core.errors import InputFileError
+    from workbench.core.io import check_free_space
+
+    check_free_space(tmp_path / "new" / "out.mp4", 1000, "a test")
+    with pytest.raises(InputFileError, match="need about 1000000000000.0 MB"):
+        check_free_space(tmp_path / "new" / "out.mp4", 10 ** 18, "a test")
+
+
+def test_strokes_of_another_video_are_refused(tmp_path, capsys, d18_fit):
+    import json
+
+    from workbench.core.paths import demo_strokes
+    from workbench.gui.project import open_project
+
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    doc = json.loads(demo_strokes().read_text())
+    for change, message in [({"image_size": [640, 480]}, "drawn on [640, 480] frames; the video's are [480, 480]"),
+                            ({"frame": 400}, "drawn on frame 400; the Performance has frames 0-215")]:
+        strokes = tmp_path / "strokes.json"
+        strokes.write_text(json.dumps(dict(doc, **change)))
+        before = strokes.read_bytes()
+        rc, err = _run(capsys, ["sketch", str(perf), "--strokes", str(strokes), "-o", str(tmp_path / "e.json")])
+        assert rc == 2 and str(strokes) in err and message in err
+        assert strokes.read_bytes() == before and not (tmp_path / "e.json").exists()
+    # A project file whose strokes do not fit its Performance.
+    project = tmp_path / "p.wbproj"
+    project.write_text(json.dumps({"format": "workbench.gui_project", "version": 1, "video": str(D18),
+                                   "performance": str(perf), "strokes": dict(doc, image_size=[640, 480])}))
+    from workbench.core.errors import InputFileError
+
+    with pytest.raises(InputFileError, match="p.wbproj.*drawn on \\[640, 480\\] frames"):
+        open_project(project)

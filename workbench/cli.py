@@ -107,18 +107,14 @@ def cmd_sketch(args) -> int:
     from workbench.core.io import file_checksum
     from workbench.sketch.edit import map_sketch
     from workbench.sketch.mapping import SIGMA, load_matcher
-    from workbench.sketch.strokes import load_sketch
+    from workbench.sketch.strokes import check_sketch, load_sketch
 
     perf = load_performance(args.performance)
     sketch = load_sketch(args.strokes)
     t0 = sketch.frame if args.frame is None else args.frame
     if args.frame is not None and args.frame != sketch.frame:
         raise InputFileError(args.strokes, f"strokes were drawn on frame {sketch.frame}, not on --frame {args.frame}")
-    if not 0 <= t0 < perf.n_frames:
-        raise InputFileError(args.performance, f"has no frame {t0} (it has {perf.n_frames})")
-    if tuple(sketch.image_size) != tuple(int(v) for v in perf.image_size):
-        raise InputFileError(args.strokes, f"image_size {list(sketch.image_size)} differs from the video's "
-                                           f"{perf.image_size.tolist()}")
+    check_sketch(sketch, perf, args.strokes)
     if not perf.valid[t0]:
         raise InputFileError(args.performance, f"frame {t0} has no face "
                                                f"({perf.meta.get('reasons', {}).get(str(t0), 'not fitted')})")

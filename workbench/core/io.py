@@ -103,6 +103,36 @@ def check_outputs(outputs, inputs=()) -> None:
         os.unlink(probe)
 
 
+def check_free_space(path: str | os.PathLike, needed: int, what: str) -> None:
+    """Refuse to start writing ``path`` when its file system has less than ``needed`` bytes free.
+
+    Parameters
+    ----------
+    path : path-like
+        The output (it need not exist; its nearest existing folder is asked).
+    needed : int
+        The output's estimated size in bytes.
+    what : str
+        What is to be written, for the message ("216 frames of 480x480").
+
+    Raises
+    ------
+    InputFileError
+        Too little space; nothing has been written.
+    """
+    import shutil
+
+    from workbench.core.errors import InputFileError
+
+    folder = Path(path).absolute().parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if free < needed:
+        raise InputFileError(path, f"cannot be written: {what} need about {needed / 1e6:.1f} MB, and {folder} "
+                                   f"has {free / 1e6:.1f} MB free; nothing was done")
+
+
 def file_checksum(path: str | os.PathLike) -> str:
     """First 16 hex digits of a file's SHA-256 (links derived files to the file they were made from)."""
     h = hashlib.sha256()

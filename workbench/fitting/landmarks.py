@@ -215,7 +215,13 @@ class LandmarkTracker:
         c = o + a * zc
         return np.array([c.real - hw * abs(a), c.imag - hh * abs(a), c.real + hw * abs(a), c.imag + hh * abs(a)])
 
-    def _detect(self, image: np.ndarray) -> np.ndarray | None:
+    def faces(self, image: np.ndarray) -> np.ndarray:
+        """Every face the detector finds on the whole frame: ``(n, 4)`` boxes ``[x0, y0, x1, y1]`` in
+        frame pixels, left to right (so ``face=k`` follows ``boxes[k - 1]``); ``(0, 4)`` for none.
+
+        The frame is downscaled to ``detect_size`` first; only when that finds nothing is the
+        full-size frame tried (a small face in a large frame).
+        """
         import cv2
 
         h, w = image.shape[:2]
@@ -227,9 +233,12 @@ class LandmarkTracker:
         if len(boxes) == 0 and scale < 1.0:
             boxes = self.detector.detect(image)
             scale = 1.0
-        if len(boxes) == 0:
-            return None
-        return self._choose(np.asarray(boxes, dtype=np.float64) / scale, image.shape)
+        boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4) / scale
+        return boxes[np.argsort((boxes[:, 0] + boxes[:, 2]) / 2, kind="stable")]
+
+    def _detect(self, image: np.ndarray) -> np.ndarray | None:
+        boxes = self.faces(image)
+        return self._choose(boxes, image.shape) if len(boxes) else None
 
     def _choose(self, boxes: np.ndarray, shape: tuple) -> np.ndarray:
         """The face to track among ``boxes`` (n, 4).

@@ -9,7 +9,8 @@ import numpy as np
 
 from workbench.core.errors import InputFileError
 from workbench.fitting.fit import FitOptions, FitResult, fit_landmarks
-from workbench.fitting.landmarks import LandmarkDetector, LandmarkTrack, track_frames
+from workbench.fitting.landmarks import (LandmarkDetector, LandmarkTrack, LandmarkTracker, reference_shape,
+                                         track_frames)
 from workbench.model.expressions import expression_basis
 from workbench.model.sfm import FaceModel, load_model
 from workbench.core.io import check_frame_range
@@ -101,6 +102,46 @@ def fit_file(
                            confidence=track.confidence)
     result.timings["tracking"] = track.seconds
     return result, track
+
+
+def find_faces(path: str | os.PathLike, *, detector=None, frames: tuple | None = None, model=None
+               ) -> tuple[int, np.ndarray, np.ndarray]:
+    """The first frame with a face, and the faces on it, as :func:`fit_file` chooses among them.
+
+    Parameters
+    ----------
+    path : path-like
+        Video or image.
+    detector : LandmarkDetector or str, optional
+    frames : (start, stop), optional
+        Look only in this range.
+
+    Returns
+    -------
+    index : int
+        The frame's index in the file.
+    frame : (h, w, 3) uint8
+        The frame (BGR).
+    boxes : (n, 4) float
+        ``[x0, y0, x1, y1]`` in pixels, left to right: ``fit_file(..., face=k)`` follows ``boxes[k - 1]``.
+
+    Raises
+    ------
+    InputFileError
+        No frame in the range has a face.
+    """
+    path = Path(path)
+    model = model or load_model()
+    src = open_frames(path)
+    start, stop = check_frame_range(path, frames, src.frame_count)
+    detector = default_detector(detector) if detector is None or isinstance(detector, str) else detector
+    tracker = LandmarkTracker(detector, reference_shape(model))
+    for i, frame in src.frames_tolerant(start, stop):
+        if frame is not None:
+            boxes = tracker.faces(frame)
+            if len(boxes):
+                return i, frame, boxes
+    raise InputFileError(path, f"no face found in any of its {stop - start} frames")
 
 
 def summary(perf, timings: dict) -> dict:

@@ -45,14 +45,14 @@ VIDEO_FILTER = "Videos and projects (*.mp4 *.avi *.mov *.mkv *.webm *.wbproj *.p
 # -- job functions (worker threads: library calls only) ---------------------------------------------------
 
 
-def fit_video(video, output, *, progress) -> Path:
-    """Fit ``video`` (as ``workbench fit``) and save the Performance to ``output``."""
+def fit_video(video, output, *, progress, face="largest") -> Path:
+    """Fit ``video`` (as ``workbench fit --face FACE``) and save the Performance to ``output``."""
     from workbench.fitting.pipeline import fit_file
     from workbench.video.io import open_frames
 
     n = open_frames(video).frame_count
     progress(0, 2 * n, "tracking landmarks")
-    result, _ = fit_file(video, on_frame=lambda: progress(text="tracking landmarks"),
+    result, _ = fit_file(video, face=face, on_frame=lambda: progress(text="tracking landmarks"),
                          on_fit=lambda k: progress(n + k, 2 * n, "fitting"))
     result.performance.save(output)
     return Path(output)
@@ -109,6 +109,8 @@ class MainWindow(QMainWindow):
         self.jobs = JobRunner(self)
         self.jobs.changed.connect(self._jobs_changed)
         self.last_error = ""
+        self.force = False  # open a Performance with other footage (a warning), as render --force
+        self._face_picker = None  # the open "choose the face" dialog, if any
         self._error_box: QMessageBox | None = None
         self._features = None
         self._contour_pending = None  # the newest contour request while one is being extracted
@@ -429,7 +431,7 @@ class MainWindow(QMainWindow):
         path = Path(path)
         try:
             if path.suffix == proj.PROJECT_SUFFIX:
-                self.set_session(proj.open_project(path))
+                self.set_session(proj.open_project(path, force=self.force))
                 self.status(f"opened {path}")
                 return True
             from workbench.video.io import open_frames
@@ -441,7 +443,7 @@ class MainWindow(QMainWindow):
                 return True
             from workbench.fitting.performance import load_performance
 
-            self.set_session(proj.Session(path, load_performance(perf_path), perf_path))
+            self.set_session(proj.Session(path, load_performance(perf_path), perf_path, force=self.force))
             self.status(f"opened {path} with {perf_path}")
             return True
         except WorkbenchError as exc:
@@ -543,24 +545,46 @@ class MainWindow(QMainWindow):
         if video is None:
             self.show_error("Fit", "open a video first")
             return
-        if self.jobs.running("fit"):
+        if self.jobs.running("fit") or self.jobs.running("faces"):
             return
+        from workbench.fitting.pipeline import find_faces
+
+        # Which face: the detection the fit makes on its first frame with a face; several are offered.
+        self.status(f"looking for faces in {video}")
+        self._start(Job("faces", find_faces, video), lambda found, v=video: self._faces_found(v, *found),
+                    "Fit failed")
+
+    def _faces_found(self, video, index: int, frame: np.ndarray, boxes: np.ndarray) -> None:
+        from workbench.gui.faces import FacePicker
+
+        if len(boxes) < 2:
+            self._start_fit_of(video, "largest")
+            return
+        picker = self._face_picker = FacePicker(frame, boxes, index, self)
+        picker.accepted.connect(lambda: self._start_fit_of(video, picker.choice))
+        picker.rejected.connect(lambda: self.status("fit cancelled: no face chosen"))
+        picker.open()  # window-modal, not blocking: the event loop (and a test) goes on
+
+    def _start_fit_of(self, video, face) -> None:
         out = proj.fit_output_path(video)
-        self.status(f"fitting {video} (the Performance goes to {out})")
-        self._start(Job("fit", fit_video, video, out, wants_progress=True),
+        which = f"face #{face} from the left" if isinstance(face, int) else f"the {face} face"
+        self.status(f"fitting {which} in {video} (the Performance goes to {out})")
+        self._start(Job("fit", fit_video, video, out, face=face, wants_progress=True),
                     lambda path, v=video: self._fit_done(v, path), "Fit failed")
 
     def _fit_done(self, video, perf_path) -> None:
         from workbench.fitting.performance import load_performance
 
         try:
-            self.set_session(proj.Session(video, load_performance(perf_path), perf_path))
+            self.set_session(proj.Session(video, load_performance(perf_path), perf_path, force=self.force))
         except WorkbenchError as exc:
             self.show_error("Fit", str(exc))
             return
         perf = self.session.perf
         low = int((perf.valid & ~perf.trusted).sum())
+        n_faces = perf.meta.get("faces_found") or 1
         self.status(f"fitted {video}: {int(perf.valid.sum())}/{perf.n_frames} frames"
+                    + (f", face #{perf.meta.get('face')} from the left of {n_faces}" if n_faces > 1 else "")
                     + (f" ({low} with low landmark confidence: orange on the timeline, rendered unedited)"
                        if low else "") + f", saved {perf_path}")
 
@@ -1167,7 +1191,7 @@ class MainWindow(QMainWindow):
             return False
         try:
             sk = load_sketch(path)
-            self.session.set_sketch(sk)
+            self.session.set_sketch(sk, path)
         except WorkbenchError as exc:
             self.show_error("Load strokes", str(exc))
             return False
@@ -1258,10 +1282,14 @@ class MainWindow(QMainWindow):
         super().closeEvent(event)
 
 
-def run(path=None, *, screenshot=None, size=(1500, 820)) -> int:
-    """Open the window (on ``path``, a video or a project); with ``screenshot``, save one and exit."""
+def run(path=None, *, screenshot=None, size=(1500, 820), force=False) -> int:
+    """Open the window (on ``path``, a video or a project); with ``screenshot``, save one and exit.
+
+    ``force`` opens a Performance with footage it was not fitted on (a warning), as ``render --force``.
+    """
     app = QApplication.instance() or QApplication([])
     win = MainWindow()
+    win.force = force
     win.resize(*size)
     win.show()
     ok = True

@@ -47,13 +47,14 @@ def cmd_gui(args) -> int:
         if not args.screenshot:
             raise WorkbenchError("no screen (DISPLAY is not set): run the window on a desktop, or use "
                                  "--screenshot PNG to render it on a virtual screen")
-        argv = ["--screenshot", args.screenshot, "--size", f"{args.size[0]}x{args.size[1]}"]
+        argv = ["--screenshot", args.screenshot, "--size", f"{args.size[0]}x{args.size[1]}"] + \
+            (["--force"] if args.force else [])
         return _on_virtual_screen(argv + ([args.input] if args.input else []), args.size)
     try:
         from workbench.gui.app import run
     except ImportError as exc:
         raise WorkbenchError(f"the window needs the gui extra (pip install -e \".[gui]\"): {exc}") from None
-    return run(args.input, screenshot=args.screenshot, size=args.size)
+    return run(args.input, screenshot=args.screenshot, size=args.size, force=args.force)
 
 
 def add_gui_command(sub) -> None:
@@ -63,4 +64,6 @@ def add_gui_command(sub) -> None:
                                             "or a project file (.wbproj)")
     g.add_argument("--screenshot", metavar="PNG", help="render the three views, save a picture of the window, exit")
     g.add_argument("--size", type=_size, default=(1500, 820), help="window size WIDTHxHEIGHT (default 1500x820)")
+    g.add_argument("--force", action="store_true",
+                   help="open a Performance even if the video is not the footage it was fitted on (a warning)")
     g.set_defaults(func=cmd_gui, io=(("input",), ("screenshot",)))

@@ -28,12 +28,12 @@ import numpy as np
 from workbench import __version__
 from workbench.core.errors import FormatVersionError, InputFileError, WorkbenchError
 from workbench.core.io import atomic_path, file_checksum, read_format_json, read_versioned_npz
-from workbench.fitting.performance import Performance, load_performance
+from workbench.fitting.performance import Performance, check_match, load_performance
 from workbench.model.landmarks import load_groups
 from workbench.sketch.deform import WEIGHT
 from workbench.sketch.edit import SketchEdit, map_sketch
 from workbench.sketch.mapping import SIGMA, load_matcher
-from workbench.sketch.strokes import Sketch, Stroke, parse_sketch, stroke_problem
+from workbench.sketch.strokes import Sketch, Stroke, check_sketch, parse_sketch, stroke_problem
 from workbench.transfer.edit import JAW_RELEASE_MM, IdentityEdit, load_identity_edit, transfer_edit
 from workbench.transfer.solvers import Constraints, TransferWeights
 
@@ -161,7 +161,7 @@ class Session:
         Loaded on first need.
     """
 
-    def __init__(self, video, performance: Performance, performance_path, *, model=None):
+    def __init__(self, video, performance: Performance, performance_path, *, model=None, force: bool = False):
         from workbench.video.io import open_frames
 
         self.video = Path(video)
@@ -171,12 +171,8 @@ class Session:
         self.performance_checksum = file_checksum(self.performance_path)
         self._model = model
         self.groups = load_groups()
-        self.first_frame = int(performance.meta.get("first_frame", 0))
-        if (self.source.width, self.source.height) != tuple(int(v) for v in performance.image_size):
-            raise InputFileError(self.performance_path, f"was fitted on {performance.image_size.tolist()} frames, "
-                                                        f"{self.video} is {self.source.width}x{self.source.height}")
-        if self.first_frame + performance.n_frames > self.source.frame_count:
-            raise InputFileError(self.performance_path, f"covers frames beyond the end of {self.video}")
+        # The rule render and show apply: the frame size, the frame count and the footage itself.
+        self.first_frame = check_match(self.source, performance, force=force)
         self.params = Parameters()
         self.frame = most_frontal_frame(performance)
         self.state = EditState(Sketch(self.frame, tuple(int(v) for v in performance.image_size)))
@@ -261,14 +257,9 @@ class Session:
     def clear_strokes(self) -> None:
         self._push_sketch(Sketch(self.sketch.frame, self.sketch.image_size), "clear strokes")
 
-    def set_sketch(self, sketch: Sketch) -> None:
+    def set_sketch(self, sketch: Sketch, path: str | os.PathLike = "<strokes>") -> None:
         """Replace the strokes by a loaded stroke file (undoable)."""
-        if tuple(sketch.image_size) != tuple(self.sketch.image_size):
-            raise WorkbenchError(f"the strokes were drawn on {list(sketch.image_size)} frames, the video's are "
-                                 f"{list(self.sketch.image_size)}")
-        if not 0 <= sketch.frame < self.perf.n_frames:
-            raise WorkbenchError(f"the strokes were drawn on frame {sketch.frame}; the video has "
-                                 f"{self.perf.n_frames}")
+        check_sketch(sketch, self.perf, path)
         self._push_sketch(sketch, "load strokes")
 
     def set_params(self, params: Parameters) -> None:
@@ -400,13 +391,17 @@ def read_project(path: str | os.PathLike) -> dict:
     return doc
 
 
-def open_project(path: str | os.PathLike) -> Session:
-    """Rebuild the session a project file describes (strokes, edit, parameters, frame, view settings)."""
+def open_project(path: str | os.PathLike, *, force: bool = False) -> Session:
+    """Rebuild the session a project file describes (strokes, edit, parameters, frame, view settings).
+
+    The video must be the footage the Performance was fitted on (``force`` makes that a warning), the
+    Performance must be the file the project was saved with, and the strokes and the edit must fit it.
+    """
     path = Path(path)
     doc = read_project(path)
     perf_path = Path(doc["performance"])
     perf = load_performance(perf_path)
-    s = Session(doc["video"], perf, perf_path)
+    s = Session(doc["video"], perf, perf_path, force=force)
     if doc.get("performance_checksum") and doc["performance_checksum"] != s.performance_checksum:
         raise FormatVersionError(perf_path, f"has changed since {path} was saved (checksum "
                                             f"{s.performance_checksum}, the project expects "
@@ -416,6 +411,7 @@ def open_project(path: str | os.PathLike) -> Session:
     if doc.get("edit"):
         edit = load_identity_edit(doc["edit"], performance_checksum=s.performance_checksum, model=s.model)
     sketch = parse_sketch(doc["strokes"], path) if doc.get("strokes") else s.sketch
+    check_sketch(sketch, perf, path)
     s.state = EditState(sketch, edit, "open", s.params if (edit is not None and doc.get("applied")) else None)
     if doc.get("mean_isomap") and Path(doc["mean_isomap"]).is_file():
         s.mean_isomap = load_mean_isomap(doc["mean_isomap"], s.performance_checksum)

@@ -21,6 +21,7 @@ from workbench.fitting.performance import Performance, check_match
 from workbench.render.background import VideoAnchors
 from workbench.render.compose import FaceRenderer, MeanIsomap, RenderSettings, facing_weight
 from workbench.render.isomap import extract_isomap, fill_holes
+from workbench.video.encode import check_room
 from workbench.video.io import FrameSource
 
 
@@ -183,6 +184,9 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         Render even if ``src`` is not the footage the Performance was fitted on (:func:`check_match`).
     """
     first = check_match(src, perf, force=force)
+    start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
+    if not src.is_image:  # before the mean isomap's work, not when the disk fills
+        check_room(output, (src.width, src.height), stop - start, lossless=lossless)
     perf = stabilised(perf, settings.stabilise_sigma)
     summary = RenderSummary()
     f, c = perf.focal, perf.principal_point
@@ -207,7 +211,6 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     last = None
     t_dec = time.perf_counter()
     with _output(output, src, lossless) as enc:
-        start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
         for i, frame in src.frames_tolerant(first + start, first + stop):
             t = i - first
             ms["decode"] += time.perf_counter() - t_dec

@@ -122,6 +122,31 @@ def parse_sketch(doc, path: str | os.PathLike = "<strokes>") -> Sketch:
     return Sketch(frame, (w, h), tuple(strokes))
 
 
+def check_sketch(sketch: Sketch, perf, path: str | os.PathLike = "<strokes>") -> None:
+    """Refuse strokes that do not belong to a Performance's video.
+
+    Parameters
+    ----------
+    sketch : Sketch
+    perf : Performance
+        Its ``image_size`` (width, height) and ``n_frames``.
+    path : path-like
+        The stroke file, named in the error.
+
+    Raises
+    ------
+    InputFileError
+        The strokes were drawn on frames of another size, or on a frame the Performance does not have.
+    """
+    size = tuple(int(v) for v in perf.image_size)
+    if tuple(sketch.image_size) != size:
+        raise InputFileError(path, f"the strokes were drawn on {list(sketch.image_size)} frames; the video's "
+                                   f"are {list(size)}")
+    if not 0 <= sketch.frame < perf.n_frames:
+        raise InputFileError(path, f"the strokes were drawn on frame {sketch.frame}; the Performance has "
+                                   f"frames 0-{perf.n_frames - 1}")
+
+
 def load_sketch(path: str | os.PathLike) -> Sketch:
     """Read and validate a stroke file.
 

@@ -748,7 +748,8 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
     enc = None
     if output is not None:
         try:
-            enc = VideoEncoder(output, source.fps, (source.width, source.height), preset=preset)
+            enc = VideoEncoder(output, source.fps, (source.width, source.height), preset=preset,
+                               expected_frames=getattr(source, "expected_frames", None))
         except BaseException:
             source.close()
             raise

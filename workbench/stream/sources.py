@@ -133,6 +133,12 @@ class FileStream(_Paced):
             raise InputFileError(path, "no frame can be decoded")
         self.height, self.width = self._first.shape[:2]
 
+    @property
+    def expected_frames(self) -> int | None:
+        """How many frames this stream will deliver (None: without end)."""
+        total = None if self.loops is None else self.frame_count * self.loops
+        return self.max_frames if total is None else min(total, self.max_frames or total)
+
     def _decode(self) -> np.ndarray | None:
         ok, frame = self._cap.read()
         if not ok or frame is None:

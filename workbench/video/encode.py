@@ -165,8 +165,38 @@ def _discard(ctx) -> None:
         ctx.__exit__(_Abort, _Abort(), None)
 
 
+#: Bytes per pixel per frame that an output takes, for the free-space check before a render. Measured on
+#: the shared clips d12 and d13 (60 frames): H.264 at crf 18 0.009-0.013, lossless RGB H.264 0.43-0.50;
+#: a PNG sequence of natural frames is about half of raw RGB. A margin of about 1.5x is included.
+BYTES_PER_PIXEL = {"h264": 0.02, "lossless": 0.75, "png": 1.5}
+
 #: libx264's presets, fastest first.
 PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
+
+
+def check_room(path: str | os.PathLike, size: tuple[int, int], n_frames: int, *, lossless: bool = False) -> None:
+    """Refuse a video output whose estimated size (:data:`BYTES_PER_PIXEL`) exceeds the free space.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.mp4`` / ``.mkv``, or a folder for a PNG sequence (as :class:`VideoEncoder`).
+    size : (2,) int
+        ``(width, height)``.
+    n_frames : int
+    lossless : bool
+
+    Raises
+    ------
+    InputFileError
+        Too little space (:func:`workbench.core.io.check_free_space`).
+    """
+    from workbench.core.io import check_free_space
+
+    path = Path(path)
+    kind = "png" if path.is_dir() or path.suffix == "" else "lossless" if lossless else "h264"
+    w, h = size
+    check_free_space(path, int(BYTES_PER_PIXEL[kind] * w * h * n_frames), f"{n_frames} frames of {w}x{h}")
 
 
 class VideoEncoder:
@@ -203,6 +233,10 @@ class VideoEncoder:
     preset : str, optional
         libx264's speed/size trade-off (:data:`PRESETS`), default "veryfast". "ultrafast" costs
         about half the CPU (larger files): for live output on few cores (``workbench stream``).
+    expected_frames : int, optional
+        How many frames will be written. The output's size is then estimated
+        (:data:`BYTES_PER_PIXEL`) and checked against the free space before
+        anything is written.
 
     Attributes
     ----------
@@ -220,7 +254,8 @@ class VideoEncoder:
     ------
     InputFileError
         If the output cannot be created (a parent is a file, no permission,
-        an unsupported suffix, a directory with other files), ``audio_from``
+        an unsupported suffix, a directory with other files, too little free
+        space for ``expected_frames``), ``audio_from``
         cannot be read, or ffmpeg fails (its last stderr lines are in the
         message). Nothing is left under ``path`` then.
 
@@ -234,7 +269,7 @@ class VideoEncoder:
 
     def __init__(self, path: str | os.PathLike, fps: float | Fraction, size: tuple[int, int], *,
                  lossless: bool = False, audio_from: str | os.PathLike | None = None, crf: int = 18,
-                 preset: str = "veryfast"):
+                 preset: str = "veryfast", expected_frames: int | None = None):
         self.path = Path(path)
         self.size = (int(size[0]), int(size[1]))
         if min(self.size) <= 0:
@@ -276,6 +311,8 @@ class VideoEncoder:
             if self.output_size != self.size:
                 self._pad = np.empty((self.output_size[1], self.output_size[0], 3), np.uint8)
 
+        if expected_frames:
+            check_room(self.path, self.size, expected_frames, lossless=self.lossless)
         if self.is_sequence:
             self._open_sequence()
         else:
