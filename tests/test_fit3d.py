@@ -43,7 +43,9 @@ def test_learnt_landmark_offsets_recover_a_known_detector_bias(model):
     from workbench.core.camera import project
     from workbench.evaluate.fit3d import learn_landmark_offsets
     from workbench.evaluate.synth import make_synthetic
-    from workbench.fitting.fit import FitOptions, fit_landmarks
+    from dataclasses import replace
+
+    from workbench.fitting.fit import EXACT_LANDMARKS, fit_landmarks
     from workbench.model.expressions import expression_basis
 
     basis = expression_basis(model, "extended")
@@ -64,7 +66,7 @@ def test_learnt_landmark_offsets_recover_a_known_detector_bias(model):
     errs = {}
     for name, off in (("none", None), ("learnt", learnt)):
         perf = fit_landmarks(model, basis, lms, track.valid, syn.image_size,
-                             options=FitOptions(landmark_offsets=off)).performance
+                             options=replace(EXACT_LANDMARKS, landmark_offsets=off)).performance
         errs[name] = identity_error(perf.identity_vertices, gt)["mean_mm"]
     print("identity error without / with the offsets:", errs)
     assert errs["learnt"] < 1.5 < errs["none"]

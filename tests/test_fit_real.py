@@ -47,12 +47,17 @@ def test_d18_one_identity_and_consistent_outputs(model, d18_fit):
     assert (perf.landmark_vertices[:, 17:] == np.where(model.landmark_to_vertex[17:] >= 0,
                                                        model.landmark_to_vertex[17:], -1)).all()
     assert (perf.landmark_vertices[:, :17] >= 0).all()
-    # Rebuilding a frame's mesh from the stored arrays reproduces fitted_landmarks.
+    # Rebuilding a frame's mesh from the stored arrays reproduces fitted_landmarks: the landmark
+    # vertices plus dlib's offsets (stored in the meta), turned with the head.
     t = 100
     X = perf.camera_vertices(t)
     lv = perf.landmark_vertices[t]
     has = lv >= 0
-    np.testing.assert_allclose(perf.project(X[lv[has]]), perf.fitted_landmarks[t, has], atol=1e-6)
+    off = np.asarray(perf.meta["landmark_offsets"])
+    assert perf.meta["landmark_offsets_from"] == "detector dlib" and np.abs(off[17:]).max() > 1.0
+    np.testing.assert_allclose(perf.project(X[lv[has]] + off[has] @ perf.rotation[t].T),
+                               perf.fitted_landmarks[t, has], atol=1e-6)
+    np.testing.assert_allclose(perf.landmark_points(t)[has], perf.fitted_landmarks[t, has], atol=1e-6)
     # Rotations are proper and vary smoothly (a mild head turn at 30 fps).
     assert np.allclose(np.linalg.det(perf.rotation), 1.0)
     step = rotation_angle(perf.rotation[1:], perf.rotation[:-1])

@@ -1,6 +1,7 @@
 """Fitting a synthetic performance with known identity, expressions, head motion and camera.
 
-The fitter sees the exact landmark projections plus 1 px Gaussian noise. The
+The fitter sees the exact landmark projections plus 1 px Gaussian noise, with the options for such
+landmarks (``EXACT_LANDMARKS``: no detector offsets, priors once). The
 eos figures quoted below were measured by ``workbench bench fit`` (eos-py
 1.5.0 ``fit_shape_and_pose`` per frame, 5 iterations, contour fitting on) on
 this same sequence (seed 1); the tests do not run eos.
@@ -13,7 +14,7 @@ import pytest
 
 from workbench.core.camera import rotation_angle
 from workbench.evaluate.synth import make_synthetic
-from workbench.fitting.fit import fit_landmarks
+from workbench.fitting.fit import EXACT_LANDMARKS, fit_landmarks
 from workbench.model.expressions import expression_basis
 
 EOS_IDENTITY_ERROR_MM = 2.708  # per-frame eos fits, averaged
@@ -25,7 +26,8 @@ def synthetic_fit(model):
     basis = expression_basis(model, "extended")
     flat = np.full((64, 64, 3), 128.0, np.float32)  # no rendering needed here: skip the photo texture
     syn = make_synthetic(model, basis, n_frames=90, still_frames=30, noise_px=1.0, seed=1, texture=flat)
-    perf = fit_landmarks(model, basis, syn.noisy_landmarks, np.ones(90, bool), syn.image_size).performance
+    perf = fit_landmarks(model, basis, syn.noisy_landmarks, np.ones(90, bool), syn.image_size,
+                         options=EXACT_LANDMARKS).performance
     return syn, perf
 
 

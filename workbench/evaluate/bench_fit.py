@@ -14,7 +14,7 @@ import numpy as np
 
 from workbench.core.camera import rotation_angle
 from workbench.core.paths import shared_dir
-from workbench.fitting.fit import fit_landmarks
+from workbench.fitting.fit import EXACT_LANDMARKS, fit_landmarks
 from workbench.fitting.landmarks import track_frames
 from workbench.fitting.pipeline import default_detector
 from workbench.model.expressions import expression_basis
@@ -71,7 +71,8 @@ def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still
                        noise_px: float = 1.0, seed: int = 0) -> dict:
     """Identity error, rotation error and still-head jitter on a synthetic video with known truth.
 
-    The fit sees the ground-truth landmark projections plus ``noise_px`` Gaussian noise.
+    The fit sees the ground-truth landmark projections plus ``noise_px`` Gaussian noise, with the
+    options for such landmarks (:data:`~workbench.fitting.fit.EXACT_LANDMARKS`).
     """
     from workbench.evaluate.synth import make_synthetic
 
@@ -83,7 +84,7 @@ def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still
     L = syn.noisy_landmarks
     size = syn.image_size
     gt_I = model.identity_mesh(syn.identity)
-    perf = fit_landmarks(model, basis, L, np.ones(T, bool), size).performance
+    perf = fit_landmarks(model, basis, L, np.ones(T, bool), size, options=EXACT_LANDMARKS).performance
     out = {
         "identity_error_mm": float(np.linalg.norm(perf.identity_vertices - gt_I, axis=1).mean()),
         "rotation_error_deg_median": float(np.median(rotation_angle(perf.rotation, syn.rotation))),
@@ -150,7 +151,8 @@ def real_clips_3d(model: FaceModel, peer=None) -> list:
     return rows
 
 
-def correspondence_sweep(model: FaceModel, priors=((1.0, 20.0, False), (1.0, 1.0, True), (4.0, 1.0, True))) -> None:
+def correspondence_sweep(model: FaceModel, priors=((1.0, 20.0, False), (1.0, 1.0, True), (4.0, 1.0, True),
+                                                  (8.0, 1.0, True), (16.0, 1.0, True))) -> None:
     """Print the identity prior and the learnt landmark offsets against the 3D error and the real clips.
 
     Offsets are learnt on :data:`TUNING_CASES` (never on the reported renders); each setting is fitted
@@ -271,6 +273,16 @@ def run(args) -> int:
     from workbench.model.sfm import load_model
 
     model = load_model()
+    if args.learn_offsets:
+        from workbench.evaluate.fit3d import learn_detector_offsets
+
+        data = shared_dir() / "data"
+        off = learn_detector_offsets(model, expression_basis(model, "extended"),
+                                     [(sd, data / tx) for sd, tx in TUNING_CASES], args.detector, args.learn_offsets)
+        norm = np.linalg.norm(off, axis=1)[17:]
+        print(f"wrote {args.learn_offsets}: {args.detector}'s offsets learnt on seeds "
+              f"{[c[0] for c in TUNING_CASES]} (median {np.median(norm):.1f} mm, max {norm.max():.1f} mm)")
+        return 0
     peer = None if args.no_eos else _eos(model)
     if peer is None:
         print("eos-py not installed (pip install -e .[bench]): peer columns are left out")

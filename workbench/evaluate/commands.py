@@ -61,7 +61,11 @@ def add_commands(sub) -> None:
     f.add_argument("--no-3d", action="store_true", help="skip the 3D tables (rendered videos, real clips)")
     f.add_argument("--sweep", action="store_true", help="also sweep the identity prior and learnt landmark offsets "
                                                         "(docs/fitting.md, 'The fit in 3D'; about 5 minutes)")
-    f.set_defaults(func=_bench_fit)
+    f.add_argument("--learn-offsets", metavar="JSON",
+                   help="only learn the detector's landmark offsets on the tuning renders and write them "
+                        "(the file a detector plugin ships as data/landmark_offsets_NAME.json)")
+    f.add_argument("--detector", default="dlib", help="the detector for --learn-offsets (default dlib)")
+    f.set_defaults(func=_bench_fit, io=((), ("learn_offsets",)))
     s = bsub.add_parser("sketch", help="stroke benchmark: HMM against the two baselines")
     s.add_argument("--every", type=int, default=12, help="use every N-th frame of d18 and d13")
     s.add_argument("--sketches", type=int, default=10, help="sketches per frame and set")

@@ -79,9 +79,10 @@ def halves_agreement(model, basis, track, image_size, *, options=None) -> dict:
 
 
 def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: float = 40.0,
-                     size: tuple = (480, 480), workdir=None):
+                     size: tuple = (480, 480), workdir=None, detector=None):
     """(Synthetic, LandmarkTrack): a rendered synthetic video (:func:`make_synthetic`, head turns up to
-    ``yaw`` degrees, pitch 10, roll 5) written as H.264 and tracked by the shipped detector."""
+    ``yaw`` degrees, pitch 10, roll 5) written as H.264 and tracked by ``detector`` (a name or a
+    detector; default the shipped one)."""
     from workbench.evaluate.synth import make_synthetic, write_synthetic
     from workbench.fitting.landmarks import track_frames
     from workbench.fitting.pipeline import default_detector
@@ -92,7 +93,8 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
         video, _ = write_synthetic(syn, tmp)
         src = open_frames(video)
-        track = track_frames(src.frames(0, src.frame_count), src.frame_count, default_detector(), model)
+        det = detector if detector is not None and not isinstance(detector, str) else default_detector(detector)
+        track = track_frames(src.frames(0, src.frame_count), src.frame_count, det, model)
     return syn, track
 
 
@@ -187,3 +189,23 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         erot = np.array([rotation_angle(f.rotation, R) for f, R in zip(fits, syn.rotation[v])])
         out["rotation_deg_eos"] = {"median": float(np.median(erot)), "p90": float(np.percentile(erot, 90))}
     return out
+
+
+def learn_detector_offsets(model, basis, cases, detector: str, output) -> np.ndarray:
+    """Learn a detector's landmark offsets on rendered ``cases`` ((seed, texture path) pairs) and write
+    them to ``output`` (:func:`workbench.fitting.correspondences.save_landmark_offsets`)."""
+    import datetime
+    import platform
+
+    from workbench import __version__
+    from workbench.fitting.correspondences import save_landmark_offsets
+
+    tracked = [render_and_track(model, basis, seed=sd, texture=tx, detector=detector) for sd, tx in cases]
+    offsets = learn_landmark_offsets(model, tracked)
+    save_landmark_offsets(output, offsets, detector, {
+        "renders": [{"seed": int(sd), "texture": Path(tx).name} for sd, tx in cases],
+        "frames_each": len(tracked[0][1].valid), "yaw_deg": 40.0, "size": [480, 480],
+        "model": model.name, "software": __version__, "date": datetime.date.today().isoformat(),
+        "machine": platform.machine(),
+        "how": "workbench bench fit --learn-offsets (workbench.evaluate.fit3d.learn_landmark_offsets)"})
+    return offsets

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from workbench.core.camera import R_FRONTAL, head_angles, project
+from workbench.fitting.correspondences import DEFAULT_DETECTOR, FROM_DETECTOR, resolve_offsets
 from workbench.fitting.performance import LOW_CONFIDENCE, Performance
 from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, gauss_newton
 from workbench.model.expressions import ExpressionBasis
@@ -41,10 +42,14 @@ class FitOptions:
         Gauss-Newton iterations per frame.
     identity_iterations : int
         Gauss-Newton iterations of the identity fit.
-    landmark_offsets : (68, 3) float or None
+    landmark_offsets : (68, 3) float, "detector" or None
         Where the detector's landmarks sit relative to their SFM vertices (mm,
-        model frame; :class:`workbench.fitting.solver.LandmarkModel`). None:
-        on the vertices (an experiment of docs/fitting.md, "The fit in 3D").
+        model frame; :class:`workbench.fitting.solver.LandmarkModel`).
+        "detector" (default): the offsets shipped with the detector that made
+        the landmarks (:mod:`workbench.fitting.correspondences`). None: on the
+        vertices (docs/fitting.md, "The fit in 3D", measures both).
+    identity_landmark_weights : (68,) float or None
+        Per-landmark weights of the identity fit only (default 1).
     """
 
     weights: FitWeights = field(default_factory=FitWeights)
@@ -52,7 +57,16 @@ class FitOptions:
     focal: float | None = None
     frame_iterations: int = 6
     identity_iterations: int = 12
-    landmark_offsets: np.ndarray | None = None
+    landmark_offsets: np.ndarray | str | None = FROM_DETECTOR
+    identity_landmark_weights: np.ndarray | None = None
+
+
+#: Options for landmarks that are exact projections of the SFM landmark vertices plus independent noise
+#: (synthetic ground truth, or a detector calibrated onto the vertices): no offsets, and the priors count
+#: once, since independent errors do average out over the keyframes. The defaults instead assume a real
+#: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D").
+EXACT_LANDMARKS = FitOptions(weights=FitWeights(identity=1.0, focal=20.0, per_frame_priors=False),
+                             landmark_offsets=None)
 
 
 def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
@@ -181,15 +195,19 @@ class FrameFitter:
     options : FitOptions
     landmark_model : LandmarkModel, optional
         Reuse one already built for ``model`` and ``basis``.
+    detector : str, optional
+        The detector that makes the landmarks, for ``options.landmark_offsets == "detector"``
+        (default :data:`~workbench.fitting.correspondences.DEFAULT_DETECTOR`).
     """
 
     def __init__(self, model: FaceModel, basis: ExpressionBasis, focal: float, c: np.ndarray, *,
                  identity: np.ndarray | None = None, identity_vertices: np.ndarray | None = None,
-                 options: FitOptions = FitOptions(), landmark_model: LandmarkModel | None = None):
+                 options: FitOptions = FitOptions(), landmark_model: LandmarkModel | None = None,
+                 detector: str | None = None):
         if (identity is None) == (identity_vertices is None):
             raise ValueError("give exactly one of identity (coefficients) or identity_vertices")
         self.model, self.basis = model, basis
-        self.lmodel = landmark_model or LandmarkModel(model, basis, options.landmark_offsets)
+        self.lmodel = landmark_model or LandmarkModel(model, basis, resolve_offsets(options.landmark_offsets, detector))
         self.focal = float(focal)
         self.c = np.asarray(c, dtype=np.float64)
         self.options = options
@@ -249,6 +267,7 @@ def fit_landmarks(
     meta: dict | None = None,
     progress=None,
     confidence: np.ndarray | None = None,
+    detector: str | None = None,
 ) -> FitResult:
     """Fit the model to a landmark track.
 
@@ -271,6 +290,10 @@ def fit_landmarks(
         Keyframes for the identity are chosen among trusted frames only
         (confidence >= the Performance's threshold) when there are enough
         of them; it is stored in the Performance. Default: 1 on every valid frame.
+    detector : str, optional
+        The detector that made the landmarks: its shipped offsets are used when
+        ``options.landmark_offsets`` is "detector" (default
+        :data:`~workbench.fitting.correspondences.DEFAULT_DETECTOR`).
 
     Returns
     -------
@@ -282,7 +305,8 @@ def fit_landmarks(
     c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
     E = basis.size
     W = options.weights
-    lmodel = LandmarkModel(model, basis, options.landmark_offsets)
+    offsets = resolve_offsets(options.landmark_offsets, detector)
+    lmodel = LandmarkModel(model, basis, offsets)
     vidx = np.flatnonzero(valid)
     timings = {}
     t0 = time.perf_counter()
@@ -311,11 +335,11 @@ def fit_landmarks(
         f0 = W.focal_prior_factor * max(w, h)
         key_states, u, key_cost, focal = gauss_newton(
             lmodel, key_lms, states, np.zeros(K), f_init, c, W, fit_identity=True, fit_focal=True,
-            focal_prior=f0, iterations=options.identity_iterations)
+            focal_prior=f0, iterations=options.identity_iterations, landmark_weights=options.identity_landmark_weights)
     else:
         key_states, u, key_cost, focal = gauss_newton(
             lmodel, key_lms, states, np.zeros(K), float(options.focal), c, W, fit_identity=True,
-            iterations=options.identity_iterations)
+            iterations=options.identity_iterations, landmark_weights=options.identity_landmark_weights)
     focal = float(focal)
     timings["identity"] = time.perf_counter() - t1
 
@@ -348,8 +372,10 @@ def fit_landmarks(
         weights=W.__dict__, identity_cost=float(key_cost),
         identity_max_sigma=identity_plausibility(model, u)["max_vertex_sigma"],
     )
-    if options.landmark_offsets is not None:
-        info["landmark_offsets"] = np.round(np.asarray(options.landmark_offsets, dtype=np.float64), 4).tolist()
+    if offsets is not None:
+        info["landmark_offsets"] = np.round(offsets, 4).tolist()
+    info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}" if isinstance(options.landmark_offsets, str)
+                                     else "given" if offsets is not None else "none")
     perf = Performance(
         landmarks=lms, fitted_landmarks=fitted, valid=valid, identity=u, expression=ex, rotation=R,
         translation=tr, focal=focal, principal_point=c, image_size=np.array([w, h]),

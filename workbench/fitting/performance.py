@@ -141,6 +141,25 @@ class Performance:
         """Pixels of camera-space points (..., 3)."""
         return project(X, self.focal, self.principal_point)
 
+    @property
+    def landmark_offsets(self) -> np.ndarray:
+        """(68, 3) mm, model frame: where the detector's landmarks sit relative to their vertices, as
+        fitted (``meta["landmark_offsets"]``; zeros when the fit used none)."""
+        off = self.meta.get("landmark_offsets")
+        return np.zeros((68, 3)) if off is None else np.asarray(off, dtype=np.float64)
+
+    def landmark_points(self, t: int, identity_vertices: np.ndarray | None = None,
+                        expression_basis: np.ndarray | None = None) -> np.ndarray:
+        """(68, 2) pixels: frame ``t``'s landmark vertices plus their offsets, projected (NaN for a landmark
+        without a vertex). With the fitted mesh this is ``fitted_landmarks[t]``; with an edited identity
+        (arguments as :meth:`vertices`), where the edited face's landmarks fall."""
+        lv = self.landmark_vertices[t]
+        has = lv >= 0
+        X = self.camera_vertices(t, identity_vertices, expression_basis)[lv[has]]
+        out = np.full((68, 2), np.nan)
+        out[has] = self.project(X + self.landmark_offsets[has] @ self.rotation[t].T)
+        return out
+
     def save(self, path: str | os.PathLike) -> None:
         """Write the ``.npz`` atomically (temporary name, then rename)."""
         meta = dict(self.meta, format=FORMAT, version=FORMAT_VERSION, software=__version__)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import InputFileError
+from workbench.fitting.correspondences import DEFAULT_DETECTOR
 from workbench.fitting.fit import FitOptions, FitResult, fit_landmarks
 from workbench.fitting.landmarks import (LandmarkDetector, LandmarkTrack, LandmarkTracker, reference_shape,
                                          track_frames)
@@ -17,8 +18,6 @@ from workbench.core.io import check_frame_range
 from workbench.video.io import open_frames
 
 
-#: The landmark detector used unless one is named (``workbench bench track`` measures why).
-DEFAULT_DETECTOR = "dlib"
 
 
 def default_detector(name: str | None = None, **options) -> LandmarkDetector:
@@ -99,7 +98,7 @@ def fit_file(
                 faces_found=track.faces_found, face=track.face_rank, face_choice=str(face), cut_short=cut_short)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
                            (src.width, src.height), options=options, meta=meta, progress=on_fit,
-                           confidence=track.confidence)
+                           confidence=track.confidence, detector=detector.name)
     result.timings["tracking"] = track.seconds
     return result, track
 

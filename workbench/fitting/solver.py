@@ -36,7 +36,7 @@ from workbench.model.sfm import FaceModel
 class FitWeights:
     """Weights of the fitting energy (see module docstring). Units: mm^-2 per coefficient^2."""
 
-    identity: float = 1.0
+    identity: float = 8.0
     expression: float = 1.0
     jaw: float = 0.5
     temporal_expression: float = 6.0
@@ -44,10 +44,11 @@ class FitWeights:
     temporal_rotation: float = 10000.0
     n_identity: int = 63
     #: Prior on log focal length (mm^2 per log-unit^2) towards ``focal_prior_factor`` x the image's longer side.
-    focal: float = 20.0
+    focal: float = 1.0
     focal_prior_factor: float = 1.0
-    #: The identity and focal priors are per frame of a joint fit (multiplied by the keyframe count).
-    per_frame_priors: bool = False
+    #: The identity and focal priors are per frame of a joint fit (multiplied by the keyframe count): the
+    #: keyframes share one detector's bias, which does not average out over frames (docs/fitting.md).
+    per_frame_priors: bool = True
 
 
 def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -206,6 +207,7 @@ def gauss_newton(
     prev: FrameState | None = None,
     iterations: int = 8,
     correspondence_every: int = 2,
+    landmark_weights: np.ndarray | None = None,
 ) -> tuple[list, np.ndarray, float]:
     """Minimise the fitting energy over ``states`` (and ``u`` if ``fit_identity``).
 
@@ -223,6 +225,8 @@ def gauss_newton(
     weights : FitWeights
     prev : FrameState, optional
         Previous frame's solution for the temporal prior (single-frame use).
+    landmark_weights : (68,) float, optional
+        Each landmark's weight (times ``weights.jaw`` on the jaw); default 1.
 
     Returns
     -------
@@ -246,8 +250,8 @@ def gauss_newton(
     npf = 6 + E
     states = [s.copy() for s in states]
     u = np.array(u, dtype=np.float64)
-    lm_w = np.ones(68)
-    lm_w[np.r_[JAW_RIGHT, JAW_LEFT]] = weights.jaw
+    lm_w = np.ones(68) if landmark_weights is None else np.asarray(landmark_weights, dtype=np.float64).copy()
+    lm_w[np.r_[JAW_RIGHT, JAW_LEFT]] *= weights.jaw
     mu = 1e-3
     cost = np.inf
 
@@ -318,8 +322,8 @@ def gauss_newton(
         cost, rs, blocks = residuals(states, u, f, True)
         # Normal equations in blocks: A_i (per frame), B_i (frame-identity), C (identity).
         A, B, g_f = [], [], []
-        C = np.diag(np.r_[np.full(K, lam_u), [lam_f] * fit_focal]) if Ks else None
-        g_u = np.r_[lam_u * u, [lam_f * (np.log(f) - log_f0)] * fit_focal] if Ks else None
+        C = np.diag(np.r_[np.full(K, lam_u), [lam_f] * fit_focal]).astype(float) if Ks else None
+        g_u = np.r_[lam_u * u, [lam_f * (np.log(f) - log_f0)] * fit_focal].astype(float) if Ks else None
         for i, (r, J) in enumerate(zip(rs, blocks)):
             s = states[i]
             Jf, Ju = J[:, :npf], J[:, npf:]

@@ -165,7 +165,8 @@ class StreamEditor:
         self.c = np.array([(self.width - 1) / 2.0, (self.height - 1) / 2.0])
         self.tracker = LandmarkTracker(detector or default_detector(settings.detector), reference_shape(model))
         self._last_points = None
-        self.fitter = FrameFitter(model, basis, self.focal, self.c, identity_vertices=edit.identity_vertices)
+        self.fitter = FrameFitter(model, basis, self.focal, self.c, identity_vertices=edit.identity_vertices,
+                                  detector=self.tracker.detector.name)
         self.I = np.asarray(edit.identity_vertices, np.float64)
         self.I_hat = np.asarray(edit.edited_identity_vertices, np.float64)
         E = B.shape[0]

@@ -53,10 +53,8 @@ def draw_overlay(frame: np.ndarray, perf: Performance, t: int, *, edges: np.ndar
     sub = 4  # fixed-point subpixel bits for cv2 drawing
     X = perf.camera_vertices(t, identity_vertices, expression_basis)
     uv = perf.project(X)
-    fitted = perf.fitted_landmarks[t]
-    if identity_vertices is not None:
-        lv = perf.landmark_vertices[t]
-        fitted = np.where((lv >= 0)[:, None], uv[np.maximum(lv, 0)], np.nan)
+    fitted = perf.fitted_landmarks[t] if identity_vertices is None else \
+        perf.landmark_points(t, identity_vertices, expression_basis)
     if mesh:
         F = perf.triangles
         n = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
