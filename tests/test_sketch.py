@@ -293,7 +293,7 @@ def test_sketch_command_refuses_a_mismatch(tmp_path, d18_fit, capsys):
     sp.write_text(json.dumps({"version": 1, "frame": 3, "image_size": [640, 480], "strokes": []}))
     out = tmp_path / "e.json"
     assert main(["sketch", str(perf_path), "--strokes", str(sp), "-o", str(out)]) != 0
-    assert "image_size [640, 480] differs" in capsys.readouterr().err and not out.exists()
+    assert "drawn on [640, 480] frames" in capsys.readouterr().err and not out.exists()
     assert main(["sketch", str(perf_path), "--frame", "5", "--strokes", str(sp), "-o", str(out)]) != 0
     assert "drawn on frame 3" in capsys.readouterr().err
 

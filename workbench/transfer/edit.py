@@ -1,7 +1,8 @@
 """From a sketch edit to an edited identity I^, and the edit result file (docs/formats.md).
 
-Constraints: the landmark vertices of frame t0 (from the Performance's
-``landmark_vertices``). Edited landmarks get their lifted targets
+Constraints: where frame t0's landmarks lie on the identity surface (each landmark vertex, moved by
+the detector's offset onto the mesh: :func:`~workbench.transfer.lift.landmark_surface_points`).
+Edited landmarks get their lifted targets
 (:mod:`workbench.transfer.lift`); unedited landmarks keep their identity
 position, so unedited features stay where they are, except those of groups
 related to an edited group (:func:`related_unedited`), which are left free
@@ -29,7 +30,7 @@ from workbench import __version__
 from workbench.core.errors import WorkbenchError
 from workbench.core.io import atomic_path, check_performance, read_versioned_npz
 from workbench.fitting.performance import Performance
-from workbench.transfer.lift import LandmarkTargets, lift_edit
+from workbench.transfer.lift import LandmarkTargets, landmark_surface_points, lift_edit
 from workbench.transfer.solvers import Constraints, TransferWeights, make_solver
 
 FORMAT = "workbench.identity_edit"
@@ -250,9 +251,8 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
     # paper, where only modified landmarks are constrained. All other unedited landmarks are pinned.
     free = related_unedited(np.asarray(edited, bool))
     keep = ~free[lt.landmarks] | lt.edited
-    lt = LandmarkTargets(lt.vertices[keep], lt.targets[keep], lt.edited[keep], lt.landmarks[keep],
-                         lt.targets_2d)
-    cons = Constraints.at_vertices(lt.vertices, F)
+    lt = lt.subset(keep)
+    cons = lt.points
     targets = lt.targets
     if extra is not None:
         ec, et = extra
@@ -307,8 +307,8 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
 
 
 def reprojection_residual(perf: Performance, edit: IdentityEdit, t0: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel distance at t0 between each landmark vertex of V^_t0 and its 2D target; and the landmark ids."""
-    lv = perf.landmark_vertices[t0]
-    has = np.flatnonzero(lv >= 0)
-    X = edit.frame_vertices(perf, t0)[lv[has]]
-    return np.linalg.norm(perf.project(X) - edit.targets_2d[has], axis=1), has
+    """Pixel distance at t0 between each landmark's surface point on V^_t0 and its 2D target; and the
+    landmark ids (one per distinct landmark vertex, :func:`~workbench.transfer.lift.landmark_surface_points`)."""
+    ids, _, points = landmark_surface_points(perf, t0, edit.identity_vertices)
+    X = points.points(edit.frame_vertices(perf, t0), perf.triangles)
+    return np.linalg.norm(perf.project(X) - edit.targets_2d[ids], axis=1), ids

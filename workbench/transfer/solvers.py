@@ -239,6 +239,9 @@ class DeformationTransfer:
 def _handles(constraints: Constraints, F: np.ndarray, fixed: np.ndarray) -> tuple:
     """Hard handles of the libigl solvers: the constraints' nearest vertices, then the fixed ones.
 
+    A constraint point off its nearest vertex (a landmark's surface point, a contour point) moves that
+    vertex by the point's own displacement (target minus the point's rest position), not onto the target.
+
     Returns
     -------
     b : (k,) int
@@ -275,6 +278,7 @@ class Biharmonic:
         t0 = time.perf_counter()
         self.V = np.asarray(V, dtype=np.float64)
         self._b, self._order, self._m = _handles(constraints, F, fixed)
+        self._rest = constraints.points(self.V, F)
         self.timings.assemble = time.perf_counter() - t0
         t1 = time.perf_counter()
         W = igl.harmonic(self.V, np.asarray(F, dtype=np.int64), self._b, np.eye(len(self._b)), 2)
@@ -285,7 +289,7 @@ class Biharmonic:
         t0 = time.perf_counter()
         disp = np.zeros((len(self._b), 3))
         k = self._order < self._m
-        disp[k] = targets[self._order[k]] - self.V[self._b[k]]
+        disp[k] = targets[self._order[k]] - self._rest[self._order[k]]
         out = self.V + self._W @ disp
         self.timings.solve = time.perf_counter() - t0
         return out
@@ -307,6 +311,7 @@ class Arap:
         t0 = time.perf_counter()
         self.V = np.asarray(V, dtype=np.float64)
         self._b, self._order, self._m = _handles(constraints, F, fixed)
+        self._rest = constraints.points(self.V, F)
         self.data = igl.ARAPData()
         self.data.max_iter = self.iterations
         self.timings.assemble = time.perf_counter() - t0
@@ -320,7 +325,7 @@ class Arap:
         t0 = time.perf_counter()
         bc = self.V[self._b].copy()
         k = self._order < self._m
-        bc[k] = targets[self._order[k]]
+        bc[k] += targets[self._order[k]] - self._rest[self._order[k]]
         out = igl.arap_solve(bc, self.data, self.V.copy())
         self.timings.solve = time.perf_counter() - t0
         return out
