@@ -70,3 +70,42 @@ def test_learnt_landmark_offsets_recover_a_known_detector_bias(model):
         errs[name] = identity_error(perf.identity_vertices, gt)["mean_mm"]
     print("identity error without / with the offsets:", errs)
     assert errs["learnt"] < 1.5 < errs["none"]
+
+
+def test_a_render_tracked_by_dlib_is_fitted_closer_than_the_mean_face(model):
+    """A video rendered with a real face's texture and head turns up to 40 deg, tracked by dlib (not
+    given the true projections), then fitted with the shipped options. Seed 21 with image_0010 is the
+    first of the bench's report renders; the shipped offsets were learnt on other renders (seeds 4, 7,
+    11). Measured: 2.69 mm against the mean face's 3.31 (ratio 0.81); before dlib's offsets and the
+    per-keyframe prior, 6.85 mm (2.07x the mean face). Not every render does this well: over the six
+    report renders the ratio is 0.95 (docs/fitting.md)."""
+    from workbench.core.paths import shared_dir
+    from workbench.evaluate.fit3d import rendered_case
+    from workbench.model.expressions import expression_basis
+
+    r = rendered_case(model, expression_basis(model, "extended"), seed=21,
+                      texture=shared_dir() / "data" / "faces" / "eos_300w" / "image_0010.png")
+    print(f"identity error {r['ours']['mean_mm']:.2f} mm, mean face {r['mean_face']['mean_mm']:.2f} mm, "
+          f"|u| {r['plausibility']['norm']:.1f}, rotation median {r['rotation_deg']['median']:.1f} deg")
+    assert r["valid"] >= 85
+    assert r["ours"]["mean_mm"] < 0.9 * r["mean_face"]["mean_mm"]
+    assert r["plausibility"]["norm"] <= r["plausibility"]["bound"] and r["plausibility"]["max_vertex_sigma"] <= 3.0
+
+
+def test_d18_identity_lies_within_the_model(model, d18_fit):
+    """|u| within 1.5 sqrt(K) and every vertex within the model's 3-sigma envelope (it was |u| 34.8 and a
+    vertex at 16.4 sd before dlib's offsets and the per-keyframe prior)."""
+    p = identity_plausibility(model, d18_fit[0].performance.identity)
+    print(f"d18: |u| {p['norm']:.1f} (bound {p['bound']:.1f}), largest vertex deviation {p['max_vertex_sigma']:.1f} sd")
+    assert p["norm"] <= p["bound"] and p["max_vertex_sigma"] <= 3.0 and p["beyond_3sigma"] == 0
+
+
+def test_d18_two_halves_give_one_face(model, d18_fit):
+    """The identities fitted from frames 0-107 and 108-215 agree within 1 mm after alignment (8.07 mm before)."""
+    from workbench.evaluate.fit3d import halves_agreement
+    from workbench.model.expressions import expression_basis
+
+    result, track = d18_fit
+    h = halves_agreement(model, expression_basis(model, "extended"), track, result.performance.image_size)
+    print(f"d18 halves: {h['mean_mm']:.2f} mm (p95 {h['p95_mm']:.2f} mm)")
+    assert h["mean_mm"] < 1.0

@@ -225,10 +225,17 @@ def default_texture_image(model: FaceModel | None = None) -> Path:
 
 @lru_cache(maxsize=4)
 def _photo_texture(path: str, model: FaceModel, size: int) -> np.ndarray:
-    """Hole-filled isomap (size, size, 3) float32 of a photo's fitted face (fit once per process)."""
+    """Hole-filled isomap (size, size, 3) float32 of a photo's fitted face (fit once per process).
+
+    The photo is fitted with fixed options (:data:`~workbench.fitting.fit.EXACT_LANDMARKS`: the
+    detector's points taken to lie on their vertices), not the fitter's defaults: the texture decides
+    where a render's features lie relative to the true mesh, so it must not change when the fitter
+    being measured is tuned. In these textures dlib's points on the photo sit on the SFM vertices.
+    """
+    from workbench.fitting.fit import EXACT_LANDMARKS
     from workbench.fitting.pipeline import fit_file
 
-    result, _ = fit_file(path, model=model)
+    result, _ = fit_file(path, model=model, options=EXACT_LANDMARKS)
     perf = result.performance
     t = int(np.flatnonzero(perf.valid)[0])
     X = perf.camera_vertices(t)
