@@ -20,6 +20,10 @@ def _progress(total: int, desc: str):
                 disable=None if total > 1 else True)
 
 
+#: Inner-landmark NME above which ``workbench fit`` says that the identity prior held the face back.
+PULLED_BACK_NME = 0.03
+
+
 def cmd_fit(args) -> int:
     from workbench.fitting.fit import FitOptions
     from workbench.fitting.pipeline import fit_file, summary
@@ -68,6 +72,10 @@ def cmd_fit(args) -> int:
           f"bound {s['identity_bound']:.1f}); largest vertex deviation {s['identity_max_sigma']:.1f} sd"
           + ("  -- outside the model's plausible range: the 3D face is not to be trusted (docs/fitting.md)"
              if far else ""))
+    if s["reprojection_nme"] > PULLED_BACK_NME:
+        print(f"  the prior held the face back: the fitted landmarks stay {s['reprojection_nme']:.3f} of the eye "
+              f"distance from the detected ones (0.013-0.018 on the shared clips); the detector's points may "
+              f"be off, or the face is unlike the model's (docs/fitting.md)")
     print(confidence_report(perf, track))
     print(f"time per frame: tracking {s['tracking_ms_per_frame']:.2f} ms + fitting {s['fit_ms_per_frame']:.2f} ms")
     return 0

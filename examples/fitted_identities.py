@@ -1,0 +1,103 @@
+"""The fitted 3D identities, seen: real clips before and after, synthetic renders with the truth beside them.
+
+Each identity (the neutral face the fit finds for a whole video) is drawn shaded, with its line
+drawing (``workbench contours``) on it, from the front and from the side (yaw 70). "before" is the fit that takes
+dlib's points to lie on the SFM landmark vertices, with the priors counted once
+(``EXACT_LANDMARKS``, the defaults until issue 15); "after" is the shipped fit (dlib's learnt
+offsets, per-keyframe priors). The synthetic rows are bench renders (90 frames, head turns up to
+40 degrees of yaw, tracked by dlib) with the true neutral face first; each fitted face is aligned
+to the truth (similarity) and its error is written under it.
+
+    python examples/fitted_identities.py [--out DIR] [--small]
+
+writes DIR/fitted_identities.png. ``--small`` draws d18 only (its first 60 frames) and one render.
+"""
+
+import cv2
+import numpy as np
+
+from _common import SMALL_FRAMES, example_args, wrote
+from workbench.contours.contourmap import render_image
+from workbench.contours.extract import Camera, extract_contours
+from workbench.core.paths import shared_dir
+from workbench.evaluate.fit3d import identity_error, render_and_track, similarity_align
+from workbench.fitting.fit import EXACT_LANDMARKS, FitOptions, fit_landmarks
+from workbench.fitting.pipeline import fit_file
+from workbench.model.expressions import expression_basis
+from workbench.model.sfm import load_model
+from workbench.render.raster import rasterize
+
+args = example_args("fitted_identities", __doc__, performance=False)
+model = load_model()
+basis = expression_basis(model, "extended")
+data = shared_dir() / "data"
+CELL = 260  # pixels per drawing
+OPTIONS = {"before": EXACT_LANDMARKS, "after": FitOptions()}
+
+
+def drawing(V: np.ndarray, yaw: float, caption: str) -> np.ndarray:
+    """Mesh V (N, 3) from ``yaw`` degrees, BGR: shaded by a light at the camera (so that folds and spikes
+    show), with its silhouette and feature lines (``workbench contours``) and a caption."""
+    F = model.triangles
+    cam = Camera.look_at(V, yaw, 0, CELL, CELL)
+    X = V @ cam.R.T + cam.t
+    r = rasterize(cam.project(V), X[:, 2], F, CELL, CELL)
+    n = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
+    N = np.zeros_like(X)
+    for k in range(3):
+        np.add.at(N, F[:, k], n)
+    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
+    inside = r.triangle >= 0
+    normal = np.einsum("hwk,hwkd->hwd", r.bary, N[F[np.maximum(r.triangle, 0)]])
+    view = -(X[F[np.maximum(r.triangle, 0)]] * r.bary[..., None]).sum(2)  # towards the camera
+    lit = np.abs(np.einsum("hwd,hwd->hw", normal, view)) / np.maximum(np.linalg.norm(normal, axis=2)
+                                                                     * np.linalg.norm(view, axis=2), 1e-12)
+    grey = np.where(inside, 60 + 180 * lit, 255).astype(np.uint8)
+    img = np.ascontiguousarray(np.repeat(grey[..., None], 3, axis=2))
+    lines = [ln for ln in extract_contours(V, F, cam) if ln.kind in ("silhouette", "occluding", "feature")]
+    ink = render_image(lines, CELL, CELL)[:, :, ::-1]
+    img = np.minimum(img, ink)
+    cv2.putText(img, caption, (6, CELL - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 160), 1, cv2.LINE_AA)
+    return img
+
+
+def identity(track, size, options) -> tuple[np.ndarray, float]:
+    """Neutral face (N, 3) fitted to a landmark track, and its |u|."""
+    perf = fit_landmarks(model, basis, track.landmarks, track.valid, size, options=options,
+                         confidence=track.confidence).performance
+    return perf.identity_vertices, float(np.linalg.norm(perf.identity))
+
+
+rows = []
+clips = ["liveportrait_d18.mp4"] if args.small else ["liveportrait_d13.mp4", "liveportrait_d18.mp4"]
+for clip in clips:
+    result, track = fit_file(data / "videos" / clip, model=model, frames=SMALL_FRAMES if args.small else None)
+    size = result.performance.image_size
+    cells = []
+    for label, opt in OPTIONS.items():
+        V, norm = identity(track, size, opt)
+        for yaw in (0, 70):
+            cells.append(drawing(V, yaw, f"{clip[13:16]} {label}: |u| {norm:.1f}"))
+    rows.append(cells)
+
+renders = [(21, "faces/eos_300w/image_0010.png")] if args.small else \
+    [(21, "faces/eos_300w/image_0010.png"), (22, "portraits/face_recognition_obama.jpg")]
+for seed, texture in renders:
+    syn, track = render_and_track(model, basis, seed=seed, texture=data / texture,
+                                  n_frames=30 if args.small else 90)
+    truth = model.identity_mesh(syn.identity)
+    mean_err = identity_error(model.mean, truth)["mean_mm"]
+    cells = [drawing(truth, yaw, f"seed {seed} truth (mean face {mean_err:.2f} mm)") for yaw in (0, 70)]
+    for label, opt in OPTIONS.items():
+        V, _ = identity(track, syn.image_size, opt)
+        aligned, _ = similarity_align(V, truth)
+        err = identity_error(V, truth)["mean_mm"]
+        cells += [drawing(aligned, yaw, f"{label}: {err:.2f} mm") for yaw in (0, 70)]
+    rows.append(cells)
+
+width = max(len(r) for r in rows)
+blank = np.full((CELL, CELL, 3), 255, np.uint8)
+sheet = np.vstack([np.hstack(r + [blank] * (width - len(r))) for r in rows])
+path = args.out / "fitted_identities.png"
+cv2.imwrite(str(path), sheet)
+wrote(path)
