@@ -10,7 +10,8 @@ to the truth (similarity) and its error is written under it.
 
     python examples/fitted_identities.py [--out DIR] [--small]
 
-writes DIR/fitted_identities.png. ``--small`` draws d18 only (its first 60 frames) and one render.
+writes DIR/fitted_identities.png (docs/images/fit3d_identities.jpg is the full run). ``--small`` draws d18
+only (its first 60 frames) and one render.
 """
 
 import cv2
