@@ -48,8 +48,6 @@ class FitOptions:
         "detector" (default): the offsets shipped with the detector that made
         the landmarks (:mod:`workbench.fitting.correspondences`). None: on the
         vertices (docs/fitting.md, "The fit in 3D", measures both).
-    identity_landmark_weights : (68,) float or None
-        Per-landmark weights of the identity fit only (default 1).
     """
 
     weights: FitWeights = field(default_factory=FitWeights)
@@ -58,7 +56,6 @@ class FitOptions:
     frame_iterations: int = 6
     identity_iterations: int = 12
     landmark_offsets: np.ndarray | str | None = FROM_DETECTOR
-    identity_landmark_weights: np.ndarray | None = None
 
 
 #: Options for landmarks that are exact projections of the SFM landmark vertices plus independent noise
@@ -335,11 +332,11 @@ def fit_landmarks(
         f0 = W.focal_prior_factor * max(w, h)
         key_states, u, key_cost, focal = gauss_newton(
             lmodel, key_lms, states, np.zeros(K), f_init, c, W, fit_identity=True, fit_focal=True,
-            focal_prior=f0, iterations=options.identity_iterations, landmark_weights=options.identity_landmark_weights)
+            focal_prior=f0, iterations=options.identity_iterations)
     else:
         key_states, u, key_cost, focal = gauss_newton(
             lmodel, key_lms, states, np.zeros(K), float(options.focal), c, W, fit_identity=True,
-            iterations=options.identity_iterations, landmark_weights=options.identity_landmark_weights)
+            iterations=options.identity_iterations)
     focal = float(focal)
     timings["identity"] = time.perf_counter() - t1
 

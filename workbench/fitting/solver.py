@@ -207,7 +207,6 @@ def gauss_newton(
     prev: FrameState | None = None,
     iterations: int = 8,
     correspondence_every: int = 2,
-    landmark_weights: np.ndarray | None = None,
 ) -> tuple[list, np.ndarray, float]:
     """Minimise the fitting energy over ``states`` (and ``u`` if ``fit_identity``).
 
@@ -225,8 +224,6 @@ def gauss_newton(
     weights : FitWeights
     prev : FrameState, optional
         Previous frame's solution for the temporal prior (single-frame use).
-    landmark_weights : (68,) float, optional
-        Each landmark's weight (times ``weights.jaw`` on the jaw); default 1.
 
     Returns
     -------
@@ -250,8 +247,8 @@ def gauss_newton(
     npf = 6 + E
     states = [s.copy() for s in states]
     u = np.array(u, dtype=np.float64)
-    lm_w = np.ones(68) if landmark_weights is None else np.asarray(landmark_weights, dtype=np.float64).copy()
-    lm_w[np.r_[JAW_RIGHT, JAW_LEFT]] *= weights.jaw
+    lm_w = np.ones(68)
+    lm_w[np.r_[JAW_RIGHT, JAW_LEFT]] = weights.jaw
     mu = 1e-3
     cost = np.inf
 
