@@ -9,3 +9,16 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 __version__ = "0.1.0"
+
+#: The calls a script needs (:mod:`workbench.api`), importable from here: ``workbench.fit_video(...)``.
+__all__ = ["load_model", "fit_video", "map_strokes", "edit_identity", "render_video", "view", "contour_lines",
+           "refine", "__version__"]
+
+
+def __getattr__(name):
+    # Loaded on first use, so that ``import workbench`` (and the command line's start) stays light.
+    if name in __all__ and name != "__version__":
+        from workbench import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'workbench' has no attribute {name!r}")
