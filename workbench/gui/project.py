@@ -310,11 +310,6 @@ class Session:
         """Whether the edit already comes from the current strokes with the current parameters."""
         return self.state.applied is not None and self.state.applied == self.params
 
-    # -- refinement ------------------------------------------------------------------------------
-
-    def can_undo_refinement(self) -> bool:
-        return self.edit is not None and bool(self.edit.meta.get("refinements"))
-
     # -- files -----------------------------------------------------------------------------------
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -452,12 +447,6 @@ def compute_refine(edit: IdentityEdit, camera, lines: list, erase: dict, stroke:
     from workbench.contours.refine import refine
 
     return refine(edit, camera, lines, erase, stroke)
-
-
-def compute_undo_refinement(edit: IdentityEdit) -> IdentityEdit:
-    from workbench.contours.refine import undo_refinement
-
-    return undo_refinement(edit)
 
 
 def compute_mean_isomap(video, perf: Performance, texcoords: np.ndarray, size: int) -> tuple:

@@ -202,10 +202,6 @@ class FrameView(ImageView):
         self.show_tracks = False
         self.banner = ""
 
-    def set_strokes(self, strokes: list) -> None:
-        self.strokes = list(strokes)
-        self.update()
-
     def paint_overlays(self, p: QPainter) -> None:
         if self.show_tracks:
             p.setPen(self._pen(QColor(*ANCHOR_RGB), 1.5))

@@ -211,11 +211,6 @@ def mls_affine(points: np.ndarray, p: np.ndarray, q: np.ndarray, alpha: float = 
     return mls_deform(points, p, q, alpha, kind="affine")
 
 
-def mls_similarity(points: np.ndarray, p: np.ndarray, q: np.ndarray, alpha: float = 1.0) -> np.ndarray:
-    """Similarity MLS: :func:`mls_deform` with ``kind="similarity"``."""
-    return mls_deform(points, p, q, alpha, kind="similarity")
-
-
 # -- coarse grids aligned with cv2.resize ------------------------------------------------------
 
 
