@@ -22,7 +22,7 @@ import numpy as np
 from workbench.core.camera import R_FRONTAL, head_angles, project
 from workbench.fitting.correspondences import DEFAULT_DETECTOR, FROM_DETECTOR, resolve_offsets
 from workbench.fitting.performance import LOW_CONFIDENCE, Performance
-from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, gauss_newton
+from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, levenberg_marquardt
 from workbench.model.expressions import ExpressionBasis
 from workbench.model.sfm import FaceModel
 
@@ -39,9 +39,9 @@ class FitOptions:
     focal : float or None
         Known focal length in pixels; None estimates it.
     frame_iterations : int
-        Gauss-Newton iterations per frame.
+        Levenberg-Marquardt iterations per frame.
     identity_iterations : int
-        Gauss-Newton iterations of the identity fit.
+        Levenberg-Marquardt iterations of the identity fit.
     landmark_offsets : (68, 3) float, "detector" or None
         Where the detector's landmarks sit relative to their SFM vertices (mm,
         model frame; :class:`workbench.fitting.solver.LandmarkModel`).
@@ -230,7 +230,7 @@ class FrameFitter:
         E = self.basis.size
         prev = self.previous
         start = prev.copy() if prev is not None else _pnp_state(self.model, landmarks, self.focal, self.c, E)
-        (s,), _, _, _ = gauss_newton(self.lmodel, [landmarks], [start], self.u, self.focal, self.c,
+        (s,), _, _, _ = levenberg_marquardt(self.lmodel, [landmarks], [start], self.u, self.focal, self.c,
                                      self.options.weights, fit_identity=False, prev=prev,
                                      # a cold start (no previous frame) needs more iterations
                                      iterations=self.options.frame_iterations * (1 if prev is not None else 4))
@@ -330,11 +330,11 @@ def fit_landmarks(
     if options.focal is None:
         # Identity and log focal length jointly, with a weak prior towards a typical field of view.
         f0 = W.focal_prior_factor * max(w, h)
-        key_states, u, key_cost, focal = gauss_newton(
+        key_states, u, key_cost, focal = levenberg_marquardt(
             lmodel, key_lms, states, np.zeros(K), f_init, c, W, fit_identity=True, fit_focal=True,
             focal_prior=f0, iterations=options.identity_iterations)
     else:
-        key_states, u, key_cost, focal = gauss_newton(
+        key_states, u, key_cost, focal = levenberg_marquardt(
             lmodel, key_lms, states, np.zeros(K), float(options.focal), c, W, fit_identity=True,
             iterations=options.identity_iterations)
     focal = float(focal)

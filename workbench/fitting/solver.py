@@ -1,4 +1,4 @@
-"""Gauss-Newton fitting of the model to 2D landmarks (paper sec. 4).
+"""Levenberg-Marquardt fitting of the model to 2D landmarks (paper sec. 4).
 
 One solver serves both uses:
 
@@ -192,7 +192,7 @@ class FrameState:
         return FrameState(self.R.copy(), self.t.copy(), self.e.copy(), self.lm_index.copy(), self.lm_normal.copy())
 
 
-def gauss_newton(
+def levenberg_marquardt(
     lmodel: LandmarkModel,
     landmarks: list,
     states: list,
@@ -207,7 +207,7 @@ def gauss_newton(
     prev: FrameState | None = None,
     iterations: int = 8,
     correspondence_every: int = 2,
-) -> tuple[list, np.ndarray, float]:
+) -> tuple[list, np.ndarray, float, float]:
     """Minimise the fitting energy over ``states`` (and ``u`` if ``fit_identity``).
 
     Parameters
