@@ -68,7 +68,8 @@ def stroke_features(p: np.ndarray) -> np.ndarray:
 def _training_set(n_faces: int, seed: int):
     """Features and labels (-1 = no feature) of strokes over ``n_faces`` synthetic faces."""
     from workbench.core.camera import project
-    from workbench.evaluate.synth import _head_rotation, outline_jaw_landmarks
+    from workbench.core.camera import head_rotation
+    from workbench.evaluate.synth import outline_jaw_landmarks
     from workbench.model.expressions import expression_basis
     from workbench.model.landmarks import load_groups
     from workbench.model.sfm import load_model
@@ -85,7 +86,7 @@ def _training_set(n_faces: int, seed: int):
     for _ in range(n_faces):
         e = np.where(rng.random(basis.size) < 0.3, rng.uniform(0, 0.8, basis.size), 0.0)
         V = model.identity_mesh(rng.normal(0, 1, model.n_identity)) + np.tensordot(e, basis.shapes, 1)
-        R = _head_rotation(rng.uniform(-20, 20), rng.uniform(-10, 10), rng.uniform(-10, 10))
+        R = head_rotation(rng.uniform(-20, 20), rng.uniform(-10, 10), rng.uniform(-10, 10))
         uv = project(V @ R.T + np.array([0, 0, 600.0]), 800.0, np.zeros(2))
         lm = uv[L]
         lm[:17] = outline_jaw_landmarks(uv, L)[0]

@@ -89,6 +89,13 @@ def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+def head_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """The model rotation (3, 3) whose :func:`head_angles` are ``(yaw, pitch, roll)`` degrees (its inverse)."""
+    a = np.radians([yaw, pitch, roll])
+    H = rodrigues([0.0, a[0], 0.0]) @ rodrigues([a[1], 0.0, 0.0]) @ rodrigues([0.0, 0.0, a[2]])
+    return R_FRONTAL @ H
+
+
 def head_angles(R: np.ndarray) -> np.ndarray:
     """Yaw, pitch and roll in degrees of model rotations relative to :data:`R_FRONTAL`.
 

@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from workbench import __version__
-from workbench.core.camera import R_FRONTAL, project, rodrigues, transform
+from workbench.core.camera import R_FRONTAL, head_rotation, project, transform
 from workbench.core.errors import InputFileError
 from workbench.core.io import atomic_path
 from workbench.model.expressions import ExpressionBasis
@@ -120,13 +120,6 @@ def outline_jaw_landmarks(uv: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np
     nearest = np.argmin(np.linalg.norm(uv[None, :, :] - points[:, None, :], axis=2), axis=1)
     nearest[CHIN] = L[CHIN]
     return points, nearest
-
-
-def _head_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
-    """Rotation with :func:`workbench.core.camera.head_angles` ``(yaw, pitch, roll)`` (degrees)."""
-    a = np.radians([yaw, pitch, roll])
-    H = rodrigues([0.0, a[0], 0.0]) @ rodrigues([a[1], 0.0, 0.0]) @ rodrigues([0.0, 0.0, a[2]])
-    return R_FRONTAL @ H
 
 
 def _smooth_signals(rng, n: int, t: np.ndarray, periods: tuple) -> np.ndarray:
@@ -449,7 +442,7 @@ def make_synthetic(
 
     limits = np.asarray(pose_limits, dtype=np.float64)
     angles = limits[:, None] * _smooth_signals(rng, 3, tau, (40.0, 120.0)) * env[None, :]
-    R = np.stack([_head_rotation(*a) for a in angles.T])
+    R = np.stack([head_rotation(*a) for a in angles.T])
     # Depth that makes the identity mesh FACE_HEIGHT_FRACTION of the frame height.
     Z = focal * np.ptp(I[:, 1]) / (FACE_HEIGHT_FRACTION * h)
     # Frontal, the centre of the mesh's bounding box is on the optical axis at depth Z; the head
