@@ -1,4 +1,4 @@
-"""Scrubbing speed of the window at 720p with the edit on: ``python -m workbench.gui.scrub_bench``.
+"""Scrubbing speed of the window at 720p with the edit on: ``python -m workbench.evaluate.bench_scrub``.
 
 d18 is scaled to 720 lines and padded to 1280x720 (the render benchmark's
 :func:`~workbench.evaluate.bench_render.scaled_frame`), its Performance
@@ -53,7 +53,12 @@ def make_720p(out_dir: Path, height: int = 720) -> Path:
     vw.release()
     p = scaled_performance(perf, height)
     p.residual = p.landmarks - p.fitted_landmarks
-    p.meta = dict(copy.deepcopy(perf.meta), video=str(video.resolve()))
+    # The window checks that a Performance belongs to its footage: fingerprint the scaled video.
+    from workbench.video.io import footage_fingerprint
+
+    first = int(perf.meta.get("first_frame", 0))
+    p.meta = dict(copy.deepcopy(perf.meta), video=str(video.resolve()),
+                  footage=footage_fingerprint(open_frames(video), first, first + p.n_frames))
     p.save(perf_path)
     return video
 
