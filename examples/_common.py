@@ -94,11 +94,7 @@ def demo_identity_edit(perf, model):
     identity_edit : workbench.transfer.edit.IdentityEdit
     """
     from workbench.core.paths import demo_strokes
-    from workbench.sketch.edit import map_sketch
-    from workbench.sketch.strokes import load_sketch
-    from workbench.transfer.edit import transfer_edit
+    import workbench as wb
 
-    sketch = map_sketch(perf.landmarks[SKETCH_FRAME], load_sketch(demo_strokes()))
-    edit = transfer_edit(perf, SKETCH_FRAME, sketch.landmarks, sketch.edited_landmarks, sketch.edited,
-                         model.boundary_loop)
-    return sketch, edit
+    sketch = wb.map_strokes(perf, demo_strokes(), SKETCH_FRAME)
+    return sketch, wb.edit_identity(perf, sketch, model=model)

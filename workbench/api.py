@@ -53,7 +53,8 @@ def fit_video(path: str | os.PathLike, *, frames: tuple | None = None, detector:
     return result.performance
 
 
-def map_strokes(perf, strokes, frame: int | None = None, *, performance_checksum: str = ""):
+def map_strokes(perf, strokes, frame: int | None = None, *, matcher: str = "hmm", sigma: float | None = None,
+                weight: float | None = None, performance_path: str | os.PathLike | None = None):
     """Map strokes drawn on one frame to landmark groups and deform them: a
     :class:`~workbench.sketch.edit.SketchEdit`.
 
@@ -64,8 +65,13 @@ def map_strokes(perf, strokes, frame: int | None = None, *, performance_checksum
         A stroke file (docs/formats.md) or a :class:`~workbench.sketch.strokes.Sketch`.
     frame : int, optional
         Must equal the frame the strokes were drawn on, if given.
-    performance_checksum : str
-        Recorded in the edit (:func:`workbench.core.io.file_checksum` of the Performance file).
+    matcher : str
+        A stroke-matcher plugin (``hmm``, ``geometry``, ``learned``).
+    sigma, weight : float, optional
+        Emission width (outer-eye-corner distances) and eq. 7's shape weight; defaults of
+        :mod:`workbench.sketch.mapping` and :mod:`workbench.sketch.deform`.
+    performance_path : path-like, optional
+        The Performance's file: its checksum is recorded in the edit, and errors name it.
 
     Raises
     ------
@@ -73,7 +79,10 @@ def map_strokes(perf, strokes, frame: int | None = None, *, performance_checksum
         Strokes of another frame size or frame, or a frame without a face.
     """
     from workbench.core.errors import InputFileError
+    from workbench.core.io import file_checksum
+    from workbench.model.landmarks import load_groups
     from workbench.sketch.edit import map_sketch
+    from workbench.sketch.mapping import SIGMA, load_matcher
     from workbench.sketch.strokes import Sketch, check_sketch, load_sketch
 
     sketch = strokes if isinstance(strokes, Sketch) else load_sketch(strokes)
@@ -82,8 +91,14 @@ def map_strokes(perf, strokes, frame: int | None = None, *, performance_checksum
         raise InputFileError(name, f"strokes were drawn on frame {sketch.frame}, not on frame {frame}")
     check_sketch(sketch, perf, name)
     if not perf.valid[sketch.frame]:
-        raise InputFileError(name, f"frame {sketch.frame} has no face ({perf.untrusted_reason(sketch.frame)})")
-    return map_sketch(perf.landmarks[sketch.frame], sketch, performance_checksum=performance_checksum)
+        raise InputFileError(performance_path or "<performance>",
+                             f"frame {sketch.frame} has no face ({perf.untrusted_reason(sketch.frame)})")
+    groups = load_groups()
+    sigma = sigma or SIGMA
+    kw = {} if weight is None else {"weight": weight}
+    return map_sketch(perf.landmarks[sketch.frame], sketch, matcher=load_matcher(matcher, groups, sigma), groups=groups,
+                      sigma=sigma, performance_checksum=file_checksum(performance_path) if performance_path else "",
+                      **kw)
 
 
 def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer_expression: bool = False):
@@ -104,7 +119,7 @@ def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer
     sk = sketch_edit
     return transfer_edit(perf, sk.frame, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop,
                          method=method, transfer_expression=transfer_expression,
-                         meta={"performance_checksum": sk.performance_checksum})
+                         meta={"performance_checksum": sk.performance_checksum} if sk.performance_checksum else None)
 
 
 def render_video(video: str | os.PathLike, perf, edit, output: str | os.PathLike, *, background: str = "warp",

@@ -109,33 +109,17 @@ def _runs(frames) -> str:
 
 
 def cmd_sketch(args) -> int:
-    from workbench.core.errors import InputFileError
+    from workbench.api import map_strokes
     from workbench.fitting.performance import load_performance
-    from workbench.model.landmarks import load_groups
-    from workbench.core.io import file_checksum
-    from workbench.sketch.edit import map_sketch
-    from workbench.sketch.mapping import SIGMA, load_matcher
-    from workbench.sketch.strokes import check_sketch, load_sketch
 
     perf = load_performance(args.performance)
-    sketch = load_sketch(args.strokes)
-    t0 = sketch.frame if args.frame is None else args.frame
-    if args.frame is not None and args.frame != sketch.frame:
-        raise InputFileError(args.strokes, f"strokes were drawn on frame {sketch.frame}, not on --frame {args.frame}")
-    check_sketch(sketch, perf, args.strokes)
-    if not perf.valid[t0]:
-        raise InputFileError(args.performance, f"frame {t0} has no face "
-                                               f"({perf.meta.get('reasons', {}).get(str(t0), 'not fitted')})")
+    edit = map_strokes(perf, args.strokes, args.frame, matcher=args.matcher, sigma=args.sigma, weight=args.weight,
+                       performance_path=args.performance)
+    t0 = edit.frame
     if not perf.trusted[t0]:
         print(f"warning: frame {t0}: {perf.untrusted_reason(t0)}; strokes may map to the wrong groups "
               f"(`workbench show {args.performance} --frame {t0}` shows the landmarks)", file=sys.stderr)
-    groups = load_groups()
-    sigma = args.sigma or SIGMA
-    matcher = load_matcher(args.matcher, groups, sigma)
-    kw = {} if args.weight is None else {"weight": args.weight}
-    edit = map_sketch(perf.landmarks[t0], sketch, matcher=matcher, groups=groups, sigma=sigma,
-                      performance_checksum=file_checksum(args.performance), **kw)
-    names = groups.names
+    names = edit.groups.names
     for k, m in enumerate(edit.matches):
         if m.group is None:
             dist = "" if not np.isfinite(m.distance) else f" d={m.distance:.3f}"
@@ -146,7 +130,7 @@ def cmd_sketch(args) -> int:
     edit.save(args.output)
     moved = np.linalg.norm(edit.edited_landmarks - edit.landmarks, axis=1)
     print(f"wrote {args.output}: {int(edit.edited.sum())} landmarks edited, largest move {moved.max():.1f} px "
-          f"(matcher {matcher.name}, sigma {sigma}, shape weight {edit.weight})")
+          f"(matcher {edit.matcher}, sigma {edit.sigma}, shape weight {edit.weight})")
     return 0
 
 

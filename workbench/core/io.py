@@ -55,6 +55,13 @@ def _same_file(a: Path, b: Path) -> bool:
     return a.resolve() == b.resolve()
 
 
+def _nearest_existing(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (where a file under ``path`` would be created)."""
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
 def check_outputs(outputs, inputs=()) -> None:
     """Before any work: refuse outputs that are inputs, and check that every output can be written.
 
@@ -88,10 +95,7 @@ def check_outputs(outputs, inputs=()) -> None:
         folder_output = o.suffix == ""
         if not folder_output and o.is_dir():
             raise InputFileError(o, "is a folder, but a file is to be written there")
-        target = o if folder_output else o.parent
-        existing = target
-        while not existing.exists() and existing != existing.parent:
-            existing = existing.parent
+        existing = _nearest_existing(o if folder_output else o.parent)
         if not existing.is_dir():
             raise InputFileError(o, f"cannot be written: {existing} is a file, not a folder")
         try:
@@ -124,9 +128,7 @@ def check_free_space(path: str | os.PathLike, needed: int, what: str) -> None:
 
     from workbench.core.errors import InputFileError
 
-    folder = Path(path).absolute().parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
+    folder = _nearest_existing(Path(path).absolute().parent)
     free = shutil.disk_usage(folder).free
     if free < needed:
         raise InputFileError(path, f"cannot be written: {what} need about {needed / 1e6:.1f} MB, and {folder} "

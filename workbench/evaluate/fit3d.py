@@ -85,7 +85,7 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
     detector; default the shipped one)."""
     from workbench.evaluate.synth import make_synthetic, write_synthetic
     from workbench.fitting.landmarks import track_frames
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.pipeline import as_detector
     from workbench.video.io import open_frames
 
     syn = make_synthetic(model, basis, n_frames=n_frames, size=size, seed=seed, texture=str(texture),
@@ -93,8 +93,7 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
         video, _ = write_synthetic(syn, tmp)
         src = open_frames(video)
-        det = detector if detector is not None and not isinstance(detector, str) else default_detector(detector)
-        track = track_frames(src.frames(0, src.frame_count), src.frame_count, det, model)
+        track = track_frames(src.frames(0, src.frame_count), src.frame_count, as_detector(detector), model)
     return syn, track
 
 

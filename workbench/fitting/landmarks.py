@@ -241,14 +241,13 @@ class LandmarkTracker:
         return self._choose(boxes, image.shape) if len(boxes) else None
 
     def _choose(self, boxes: np.ndarray, shape: tuple) -> np.ndarray:
-        """The face to track among ``boxes`` (n, 4).
+        """The face to track among ``boxes`` (n, 4), left to right (:meth:`faces`).
 
         Once a face has been tracked, the box nearest its last position (the same person, after a
         cut or a lost track). Before that, by :attr:`face`: ``"largest"``, ``"center"`` (nearest the
         frame's centre) or ``k`` (the k-th face from the left, counting from 1).
         """
         centres = (boxes[:, :2] + boxes[:, 2:]) / 2
-        order = np.argsort(centres[:, 0])  # left to right
         if self._last_centre is not None:
             k = int(np.argmin(np.linalg.norm(centres - self._last_centre, axis=1)))
         elif self.face == "largest":
@@ -262,10 +261,10 @@ class LandmarkTracker:
 
                 raise WorkbenchError(f"--face {n}: {len(boxes)} faces were found in the first frame with a face "
                                      f"(count from 1, left to right)")
-            k = int(order[n - 1])
+            k = n - 1
         if self.faces_found is None:
             self.faces_found = len(boxes)
-            self.face_rank = int(np.flatnonzero(order == k)[0]) + 1
+            self.face_rank = k + 1
         return boxes[k]
 
     def _detect_in_crop(self, image: np.ndarray, box: np.ndarray) -> np.ndarray | None:

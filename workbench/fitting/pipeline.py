@@ -30,6 +30,11 @@ def default_detector(name: str | None = None, **options) -> LandmarkDetector:
     return load("workbench.landmark_detectors", name or DEFAULT_DETECTOR, LandmarkDetector, **options)
 
 
+def as_detector(detector: LandmarkDetector | str | None) -> LandmarkDetector:
+    """``detector`` itself, or the plugin it names (None: :data:`DEFAULT_DETECTOR`)."""
+    return default_detector(detector) if detector is None or isinstance(detector, str) else detector
+
+
 def fit_file(
     path: str | os.PathLike,
     *,
@@ -73,7 +78,7 @@ def fit_file(
     model = model or load_model()
     src = open_frames(path)
     start, stop = check_frame_range(path, frames, src.frame_count)
-    detector = default_detector(detector) if detector is None or isinstance(detector, str) else detector
+    detector = as_detector(detector)
     track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
                          model, progress=on_frame, face=face)
     bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
@@ -133,7 +138,7 @@ def find_faces(path: str | os.PathLike, *, detector=None, frames: tuple | None =
     model = model or load_model()
     src = open_frames(path)
     start, stop = check_frame_range(path, frames, src.frame_count)
-    detector = default_detector(detector) if detector is None or isinstance(detector, str) else detector
+    detector = as_detector(detector)
     tracker = LandmarkTracker(detector, reference_shape(model))
     for i, frame in src.frames_tolerant(start, stop):
         if frame is not None:

@@ -174,6 +174,11 @@ BYTES_PER_PIXEL = {"h264": 0.02, "lossless": 0.75, "png": 1.5}
 PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
 
 
+def _is_sequence(path: Path) -> bool:
+    """A PNG-sequence output: an existing folder, or a path without a suffix."""
+    return path.is_dir() or path.suffix == ""
+
+
 def check_room(path: str | os.PathLike, size: tuple[int, int], n_frames: int, *, lossless: bool = False) -> None:
     """Refuse a video output whose estimated size (:data:`BYTES_PER_PIXEL`) exceeds the free space.
 
@@ -194,7 +199,7 @@ def check_room(path: str | os.PathLike, size: tuple[int, int], n_frames: int, *,
     from workbench.core.io import check_free_space
 
     path = Path(path)
-    kind = "png" if path.is_dir() or path.suffix == "" else "lossless" if lossless else "h264"
+    kind = "png" if _is_sequence(path) else "lossless" if lossless else "h264"
     w, h = size
     check_free_space(path, int(BYTES_PER_PIXEL[kind] * w * h * n_frames), f"{n_frames} frames of {w}x{h}")
 
@@ -291,7 +296,7 @@ class VideoEncoder:
         self._stderr_thread: threading.Thread | None = None
         self._pad: np.ndarray | None = None
 
-        self.is_sequence = self.path.is_dir() or self.path.suffix == ""
+        self.is_sequence = _is_sequence(self.path)
         suffix = self.path.suffix.lower()
         if not self.is_sequence and suffix not in VIDEO_SUFFIXES:
             raise InputFileError(self.path, f"unsupported output type {self.path.suffix!r}: use .mp4, .mkv, "
