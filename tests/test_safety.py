@@ -102,7 +102,8 @@ def test_an_unwritable_folder_is_refused_before_the_work(tmp_path, capsys):
     try:
         for argv in (["fit", str(D18), "-o", str(locked / "d18.perf.npz")],
                      ["fit", str(D18), "-o", str(locked / "new" / "d18.perf.npz")],
-                     ["synth", "-o", str(locked / "synthetic")]):
+                     ["synth", "-o", str(locked / "synthetic")],
+                     ["bench", "fit", "--learn-offsets", str(locked / "landmark_offsets_dlib.json")]):
             t0 = time.perf_counter()
             rc, err = _run(capsys, argv)
             assert rc == 2 and time.perf_counter() - t0 < 1.0, argv
