@@ -6,14 +6,18 @@ optionally, feature lines through given vertex chains (the landmark groups).
 :mod:`workbench.contours.extract` finds the lines on the surface and removes
 their hidden parts; :mod:`workbench.contours.contourmap` draws them (PNG,
 SVG) and stores them (JSON, with the face and barycentric coordinates of
-every point, so that an edited line can be lifted back onto the mesh).
+every point, so that an edited line can be lifted back onto the mesh);
+:func:`refine` re-solves an edited identity after a stretch of its contour
+map was erased and redrawn (contour-based refinement, :func:`undo_refinement`).
 """
 
 from workbench.contours.contourmap import (
     STYLES,
     from_json,
     load_json,
+    render_image,
     render_png,
+    svg_text,
     to_json,
     write_json,
     write_svg,
@@ -32,9 +36,11 @@ from workbench.contours.extract import (
     silhouettes,
     suggestive_contours,
 )
+from workbench.contours.refine import REFINE_WEIGHTS, erased_mask, refine, select_run, undo_refinement
 
 __all__ = [
-    "KINDS", "STYLES", "Camera", "Polyline", "Scene", "extract_contours", "feature_lines", "from_json",
-    "landmark_feature_chains", "load_json", "mesh_boundaries", "occluding_contours", "remove_short",
-    "render_png", "silhouettes", "suggestive_contours", "to_json", "write_json", "write_svg",
+    "KINDS", "REFINE_WEIGHTS", "STYLES", "Camera", "Polyline", "Scene", "erased_mask", "extract_contours",
+    "feature_lines", "from_json", "landmark_feature_chains", "load_json", "mesh_boundaries", "occluding_contours",
+    "refine", "remove_short", "render_image", "render_png", "select_run", "silhouettes", "suggestive_contours",
+    "svg_text", "to_json", "undo_refinement", "write_json", "write_svg",
 ]

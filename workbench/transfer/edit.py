@@ -35,6 +35,8 @@ from workbench.transfer.solvers import Constraints, TransferWeights, make_solver
 
 FORMAT = "workbench.identity_edit"
 FORMAT_VERSION = 1
+#: Face-mask boundary vertices within this distance (mm) of an edited jaw landmark are released, not held
+#: fixed (the default of :func:`transfer_edit`'s ``jaw_release_mm``).
 JAW_RELEASE_MM = 25.0
 
 ARRAYS = ("identity_vertices", "edited_identity_vertices", "triangles", "constraint_vertices", "constraint_faces",

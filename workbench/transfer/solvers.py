@@ -23,6 +23,7 @@ import scipy.sparse.linalg as spla
 
 from workbench.core.errors import WorkbenchError
 
+#: The transfer methods :func:`make_solver` knows: deformation transfer (eqs. 9-11), libigl's biharmonic and ARAP.
 METHODS = ("dt", "biharmonic", "arap")
 
 

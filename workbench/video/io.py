@@ -20,6 +20,7 @@ from workbench.core.errors import InputFileError
 # Failed reads in a row before a frame counts as undecodable (the decoder may still flush buffered frames).
 _READ_RETRIES = 3
 
+#: File suffixes that :func:`open_frames` reads as a single image (a one-frame source), lower case.
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff", ".webp"}
 
 
