@@ -76,8 +76,7 @@ def d18_performance(args, model=None):
     workbench.fitting.performance.Performance
     """
     from workbench.core.paths import demo_video
-    from workbench.fitting.performance import load_performance
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting import fit_file, load_performance
 
     if getattr(args, "performance", None):
         return load_performance(args.performance)

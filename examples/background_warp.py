@@ -1,4 +1,7 @@
-"""The background warp (sec. 8): the frame around a widened face, without and with it.
+"""The background warp
+===================
+
+The background warp (sec. 8): the frame around a widened face, without and with it.
 
 The bench's sketch (bigger mouth, raised brow, 8 % wider jaw) is drawn on d18 frame 40 and
 transferred to the identity. Frames 40 and 140 (mouth wide open) are rendered with
@@ -7,6 +10,8 @@ over the old one and the frame's own jaw line still shows beside it; the open mo
 stays as it was while the lips around it widen. With it, the background follows the face's
 outline and the mouth interior follows the lips (the warp's handles are the rendered face's
 outlines, docs/render.md).
+
+Run it from the repository root::
 
     python examples/background_warp.py [--out DIR] [--small] [--performance FILE]
 
@@ -20,9 +25,9 @@ import numpy as np
 from _common import SKETCH_FRAME, d18_performance, example_args, wrote
 from workbench.core.paths import demo_video
 from workbench.evaluate.bench_transfer import bench_edit
-from workbench.model.sfm import load_model
-from workbench.render.pipeline import render_video
-from workbench.video.io import open_frames
+from workbench.model import load_model
+from workbench.render import render_video
+from workbench.video import open_frames
 
 args = example_args("background_warp", __doc__)
 model = load_model()

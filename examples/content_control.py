@@ -1,10 +1,15 @@
-"""What the content distance rewards: the 2D baseline with the demo edit as drawn and doubled.
+"""What the content distance rewards
+=================================
+
+What the content distance rewards: the 2D baseline with the demo edit as drawn and doubled.
 
 The demo sketch is transferred to the identity; ours renders it, and the paper's 2D baseline
 (MLS from the landmarks to the edited landmarks) renders it once with the landmark displacements
 as drawn and once with them doubled. The doubled warp buckles the lids and brows between their
 landmarks, yet its content distance (how far each frame's face embedding drifts from the first
 frame's) comes out lower; docs/render.md discusses it.
+
+Run it from the repository root::
 
     python examples/content_control.py [--out DIR] [--small] [--performance FILE]
 
@@ -19,10 +24,10 @@ import numpy as np
 
 from _common import SKETCH_FRAME, d18_performance, demo_identity_edit, example_args, wrote
 from workbench.core.paths import demo_video
-from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames
-from workbench.model.sfm import load_model
-from workbench.render.pipeline import render_video
-from workbench.video.io import open_frames
+from workbench.evaluate import FaceEmbedder, distance_curve, embed_frames
+from workbench.model import load_model
+from workbench.render import render_video
+from workbench.video import open_frames
 
 SCALE = 2.0  # the control's factor on the landmark displacements
 EVERY = 4  # content distance on every 4th frame: a face embedding takes about 0.1 s

@@ -1,6 +1,11 @@
-"""Fit the face model to the shared d18 video and inspect the fit on one frame (mouth wide open).
+"""Fit a video and draw the fit
+============================
+
+Fit the face model to the shared d18 video and inspect the fit on one frame (mouth wide open).
 
 The library calls behind ``workbench fit`` and ``workbench show``.
+
+Run it from the repository root::
 
     python examples/fit_and_overlay.py [--out DIR] [--small]
 
@@ -15,8 +20,8 @@ import numpy as np
 
 from _common import SMALL_FRAMES, example_args, wrote
 from workbench.core.paths import demo_video
-from workbench.fitting.pipeline import fit_file, summary
-from workbench.video.io import open_frames
+from workbench.fitting import fit_file, summary
+from workbench.video import open_frames
 from workbench.viz.overlay import draw_overlay
 
 args = example_args("fit_and_overlay", __doc__, performance=False)

@@ -1,4 +1,7 @@
-"""The fitted 3D identities, seen: real clips before and after, synthetic renders with the truth beside them.
+"""The fitted 3D identities
+========================
+
+The fitted 3D identities, seen: real clips before and after, synthetic renders with the truth beside them.
 
 Each identity (the neutral face the fit finds for a whole video) is drawn shaded, with its line
 drawing (``workbench contours``) on it, from the front and from the side (yaw 70). "before" is the fit that takes
@@ -7,6 +10,8 @@ dlib's points to lie on the SFM landmark vertices, with the priors counted once
 offsets, per-keyframe priors). The synthetic rows are bench renders (90 frames, head turns up to
 40 degrees of yaw, tracked by dlib) with the true neutral face first; each fitted face is aligned
 to the truth (similarity) and its error is written under it.
+
+Run it from the repository root::
 
     python examples/fitted_identities.py [--out DIR] [--small]
 
@@ -18,15 +23,13 @@ import cv2
 import numpy as np
 
 from _common import SMALL_FRAMES, example_args, wrote
-from workbench.contours.contourmap import render_image
-from workbench.contours.extract import Camera, extract_contours
+from workbench.contours import Camera, extract_contours, render_image
 from workbench.core.paths import shared_dir
-from workbench.evaluate.fit3d import identity_error, render_and_track, similarity_align
-from workbench.fitting.fit import EXACT_LANDMARKS, FitOptions, fit_landmarks
-from workbench.fitting.pipeline import fit_file
+from workbench.evaluate import identity_error, render_and_track, similarity_align
+from workbench.fitting import EXACT_LANDMARKS, FitOptions, fit_file, fit_landmarks
+from workbench.model import load_model
 from workbench.model.expressions import expression_basis
-from workbench.model.sfm import load_model
-from workbench.render.raster import rasterize
+from workbench.render import rasterize
 
 args = example_args("fitted_identities", __doc__, performance=False)
 model = load_model()

@@ -1,7 +1,12 @@
-"""The isomaps of sec. 8 on d18: one frame's isomap, its visibility mask, the mean isomap, the refined isomap.
+"""Isomaps
+=======
+
+The isomaps of sec. 8 on d18: one frame's isomap, its visibility mask, the mean isomap, the refined isomap.
 
 An isomap is the face's texture unwrapped with the model's texture coordinates. The renderer
 fills the texels a frame cannot see (turned away, occluded) from the video's mean isomap.
+
+Run it from the repository root::
 
     python examples/isomaps.py [--out DIR] [--small] [--performance FILE]
 
@@ -13,11 +18,9 @@ import numpy as np
 
 from _common import d18_performance, example_args, wrote
 from workbench.core.paths import demo_video
-from workbench.model.sfm import load_model
-from workbench.render.compose import refine_isomap
-from workbench.render.isomap import extract_isomap
-from workbench.render.pipeline import mean_isomap
-from workbench.video.io import open_frames
+from workbench.model import load_model
+from workbench.render import extract_isomap, mean_isomap, refine_isomap
+from workbench.video import open_frames
 
 args = example_args("isomaps", __doc__)
 model = load_model()

@@ -1,9 +1,14 @@
-"""Refine an edited identity from a side view (paper sec. 7): erase part of its outline, redraw it, re-solve.
+"""Refine an edit from a side view
+===============================
+
+Refine an edited identity from a side view (paper sec. 7): erase part of its outline, redraw it, re-solve.
 
 The library calls behind ``workbench contours`` and ``workbench refine``. The demo sketch is
 transferred to the identity, the edited face is drawn from yaw = 60 degrees, a stretch of its
 silhouette is erased and redrawn 3 mm further out, and the identity is solved again with the
 redrawn line as extra constraints.
+
+Run it from the repository root::
 
     python examples/refine_side_view.py [--out DIR] [--small] [--performance FILE]
 
@@ -16,10 +21,8 @@ import cv2
 import numpy as np
 
 from _common import d18_performance, demo_identity_edit, example_args, wrote
-from workbench.contours.contourmap import render_image
-from workbench.contours.extract import Camera, extract_contours
-from workbench.contours.refine import refine
-from workbench.model.sfm import load_model
+from workbench.contours import Camera, extract_contours, refine, render_image
+from workbench.model import load_model
 
 args = example_args("refine_side_view", __doc__)
 model = load_model()

@@ -1,10 +1,15 @@
-"""Render one edit two ways: our 3D re-rendering (sec. 8) and the paper's 2D baseline (MLS warp, sec. 9.3).
+"""Our 3D render against the 2D baseline
+=====================================
+
+Render one edit two ways: our 3D re-rendering (sec. 8) and the paper's 2D baseline (MLS warp, sec. 9.3).
 
 The library calls behind ``workbench render --method 3d`` and ``--method 2d-mls``. The demo
 sketch is transferred to the identity; both methods render it into the same frames of d18,
 and the content distance (how far each frame's face embedding drifts from the first frame's;
 lower = the identity stays more consistent) is printed for the original and both renders,
 over every 4th frame.
+
+Run it from the repository root::
 
     python examples/render_compare_2d.py [--out DIR] [--small] [--performance FILE]
 
@@ -19,11 +24,10 @@ import numpy as np
 
 from _common import SKETCH_FRAME, d18_performance, demo_identity_edit, example_args, wrote
 from workbench.core.paths import demo_video
-from workbench.evaluate.content import FaceEmbedder, content_distance, summarize
-from workbench.model.sfm import load_model
-from workbench.render.pipeline import render_video
-from workbench.video.encode import VideoEncoder
-from workbench.video.io import open_frames
+from workbench.evaluate import FaceEmbedder, content_distance, summarize
+from workbench.model import load_model
+from workbench.render import render_video
+from workbench.video import VideoEncoder, open_frames
 
 args = example_args("render_compare_2d", __doc__)
 model = load_model()

@@ -1,8 +1,13 @@
-"""Sketch an edit on a frame of d18 from a stroke file, transfer it to the identity, draw both.
+"""Sketch an edit and transfer it to the identity
+==============================================
+
+Sketch an edit on a frame of d18 from a stroke file, transfer it to the identity, draw both.
 
 The library calls behind ``workbench sketch`` and ``workbench edit``: the strokes are matched
 to landmark groups (the HMM of sec. 5), the matched groups deformed (eq. 7), and the landmark
 edit lifted to 3D and transferred to the identity mesh (sec. 6).
+
+Run it from the repository root::
 
     python examples/sketch_edit.py [--strokes FILE.json] [--out DIR] [--small] [--performance FILE]
 
@@ -19,12 +24,11 @@ import numpy as np
 
 from _common import d18_performance, example_args, wrote
 from workbench.core.paths import demo_strokes, demo_video
+from workbench.model import load_model
 from workbench.model.landmarks import load_groups
-from workbench.model.sfm import load_model
-from workbench.sketch.edit import map_sketch
-from workbench.sketch.strokes import load_sketch
-from workbench.transfer.edit import reprojection_residual, transfer_edit
-from workbench.video.io import open_frames
+from workbench.sketch import load_sketch, map_sketch
+from workbench.transfer import reprojection_residual, transfer_edit
+from workbench.video import open_frames
 from workbench.viz.overlay import draw_overlay
 from workbench.viz.sketch_view import draw_sketch
 

@@ -1,4 +1,7 @@
-"""Stream an edit: the demo sketch made on d18, applied frame by frame to a new stream (d13).
+"""Stream an edit
+==============
+
+Stream an edit: the demo sketch made on d18, applied frame by frame to a new stream (d13).
 
 The library calls behind ``workbench stream --edit EDIT.npz --input VIDEO -o OUT.mp4``. The
 demo sketch (bigger mouth, raised brow, a lid stroke) is mapped on frame 40 of d18 and
@@ -6,6 +9,8 @@ transferred to d18's identity once; then d13 is read as a stream: landmarks trac
 expression fitted with that identity fixed, the edited face rendered, frame by frame, with
 decoding and encoding in their own threads. Once a second a line reports the FPS and the
 per-step times.
+
+Run it from the repository root::
 
     python examples/stream_edit.py [--out DIR] [--small] [--performance FILE] [--background warp]
 
@@ -21,10 +26,9 @@ import numpy as np
 
 from _common import d18_performance, demo_identity_edit, example_args, wrote
 from workbench.core.paths import shared_dir
-from workbench.model.sfm import load_model
-from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
-from workbench.stream.sources import FileStream
-from workbench.video.encode import VideoEncoder
+from workbench.model import load_model
+from workbench.stream import FileStream, StreamEditor, StreamSettings, run_stream
+from workbench.video import VideoEncoder
 
 extra = argparse.ArgumentParser(add_help=False)
 extra.add_argument("--background", default="none", choices=("none", "warp"))

@@ -1,4 +1,9 @@
-"""Render a synthetic performance with known ground truth, fit it with the real pipeline, and compare.
+"""Synthetic ground truth
+======================
+
+Render a synthetic performance with known ground truth, fit it with the real pipeline, and compare.
+
+Run it from the repository root::
 
     python examples/synthetic_ground_truth.py [--out DIR] [--small]
 
@@ -12,11 +17,11 @@ import numpy as np
 
 from _common import example_args, wrote
 from workbench.core.camera import rotation_angle
-from workbench.evaluate.synth import make_synthetic, write_synthetic
-from workbench.fitting.pipeline import fit_file
+from workbench.evaluate import make_synthetic, write_synthetic
+from workbench.fitting import fit_file
+from workbench.model import load_model
 from workbench.model.expressions import expression_basis
 from workbench.model.landmarks import normalised_error
-from workbench.model.sfm import load_model
 from workbench.viz.overlay import draw_overlay
 
 args = example_args("synthetic_ground_truth", __doc__, performance=False)

@@ -1,6 +1,11 @@
-"""Track the landmarks of the hard clip d12, check them against fresh detection, and plot their confidence.
+"""Tracking confidence
+===================
+
+Track the landmarks of the hard clip d12, check them against fresh detection, and plot their confidence.
 
 The library calls behind ``workbench bench track`` for one clip and one detector.
+
+Run it from the repository root::
 
     python examples/tracking_confidence.py [--out DIR] [--small] [--detector dlib|mediapipe]
 
@@ -19,12 +24,11 @@ import numpy as np  # noqa: E402
 from _common import SMALL_FRAMES, example_args, wrote  # noqa: E402
 from workbench.core.paths import demo_video, shared_dir  # noqa: E402
 from workbench.evaluate.bench_track import contact_sheet, fresh_track  # noqa: E402
-from workbench.fitting.landmarks import INNER, track_frames  # noqa: E402
-from workbench.fitting.performance import LOW_CONFIDENCE  # noqa: E402
-from workbench.fitting.pipeline import default_detector  # noqa: E402
+from workbench.fitting import LOW_CONFIDENCE, default_detector, track_frames  # noqa: E402
+from workbench.fitting.landmarks import INNER  # noqa: E402
+from workbench.model import load_model  # noqa: E402
 from workbench.model.landmarks import normalised_error  # noqa: E402
-from workbench.model.sfm import load_model  # noqa: E402
-from workbench.video.io import open_frames  # noqa: E402
+from workbench.video import open_frames  # noqa: E402
 
 args = example_args("tracking_confidence", __doc__, performance=False,
                     options=lambda p: p.add_argument("--detector", default="dlib"))
