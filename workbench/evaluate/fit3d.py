@@ -141,7 +141,7 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
     texture : path-like
         A real face photo (its fitted isomap textures the synthetic face).
     yaw : float
-        Largest |yaw| of the head turns, degrees (pitch 10, roll 5).
+        Largest absolute yaw of the head turns, degrees (pitch 10, roll 5).
     peer : EosPeer, optional
         Adds eos per frame (mean of the frames' identity errors) and eos's per-frame identities averaged.
     options : FitOptions, optional

@@ -56,7 +56,7 @@ IDENTITY_SIGMA = 0.8
 FACE_HEIGHT_FRACTION = 0.4
 #: Head pivot in the model frame (mm): about the centre of the head, behind the face.
 PIVOT = np.array([0.0, -10.0, -85.0])
-#: Maximum |yaw|, |pitch|, |roll| in degrees.
+#: Maximum absolute yaw, pitch and roll in degrees.
 POSE_LIMITS = np.array([25.0, 10.0, 5.0])
 #: Expressions animated (name: peak coefficient); names the basis lacks are skipped.
 EXPRESSIONS = {"jaw_open": 0.7, "lips_part": 0.3, "happiness": 0.6, "mouth_corners_up": 0.5, "surprise": 0.3,
@@ -404,7 +404,7 @@ def make_synthetic(
     noise_px : float
         Standard deviation (pixels) of the noise of ``noisy_landmarks``.
     pose_limits : (3,) float
-        Largest |yaw|, |pitch|, |roll| in degrees (default :data:`POSE_LIMITS`).
+        Largest absolute yaw, pitch and roll in degrees (default :data:`POSE_LIMITS`).
 
     Returns
     -------

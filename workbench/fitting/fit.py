@@ -78,8 +78,8 @@ def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
     Returns
     -------
     dict
-        ``norm``: |u| (sqrt(K) is typical); ``bound``: 1.5 sqrt(K);
-        ``beyond_3sigma``: coefficients with |u_k| > 3; ``max_vertex_sigma``:
+        ``norm``: the length of u (sqrt(K) is typical); ``bound``: 1.5 sqrt(K);
+        ``beyond_3sigma``: coefficients with ``abs(u_k) > 3``; ``max_vertex_sigma``:
         the largest deviation of a vertex from the mean face, in that
         vertex's own standard deviation along the deviation's direction (the
         model's 3-sigma envelope is 3).
