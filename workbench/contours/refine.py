@@ -35,7 +35,18 @@ REFINE_WEIGHTS = TransferWeights(smooth=4.0, identity=0.4, landmark=1.0)
 
 def erased_mask(points2d: np.ndarray, *, polygon: np.ndarray | None = None, stroke: np.ndarray | None = None,
                 width: float = 10.0) -> np.ndarray:
-    """(n,) bool: points inside ``polygon`` (k, 2), or within ``width / 2`` px of ``stroke`` (m, 2)."""
+    """(n,) bool: points inside ``polygon`` (k, 2), or within ``width / 2`` px of ``stroke`` (m, 2).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.contours import erased_mask
+    >>> points = np.array([[0.0, 0.0], [5.0, 1.0], [5.0, 8.0], [20.0, 0.0]])
+    >>> erased_mask(points, stroke=np.array([[0.0, 0.0], [10.0, 0.0]]), width=4)  # a 4 px eraser along y = 0
+    array([ True,  True, False, False])
+    >>> erased_mask(points, polygon=np.array([[-1.0, -1.0], [6.0, -1.0], [6.0, 9.0], [-1.0, 9.0]]))
+    array([ True,  True,  True, False])
+    """
     import cv2
 
     if polygon is not None:

@@ -33,6 +33,19 @@ def similarity_align(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, float]:
         ``s R X + t``.
     scale : float
         ``s``: how much ``X`` had to be enlarged (> 1: ``X`` is too small).
+
+    Examples
+    --------
+    A point cloud shrunk to 80 %, turned and moved is aligned back exactly:
+
+    >>> import numpy as np
+    >>> from workbench.evaluate import similarity_align
+    >>> Y = np.random.default_rng(0).normal(size=(100, 3)) * 30.0
+    >>> c, s = np.cos(0.3), np.sin(0.3)
+    >>> X = 0.8 * Y @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T + [5.0, -3.0, 12.0]
+    >>> aligned, scale = similarity_align(X, Y)
+    >>> round(scale, 6), bool(np.allclose(aligned, Y))
+    (1.25, True)
     """
     mx, my = X.mean(0), Y.mean(0)
     A, B = X - mx, Y - my

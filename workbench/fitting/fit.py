@@ -83,6 +83,20 @@ def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
         the largest deviation of a vertex from the mean face, in that
         vertex's own standard deviation along the deviation's direction (the
         model's 3-sigma envelope is 3).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.fitting import identity_plausibility
+    >>> from workbench.model import load_model
+    >>> model = load_model()
+    >>> identity_plausibility(model, np.zeros(63))["norm"]  # the mean face
+    0.0
+    >>> u = np.zeros(63)
+    >>> u[0] = 2.0  # two standard deviations along the first component
+    >>> p = identity_plausibility(model, u)
+    >>> p["norm"], p["beyond_3sigma"], round(p["max_vertex_sigma"], 2)
+    (2.0, 0, 1.97)
     """
     u = np.asarray(u, dtype=np.float64)
     K = len(u)

@@ -152,6 +152,15 @@ class FaceModel:
     checksum : str
         SHA-256 of the shape file (first 16 hex digits).
     directory : pathlib.Path
+
+    Examples
+    --------
+    >>> from workbench.model import load_model
+    >>> model = load_model()  # from $WORKBENCH_MODEL_DIR, else ../shared/models/sfm
+    >>> model.name, model.mean.shape, model.triangles.shape
+    ('sfm_3448', (3448, 3), (6736, 3))
+    >>> model.identity_basis.shape  # 63 identity components, each one standard deviation (mm)
+    (63, 3448, 3)
     """
 
     mean: np.ndarray

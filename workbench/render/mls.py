@@ -198,6 +198,17 @@ def mls_deform(points: np.ndarray, p: np.ndarray, q: np.ndarray, alpha: float = 
     -------
     (n, 2) float
         ``f(p_i) = q_i`` exactly for points on a control point.
+
+    Examples
+    --------
+    Four control points at the corners of a 100 px square, all moved by (3, -2) px: every point moves so.
+
+    >>> import numpy as np
+    >>> from workbench.render import mls_deform
+    >>> p = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [100.0, 100.0]])
+    >>> mls_deform(np.array([[50.0, 50.0], [0.0, 0.0]]), p, p + [3.0, -2.0])
+    array([[53., 48.],
+           [ 3., -2.]])
     """
     disp, hit, v, q = _evaluate(points, p, q, alpha, kind)
     out = v + disp

@@ -57,7 +57,19 @@ def resample_sizes(points: np.ndarray, sizes) -> dict:
 
 
 def resample(points: np.ndarray, n: int) -> np.ndarray:
-    """``n`` points equally spaced by arc length along a polyline (m, 2) -> (n, 2)."""
+    """``n`` points equally spaced by arc length along a polyline (m, 2) -> (n, 2).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.sketch import resample
+    >>> resample(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]), 5)  # an L, 20 long
+    array([[ 0.,  0.],
+           [ 5.,  0.],
+           [10.,  0.],
+           [10.,  5.],
+           [10., 10.]])
+    """
     return resample_sizes(points, (n,))[n]
 
 

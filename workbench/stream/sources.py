@@ -222,6 +222,20 @@ class ArrayStream(_Paced):
     live : bool
         Whether the pipeline may drop frames (a camera-like source) or must take every one.
     name : str
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.stream import ArrayStream
+    >>> black, white = np.zeros((48, 64, 3), np.uint8), np.full((48, 64, 3), 255, np.uint8)
+    >>> stream = ArrayStream([black, white], count=5)
+    >>> stream.width, stream.height, stream.fps
+    (64, 48, 30.0)
+    >>> shades = []
+    >>> while (frame := stream.read()) is not None:
+    ...     shades.append(int(frame[0, 0, 0]))
+    >>> shades  # cycled until count frames were delivered
+    [0, 255, 0, 255, 0]
     """
 
     def __init__(self, frames: Sequence[np.ndarray], *, count: int | None = None, fps: float | None = None,

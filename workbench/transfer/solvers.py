@@ -333,7 +333,26 @@ class Arap:
 
 
 def make_solver(method: str, weights: TransferWeights = TransferWeights()):
-    """Solver by name: ``dt`` (the paper's deformation transfer), ``biharmonic`` or ``arap``."""
+    """Solver by name: ``dt`` (the paper's deformation transfer), ``biharmonic`` or ``arap``.
+
+    Examples
+    --------
+    A square of two triangles (mm), vertex 0 held, vertex 3 constrained:
+
+    >>> import numpy as np
+    >>> from workbench.transfer import Constraints, make_solver
+    >>> V = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [10.0, 10.0, 0.0]])
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> solver = make_solver("dt")
+    >>> solver.prepare(V, F, Constraints.at_vertices([3], F), fixed=[0])
+    >>> bool(np.allclose(solver.solve(V[[3]]), V))  # the rest pose is its own solution
+    True
+    >>> solver.solve(V[[3]] + [0.0, 0.0, 2.0]).round(2) + 0.0  # vertex 3 lifted 2 mm: the square tilts
+    array([[ 0.,  0.,  0.],
+           [10.,  0.,  1.],
+           [ 0., 10.,  1.],
+           [10., 10.,  2.]])
+    """
     solvers = {"dt": DeformationTransfer, "biharmonic": Biharmonic, "arap": Arap}
     if method not in solvers:
         raise WorkbenchError(f"unknown transfer method {method!r}; choose one of {', '.join(METHODS)}")

@@ -75,6 +75,12 @@ def fps_fraction(fps: float | Fraction) -> Fraction:
     ------
     ValueError
         If ``fps`` is not a positive finite number.
+
+    Examples
+    --------
+    >>> from workbench.video import fps_fraction
+    >>> fps_fraction(29.97), fps_fraction(25), fps_fraction(12.5)
+    (Fraction(30000, 1001), Fraction(25, 1), Fraction(25, 2))
     """
     if isinstance(fps, Fraction):
         rate = fps
