@@ -8,6 +8,7 @@ docs/images/), and :func:`picture_scraper` shows on the example's page the pictu
 
 from __future__ import annotations
 
+import ast
 import os
 import shutil
 import sys
@@ -31,11 +32,11 @@ def shared_fit() -> Path:
     (as tests/test_examples.py does), so that the gallery fits d18 once instead of once per example."""
     path = GALLERY_OUT / "d18_0_60.perf.npz"
     if not path.exists():
-        from workbench.cli import main
         from workbench.core.paths import demo_video
+        from workbench.fitting import fit_file
 
-        if main(["fit", str(demo_video()), "--frames", "0:60", "-o", str(path)]) != 0:
-            raise RuntimeError("the gallery's shared fit of d18 failed")
+        result, _ = fit_file(demo_video(), frames=(0, 60))  # what `workbench fit --frames 0:60` does
+        result.performance.save(path)
     return path
 
 
@@ -46,7 +47,7 @@ def reset_argv(gallery_conf, script_vars) -> list[str]:
     out = example_out(src)
     shutil.rmtree(out, ignore_errors=True)
     argv = ["--out", str(out), "--small"]
-    if "[--performance" in src.read_text():
+    if "[--performance" in (ast.get_docstring(ast.parse(src.read_text())) or ""):  # its usage line offers it
         argv += ["--performance", str(shared_fit())]
     return argv
 
