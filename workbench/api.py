@@ -22,7 +22,7 @@ __all__ = ["load_model", "fit_video", "map_strokes", "edit_identity", "render_vi
 
 
 def load_model(path: str | os.PathLike | None = None):
-    """The face model (:class:`workbench.model.sfm.FaceModel`) from ``path``, ``$WORKBENCH_MODEL_DIR`` or
+    """The face model (:class:`workbench.model.FaceModel`) from ``path``, ``$WORKBENCH_MODEL_DIR`` or
     ``../shared/models/sfm``."""
     from workbench.model.sfm import load_model as _load
 
@@ -31,7 +31,7 @@ def load_model(path: str | os.PathLike | None = None):
 
 def fit_video(path: str | os.PathLike, *, frames: tuple | None = None, detector: str | None = None,
               face="largest", model=None, options=None):
-    """Track and fit a video (or photo): its :class:`~workbench.fitting.performance.Performance`.
+    """Track and fit a video (or photo): its :class:`~workbench.fitting.Performance`.
 
     Parameters
     ----------
@@ -56,20 +56,20 @@ def fit_video(path: str | os.PathLike, *, frames: tuple | None = None, detector:
 def map_strokes(perf, strokes, frame: int | None = None, *, matcher: str = "hmm", sigma: float | None = None,
                 weight: float | None = None, performance_path: str | os.PathLike | None = None):
     """Map strokes drawn on one frame to landmark groups and deform them: a
-    :class:`~workbench.sketch.edit.SketchEdit`.
+    :class:`~workbench.sketch.SketchEdit`.
 
     Parameters
     ----------
     perf : Performance
     strokes : path-like or Sketch
-        A stroke file (docs/formats.md) or a :class:`~workbench.sketch.strokes.Sketch`.
+        A stroke file (docs/formats.md) or a :class:`~workbench.sketch.Sketch`.
     frame : int, optional
         Must equal the frame the strokes were drawn on, if given.
     matcher : str
         A stroke-matcher plugin (``hmm``, ``geometry``, ``learned``).
     sigma, weight : float, optional
-        Emission width (outer-eye-corner distances) and eq. 7's shape weight; defaults of
-        :mod:`workbench.sketch.mapping` and :mod:`workbench.sketch.deform`.
+        Emission width (outer-eye-corner distances) and eq. 7's shape weight; defaults
+        :data:`workbench.sketch.SIGMA` and :data:`workbench.sketch.WEIGHT`.
     performance_path : path-like, optional
         The Performance's file: its checksum is recorded in the edit, and errors name it.
 
@@ -102,7 +102,7 @@ def map_strokes(perf, strokes, frame: int | None = None, *, matcher: str = "hmm"
 
 
 def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer_expression: bool = False):
-    """Deform the identity by a sketch edit (paper sec. 6): an :class:`~workbench.transfer.edit.IdentityEdit`.
+    """Deform the identity by a sketch edit (paper sec. 6): an :class:`~workbench.transfer.IdentityEdit`.
 
     Parameters
     ----------
@@ -125,7 +125,7 @@ def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer
 def render_video(video: str | os.PathLike, perf, edit, output: str | os.PathLike, *, background: str = "warp",
                  model=None, force: bool = False):
     """Render the edited face into every frame of ``video`` and write ``output`` (atomically): the
-    :class:`~workbench.render.pipeline.RenderSummary`.
+    :class:`~workbench.render.RenderSummary`.
 
     ``edit`` None re-renders the fit as it is. ``background`` "warp" moves the background with the
     face's outline, "none" leaves it. The video must be the footage ``perf`` was fitted on (``force``
@@ -142,7 +142,7 @@ def render_video(video: str | os.PathLike, perf, edit, output: str | os.PathLike
 
 
 def view(mesh: np.ndarray, yaw: float = 0.0, pitch: float = 0.0, size: tuple = (800, 800)):
-    """A camera (:class:`workbench.contours.extract.Camera`) that frames ``mesh`` (N, 3) mm from ``yaw``,
+    """A camera (:class:`workbench.contours.Camera`) that frames ``mesh`` (N, 3) mm from ``yaw``,
     ``pitch`` degrees, ``size`` (width, height) pixels."""
     from workbench.contours.extract import Camera
 
@@ -159,7 +159,7 @@ def _mesh(mesh):
 
 def contour_lines(mesh, camera, **options) -> list:
     """The line drawing of ``mesh`` (an IdentityEdit, or (V (N, 3), F (M, 3))) seen by ``camera``
-    (:func:`view`): a list of :class:`~workbench.contours.extract.Polyline` (paper sec. 7).
+    (:func:`view`): a list of :class:`~workbench.contours.Polyline` (paper sec. 7).
 
     (Not named ``contours``: that is the stage package, ``workbench.contours``.)"""
     from workbench.contours.extract import extract_contours
@@ -170,7 +170,7 @@ def contour_lines(mesh, camera, **options) -> list:
 
 def refine(edit, camera, erase: dict, redraw: np.ndarray):
     """Erase part of the edited identity's contour lines seen by ``camera`` and redraw it along ``redraw``
-    (m, 2) pixels: the re-solved :class:`~workbench.transfer.edit.IdentityEdit` (paper sec. 7).
+    (m, 2) pixels: the re-solved :class:`~workbench.transfer.IdentityEdit` (paper sec. 7).
 
     ``erase`` is the eraser stroke, ``{"stroke": [[x, y], ...], "width": px}`` (docs/formats.md).
     """
