@@ -174,3 +174,91 @@ def test_tps_identity_warp_leaves_the_frame_unchanged(tps):
     L[60] = np.nan  # a landmark without a position is left out, not an error
     assert np.array_equal(tps.warp(frame, L, L.copy()), frame)
     assert np.array_equal(tps.warp(frame, np.full((68, 2), np.nan), L), frame)
+
+
+# -- a third-party plugin package, installed with pip (the one docs/plugins.md shows) -----------------
+
+def _doc_files() -> dict:
+    """The files of docs/plugins.md's third-party package: fenced blocks that start with '# file: NAME'."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text()
+    return {m.group(1): m.group(2) for m in re.finditer(r"```\w*\n# file: (\S+)\n(.*?)```", text, re.S)}
+
+
+@pytest.fixture(scope="module")
+def third_party(tmp_path_factory):
+    """A folder on which the docs' ``nearest-matcher`` package is pip-installed (``--target``)."""
+    import subprocess
+    import sys
+
+    src, target = tmp_path_factory.mktemp("nearest-src"), tmp_path_factory.mktemp("site")
+    files = _doc_files()
+    assert set(files) == {"pyproject.toml", "nearest_matcher.py"}
+    for name, text in files.items():
+        (src / name).write_text(text)
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), str(src)], check=True, capture_output=True)
+    return target
+
+
+def test_a_pip_installed_matcher_is_seen_by_the_cli_and_used_on_real_strokes(third_party, d18_fit, tmp_path):
+    import json
+    import os
+    import subprocess
+
+    from workbench.core.paths import demo_strokes
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(third_party), os.environ.get("PYTHONPATH", "")]))
+    info = subprocess.run(["workbench", "models", "info"], env=env, capture_output=True, text=True, check=True)
+    assert "nearest (nearest_matcher:factory)" in info.stdout
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    outs = {}
+    for matcher in ("nearest", "hmm"):
+        out = tmp_path / f"{matcher}.json"
+        r = subprocess.run(["workbench", "sketch", str(perf), "--strokes", str(demo_strokes()), "--matcher", matcher,
+                            "-o", str(out)], env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        outs[matcher] = json.loads(out.read_text())
+    assert outs["nearest"]["matcher"] == "nearest"
+    # The nearest-landmark rule agrees with the paper's HMM on the four strokes drawn over their groups; it
+    # takes the upper-lid stroke for the brow above it and keeps the stroke the HMM rejects (the HMM's
+    # emissions and transitions are what tell those apart, docs/sketch.md).
+    groups = {m: [s["group"] for s in d["mapping"]] for m, d in outs.items()}
+    assert groups["nearest"][:4] == groups["hmm"][:4] == ["upper_outer_lip", "lower_outer_lip", "right_eyebrow",
+                                                           "left_lower_eyelid"], groups
+    assert groups["hmm"][4:] == ["left_upper_eyelid", None] and groups["nearest"][4:] == ["left_eyebrow", "jaw"]
+    assert len(outs["nearest"]["edited"]) > len(outs["hmm"]["edited"])  # its extra jaw match moved the jaw too
+    # Without the package on the path the name is refused, listing the installed matchers.
+    r = subprocess.run(["workbench", "sketch", str(perf), "--strokes", str(demo_strokes()), "--matcher", "nearest",
+                        "-o", str(tmp_path / "x.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "invalid choice: 'nearest'" in r.stderr and "'hmm'" in r.stderr
+
+
+class _OldWarper:
+    """A 2D warper written before ``anchors=``: refused at load, naming what it lacks."""
+
+    name = "old"
+
+    def warp(self, frame, src_landmarks, dst_landmarks):
+        return frame
+
+
+def test_a_plugin_with_a_wrong_signature_is_refused_at_load(monkeypatch):
+    fake = EntryPoint(name="old", value=f"{__name__}:_OldWarper", group="workbench.warpers_2d")
+    monkeypatch.setattr(plugins, "available", lambda group: {"old": fake})
+    with pytest.raises(WorkbenchError, match=r"plugin 'old' of workbench.warpers_2d \(.*_OldWarper\) does not "
+                                             r"implement Warper2D: warp\(\) needs the keyword anchors="):
+        plugins.load("workbench.warpers_2d", "old")
+    # Every installed first-party plugin passes the same check.
+    monkeypatch.undo()
+    from workbench.model.landmarks import load_groups
+
+    args = {"workbench.sketch_matchers": {"groups": load_groups(), "sigma": 0.1}}
+    for group in ("workbench.sketch_matchers", "workbench.warpers_2d", "workbench.transfer_solvers",
+                  "workbench.face_models"):
+        for name in plugins.names(group):
+            obj = plugins.load(group, name, **args.get(group, {}))
+            assert plugins.problems(obj, plugins.KINDS[group].protocol) == []

@@ -411,6 +411,7 @@ def cmd_models_fetch(args) -> int:
 def cmd_models_info(args) -> int:
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
+    from workbench.plugins import KINDS, available, names
 
     m = load_model(args.model_dir)
     ext = expression_basis(m, "extended")
@@ -428,12 +429,17 @@ def cmd_models_info(args) -> int:
         "landmarks_with_vertex": int((m.landmark_to_vertex >= 0).sum()),
         "contour_chains": [int(m.contour_right.size), int(m.contour_left.size)],
         "boundary_loop_vertices": int(m.boundary_loop.size),
+        "plugins": {kind.label: {n: eps[n].value for n in names(g)}
+                    for g, kind in KINDS.items() for eps in [available(g)]},
     }
     if args.json:
         print(json.dumps(info, indent=2))
     else:
         for k, v in info.items():
-            print(f"{k:24s} {v}")
+            if k != "plugins":
+                print(f"{k:24s} {v}")
+        for label, found in info["plugins"].items():
+            print(f"{label + 's':24s} " + ", ".join(f"{n} ({value})" for n, value in found.items()))
     return 0
 
 
@@ -505,15 +511,22 @@ def _face(text: str):
     return n
 
 
+def plugin_option(parser, flag: str, group: str, default: str | None, help: str, *, extra: tuple = ()) -> None:
+    """``flag NAME``: one of the installed plugins of ``group`` (read from the registry, so a third party's
+    appears), after the built-in choices ``extra``."""
+    from workbench.plugins import names
+
+    choices = list(extra) + names(group)
+    parser.add_argument(flag, choices=choices, default=default, metavar="{" + ",".join(choices) + "}", help=help)
+
+
 def detector_option(parser) -> None:
     """``--detector NAME``: one of the installed landmark-detector plugins."""
     from workbench.fitting.pipeline import DEFAULT_DETECTOR
-    from workbench.plugins import available
 
-    names = sorted(available("workbench.landmark_detectors"))
-    parser.add_argument("--detector", choices=names, default=None,
-                        help=f"landmark-detector plugin (default {DEFAULT_DETECTOR}; mediapipe needs "
-                             f"`workbench models fetch mediapipe` once)")
+    plugin_option(parser, "--detector", "workbench.landmark_detectors", None,
+                  f"landmark-detector plugin (default {DEFAULT_DETECTOR}; mediapipe needs "
+                  f"`workbench models fetch mediapipe` once)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -548,7 +561,8 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--strokes", required=True, help="stroke file (.json, docs/formats.md)")
     k.add_argument("--frame", type=int, help="frame the strokes were drawn on (default: the stroke file's)")
     k.add_argument("-o", "--output", required=True, help="edit file to write (.json)")
-    k.add_argument("--matcher", default="hmm", help="sketch matcher plugin: hmm (default), geometry, learned")
+    plugin_option(k, "--matcher", "workbench.sketch_matchers", "hmm",
+                  "sketch-matcher plugin: hmm (the paper's HMM, default), geometry, learned, or a third party's")
     k.add_argument("--sigma", type=float, help="emission width in outer-eye-corner distances (default 0.1)")
     k.add_argument("--weight", type=float, help="weight of the shape prior of eq. 7 (default 0.05)")
     k.set_defaults(func=cmd_sketch, io=(("performance", "strokes"), ("output",)))
@@ -559,8 +573,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--strokes", help="stroke file (.json): runs the sketch step first")
     e.add_argument("--frame", type=int, help="with --strokes: the frame they were drawn on")
     e.add_argument("-o", "--output", required=True, help="identity-edit file to write (.npz)")
-    e.add_argument("--method", default="dt", choices=("dt", "biharmonic", "arap"),
-                   help="dt: the paper's deformation transfer (default); biharmonic, arap: libigl")
+    plugin_option(e, "--method", "workbench.transfer_solvers", "dt",
+                  "transfer-solver plugin: dt, the paper's deformation transfer (default); biharmonic, arap: libigl")
     e.add_argument("--ws", type=float, default=1.0, help="smoothness weight w_s (default 1)")
     e.add_argument("--wr", type=float, default=0.1, help="identity weight w_r (default 0.1)")
     e.add_argument("--wl", type=float, default=1.0, help="landmark weight w_l (default 1)")
@@ -577,8 +591,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", required=True, help=".mp4 (H.264) or a folder (PNG sequence)")
     r.add_argument("--mode", default="direct", choices=("direct", "isomap"))
     r.add_argument("--background", default="warp", choices=("warp", "none"))
-    r.add_argument("--method", default="3d",
-                   help="3d (ours, default) or a 2D warper plugin: 2d-mls (the paper's 2D baseline), 2d-tps")
+    plugin_option(r, "--method", "workbench.warpers_2d", "3d", extra=("3d",),
+                  help="3d (ours, default) or a 2D-warper plugin: 2d-mls (the paper's 2D baseline), 2d-tps")
     r.add_argument("--lossless", action="store_true", help="bit-exact output (large files)")
     r.add_argument("--force", action="store_true",
                    help="render even if VIDEO is not the footage the Performance was fitted on (a warning)")

@@ -13,33 +13,11 @@ from __future__ import annotations
 import inspect
 import dataclasses
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from workbench.model.landmarks import interocular, normalised_error
-
-
-@runtime_checkable
-class LandmarkDetector(Protocol):
-    """What a landmark-detector plugin provides.
-
-    Images are ``(h, w, 3)`` BGR or ``(h, w)`` grey uint8; a plugin converts
-    what it needs (only around the box, where it can). Boxes are
-    ``(left, top, right, bottom)`` float pixel coordinates.
-    """
-
-    name: str
-
-    def detect(self, image: np.ndarray) -> np.ndarray:
-        """Face boxes in an image, ``(n, 4)`` float, best first."""
-
-    def landmarks(self, image: np.ndarray, box: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
-        """68 iBUG points ``(68, 2)`` float (pixel centres at integers) of the face in ``box`` (4,).
-
-        ``previous`` (68, 2) is the last frame's result while tracking; a
-        detector may use it (to turn its crop, say) or ignore it.
-        """
+from workbench.protocols import LandmarkDetector  # noqa: F401  (its home before workbench.protocols)
 
 
 #: Brows, eyes, nose, mouth: the parts whose image contrast :class:`LandmarkTracker` watches.

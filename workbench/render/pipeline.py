@@ -11,28 +11,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 import cv2
 import numpy as np
 
 from workbench.core.errors import InputFileError
 from workbench.fitting.performance import Performance, check_match
+from workbench.protocols import Warper2D  # noqa: F401  (its home before workbench.protocols)
 from workbench.render.background import VideoAnchors
 from workbench.render.compose import FaceRenderer, MeanIsomap, RenderSettings, facing_weight
 from workbench.render.isomap import extract_isomap, fill_holes
 from workbench.video.encode import check_room
 from workbench.video.io import FrameSource
-
-
-@runtime_checkable
-class Warper2D(Protocol):
-    """What a 2D-warper plugin (entry-point group ``workbench.warpers_2d``) provides: the paper's 2D baseline."""
-
-    name: str
-
-    def warp(self, frame: np.ndarray, src_landmarks: np.ndarray, dst_landmarks: np.ndarray) -> np.ndarray:
-        """The frame (h, w, 3) uint8 with the face warped from ``src_landmarks`` to ``dst_landmarks`` (68, 2)."""
 
 
 @dataclass

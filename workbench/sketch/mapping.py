@@ -17,11 +17,11 @@ and skipped: the chain goes from the stroke before it to the one after.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from workbench.model.landmarks import LandmarkGroups
+from workbench.protocols import StrokeMatcher  # noqa: F401  (its home before workbench.protocols)
 from workbench.sketch.keypoints import resample_sizes
 
 #: Default emission width in face units (outer-eye-corner distance). See docs/sketch.md.
@@ -54,31 +54,6 @@ class StrokeMatch:
     probability: float
     runner_up: int | None
     keypoints: np.ndarray | None = None
-
-
-@runtime_checkable
-class StrokeMatcher(Protocol):
-    """What a sketch-matcher plugin provides."""
-
-    name: str
-
-    def match(self, strokes: list, groups: list, *, problems: list | None = None) -> list:
-        """Map strokes to groups.
-
-        Parameters
-        ----------
-        strokes : list of (m, 2) float
-            Strokes in drawing order, face units.
-        groups : list of (n_g, 2) float
-            Each group's landmarks at t0, face units, in the group order of
-            :func:`workbench.model.landmarks.load_groups`.
-        problems : list of str, optional
-            Per stroke, a reason it is unusable ("" if usable).
-
-        Returns
-        -------
-        list of StrokeMatch
-        """
 
 
 def group_scale(groups: list) -> np.ndarray:

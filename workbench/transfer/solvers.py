@@ -23,6 +23,8 @@ import scipy.sparse.linalg as spla
 
 from workbench.core.errors import WorkbenchError
 
+#: The first-party solvers (entry points of ``workbench.transfer_solvers``; :func:`workbench.plugins.names`
+#: lists what is installed).
 METHODS = ("dt", "biharmonic", "arap")
 
 
@@ -332,8 +334,14 @@ class Arap:
 
 
 def make_solver(method: str, weights: TransferWeights = TransferWeights()):
-    """Solver by name: ``dt`` (the paper's deformation transfer), ``biharmonic`` or ``arap``."""
-    solvers = {"dt": DeformationTransfer, "biharmonic": Biharmonic, "arap": Arap}
-    if method not in solvers:
-        raise WorkbenchError(f"unknown transfer method {method!r}; choose one of {', '.join(METHODS)}")
-    return solvers[method](weights)
+    """Transfer-solver plugin ``method`` (group ``workbench.transfer_solvers``): ``dt`` (the paper's
+    deformation transfer), ``biharmonic``, ``arap``, or a third party's.
+
+    Raises
+    ------
+    WorkbenchError
+        No such solver installed (the message lists the installed ones), or it breaks the protocol.
+    """
+    from workbench.plugins import load
+
+    return load("workbench.transfer_solvers", method, weights=weights)
