@@ -19,11 +19,10 @@ import numpy as np
 
 from _common import d18_performance, example_args, wrote
 from workbench.core.paths import demo_strokes, demo_video
-from workbench.model.landmarks import load_groups
 from workbench.model.sfm import load_model
-from workbench.sketch.edit import map_sketch
+from workbench.sketch.edit import map_strokes
 from workbench.sketch.strokes import load_sketch
-from workbench.transfer.edit import reprojection_residual, transfer_edit
+from workbench.transfer.edit import edit_identity
 from workbench.video.io import open_frames
 from workbench.viz.overlay import draw_overlay
 from workbench.viz.sketch_view import draw_sketch
@@ -36,17 +35,16 @@ strokes = load_sketch(args.strokes)  # a stroke file as the GUI writes it
 t0 = strokes.frame  # the frame it was drawn on (a row of the Performance)
 
 # 1. Map: each stroke to a landmark group, then deform the matched groups towards their strokes.
-groups = load_groups()
-sketch = map_sketch(perf.landmarks[t0], strokes, groups=groups)
+sketch = map_strokes(perf, strokes)
+groups = sketch.groups
 for k, m in enumerate(sketch.matches):
     print(f"stroke {k}: " + (f"{groups.names[m.group]} (d = {m.distance:.3f})" if m.group is not None
                              else f"rejected: {m.reason}"))
 
 # 2. Transfer: lift the landmark edit with frame t0's depth and deform the neutral identity.
-edit = transfer_edit(perf, t0, sketch.landmarks, sketch.edited_landmarks, sketch.edited, model.boundary_loop)
-res, ids = reprojection_residual(perf, edit, t0)  # how well the edited mesh meets the edited landmarks
+edit = edit_identity(perf, sketch, model.boundary_loop)
 print(f"largest vertex move {edit.displacement.max():.1f} mm; landmark residual at frame {t0}: "
-      f"{res[sketch.edited[ids]].mean():.2f} px")
+      f"{edit.meta['residual_px_edited']:.2f} px")  # how well the edited mesh meets the edited landmarks
 edit.save(args.out / "identity_edit.npz")
 wrote(args.out / "identity_edit.npz")
 
@@ -55,7 +53,7 @@ wrote(args.out / "identity_edit.npz")
 src = open_frames(demo_video())
 first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
 later = min(140, perf.n_frames - 1)  # mouth wide open (the last frame of a --small fit)
-panels = [draw_sketch(src.read(first + t0), sketch.to_json(), groups.names)]
+panels = [draw_sketch(src.read(first + t0), sketch)]
 for t in (t0, later):
     panel = draw_overlay(src.read(first + t), perf, t, identity_vertices=edit.edited_identity_vertices)
     cv2.putText(panel, f"edited mesh, frame {t}", (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 255, 255), 1,

@@ -56,7 +56,7 @@ def fit_video(path: str | os.PathLike, *, frames: tuple | None = None, detector:
 def map_strokes(perf, strokes, frame: int | None = None, *, matcher: str = "hmm", sigma: float | None = None,
                 weight: float | None = None, performance_path: str | os.PathLike | None = None):
     """Map strokes drawn on one frame to landmark groups and deform them: a
-    :class:`~workbench.sketch.edit.SketchEdit`.
+    :class:`~workbench.sketch.edit.SketchEdit` (:func:`workbench.sketch.edit.map_strokes`).
 
     Parameters
     ----------
@@ -68,58 +68,35 @@ def map_strokes(perf, strokes, frame: int | None = None, *, matcher: str = "hmm"
     matcher : str
         A stroke-matcher plugin (``hmm``, ``geometry``, ``learned``).
     sigma, weight : float, optional
-        Emission width (outer-eye-corner distances) and eq. 7's shape weight; defaults of
-        :mod:`workbench.sketch.mapping` and :mod:`workbench.sketch.deform`.
+        Emission width (outer-eye-corner distances) and eq. 7's shape weight.
     performance_path : path-like, optional
         The Performance's file: its checksum is recorded in the edit, and errors name it.
-
-    Raises
-    ------
-    InputFileError
-        Strokes of another frame size or frame, or a frame without a face.
     """
-    from workbench.core.errors import InputFileError
-    from workbench.core.io import file_checksum
-    from workbench.model.landmarks import load_groups
-    from workbench.sketch.edit import map_sketch
-    from workbench.sketch.mapping import SIGMA, load_matcher
-    from workbench.sketch.strokes import Sketch, check_sketch, load_sketch
+    from workbench.sketch.edit import map_strokes as _map
 
-    sketch = strokes if isinstance(strokes, Sketch) else load_sketch(strokes)
-    name = "<strokes>" if isinstance(strokes, Sketch) else strokes
-    if frame is not None and frame != sketch.frame:
-        raise InputFileError(name, f"strokes were drawn on frame {sketch.frame}, not on frame {frame}")
-    check_sketch(sketch, perf, name)
-    if not perf.valid[sketch.frame]:
-        raise InputFileError(performance_path or "<performance>",
-                             f"frame {sketch.frame} has no face ({perf.untrusted_reason(sketch.frame)})")
-    groups = load_groups()
-    sigma = sigma or SIGMA
-    kw = {} if weight is None else {"weight": weight}
-    return map_sketch(perf.landmarks[sketch.frame], sketch, matcher=load_matcher(matcher, groups, sigma), groups=groups,
-                      sigma=sigma, performance_checksum=file_checksum(performance_path) if performance_path else "",
-                      **kw)
+    return _map(perf, strokes, frame, matcher=matcher, sigma=sigma, weight=weight, performance_path=performance_path)
 
 
 def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer_expression: bool = False):
-    """Deform the identity by a sketch edit (paper sec. 6): an :class:`~workbench.transfer.edit.IdentityEdit`.
+    """Deform the identity by a sketch edit (paper sec. 6): an :class:`~workbench.transfer.edit.IdentityEdit`
+    (:func:`workbench.transfer.edit.edit_identity`).
 
     Parameters
     ----------
     perf : Performance
     sketch_edit : SketchEdit
         From :func:`map_strokes`.
-    method : {"dt", "biharmonic", "arap"}
+    method : str
+        A transfer-solver plugin: ``dt`` (the paper's), ``biharmonic``, ``arap``.
+    model : FaceModel, optional
+        Its mask boundary stays fixed (default :func:`load_model`).
     transfer_expression : bool
         Also carry the expression shapes over to the edited identity.
     """
-    from workbench.transfer.edit import transfer_edit
+    from workbench.transfer.edit import edit_identity as _edit
 
     model = model or load_model()
-    sk = sketch_edit
-    return transfer_edit(perf, sk.frame, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop,
-                         method=method, transfer_expression=transfer_expression,
-                         meta={"performance_checksum": sk.performance_checksum} if sk.performance_checksum else None)
+    return _edit(perf, sketch_edit, model.boundary_loop, method=method, transfer_expression=transfer_expression)
 
 
 def render_video(video: str | os.PathLike, perf, edit, output: str | os.PathLike, *, background: str = "warp",

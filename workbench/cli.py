@@ -137,12 +137,11 @@ def cmd_sketch(args) -> int:
 def cmd_edit(args) -> int:
     import time
 
-    from workbench.core.errors import InputFileError
+    from workbench.core.io import file_checksum
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
-    from workbench.sketch.edit import load_edit
-    from workbench.core.io import file_checksum
-    from workbench.transfer.edit import reprojection_residual, transfer_edit
+    from workbench.sketch.edit import load_sketch_edit, map_strokes
+    from workbench.transfer.edit import edit_identity
     from workbench.transfer.solvers import TransferWeights
 
     perf = load_performance(args.performance)
@@ -150,47 +149,31 @@ def cmd_edit(args) -> int:
     if (args.sketch is None) == (args.strokes is None):
         raise WorkbenchError("give exactly one of --sketch EDIT.json or --strokes STROKES.json")
     if args.strokes:
+        sketch = map_strokes(perf, args.strokes, args.frame, performance_path=args.performance)
         sketch_path = Path(args.output).with_suffix(".sketch.json")
-        rc = main(["sketch", args.performance, "--strokes", args.strokes, "-o", str(sketch_path)]
-                  + (["--frame", str(args.frame)] if args.frame is not None else []))
-        if rc:
-            return rc
+        sketch.save(sketch_path)
+        print(f"wrote {sketch_path}: {int(sketch.edited.sum())} landmarks edited")
     else:
         sketch_path = Path(args.sketch)
-    doc = load_edit(sketch_path, performance_checksum=perf_sum)
-    t0 = int(doc["frame"])
-    L = np.asarray(doc["landmarks"], dtype=float)
-    Lh = np.asarray(doc["edited_landmarks"], dtype=float)
-    edited = np.zeros(68, bool)
-    edited[np.asarray(doc.get("edited", []), dtype=int)] = True
-    if L.shape != (68, 2) or Lh.shape != (68, 2):
-        raise InputFileError(sketch_path, "landmarks and edited_landmarks must be 68 x 2")
-    if not np.all(np.isfinite(Lh)):
-        raise InputFileError(sketch_path, "edited_landmarks contain NaN or infinite values")
+        sketch = load_sketch_edit(sketch_path, performance_checksum=perf_sum)
     model = load_model()
-    w = TransferWeights(smooth=args.ws, identity=args.wr, landmark=args.wl)
     t_start = time.perf_counter()
-    edit = transfer_edit(perf, t0, L, Lh, edited, model.boundary_loop, method=args.method, weights=w,
+    edit = edit_identity(perf, sketch, model.boundary_loop, method=args.method,
+                         weights=TransferWeights(smooth=args.ws, identity=args.wr, landmark=args.wl),
                          jaw_release_mm=args.jaw_release, transfer_expression=args.transfer_expressions,
                          meta={"performance_checksum": perf_sum, "performance": str(Path(args.performance).resolve()),
-                               "sketch": str(Path(sketch_path).resolve())})
+                               "sketch": str(sketch_path.resolve())})
     total = time.perf_counter() - t_start
-    res, ids = reprojection_residual(perf, edit, t0)
-    on_boundary = np.isin(perf.landmark_vertices[t0, ids], model.boundary_loop)
-    sel = edited[ids] & ~on_boundary
-    edit.meta["residual_px_edited"] = float(res[sel].mean()) if sel.any() else 0.0
     edit.save(args.output)
-    tm = edit.meta["timings"]
-    print(f"constraints: {edit.meta['n_constraints']} ({edit.meta['n_edited_constraints']} edited), "
-          f"fixed vertices {len(edit.fixed_vertices)}, released boundary vertices "
-          f"{len(edit.meta['released_boundary'])}")
+    tm, m = edit.meta["timings"], edit.meta
+    print(f"constraints: {m['n_constraints']} ({m['n_edited_constraints']} edited), "
+          f"fixed vertices {len(edit.fixed_vertices)}, released boundary vertices {len(m['released_boundary'])}")
     extra = f", precomputed response {1000 * tm['response_s']:.1f} ms" if "response_s" in tm else ""
-    bs = f", back-substitution {1000 * tm['backsubstitute_s']:.2f} ms" if "backsubstitute_s" in tm else ""
     print(f"solver: {args.method}  assembly {1000 * tm['assemble_s']:.1f} ms, factorisation "
           f"{1000 * tm['factorise_s']:.1f} ms{extra}; per new set of targets: solve {1000 * tm['solve_s']:.2f} ms"
-          f"{bs} (total {total:.2f} s)")
-    print(f"landmark residual at frame {t0}: {edit.meta['residual_px_edited']:.3f} px (edited, off the boundary), "
-          f"{res[~edited[ids]].mean():.3f} px (unedited, groups that follow the edit included)")
+          f" (total {total:.2f} s)")
+    print(f"landmark residual at frame {sketch.frame}: {m['residual_px_edited']:.3f} px (edited, off the boundary), "
+          f"{m['residual_px_unedited']:.3f} px (unedited, groups that follow the edit included)")
     print(f"largest vertex displacement: {edit.displacement.max():.2f} mm")
     print(f"wrote {args.output}")
     return 0
@@ -370,15 +353,13 @@ def cmd_show(args) -> int:
         from workbench.core.io import atomic_path
 
         if args.edit and identity is None:
-            from workbench.model.landmarks import load_groups
-            from workbench.sketch.edit import load_edit
+            from workbench.core.io import file_checksum
+            from workbench.sketch.edit import load_sketch_edit
             from workbench.viz.sketch_view import draw_sketch
 
-            from workbench.core.io import file_checksum
-
-            edit = load_edit(args.edit, performance_checksum=file_checksum(args.performance))
-            t = edit["frame"] if args.frame is None else args.frame
-            img = draw_sketch(src.read(first + t), edit, load_groups().names)
+            edit = load_sketch_edit(args.edit, performance_checksum=file_checksum(args.performance))
+            t = edit.frame if args.frame is None else args.frame
+            img = draw_sketch(src.read(first + t), edit)
         else:
             t = args.frame or 0
             img = draw_overlay(src.read(first + t), perf, t, identity_vertices=identity, expression_basis=basis)

@@ -31,11 +31,11 @@ from workbench.core.io import atomic_path, file_checksum, read_format_json, read
 from workbench.fitting.performance import Performance, check_match, load_performance
 from workbench.model.landmarks import load_groups
 from workbench.sketch.deform import WEIGHT
-from workbench.sketch.edit import SketchEdit, map_sketch
-from workbench.sketch.mapping import SIGMA, load_matcher
+from workbench.sketch.edit import SketchEdit, map_strokes
+from workbench.sketch.mapping import SIGMA
 from workbench.sketch.strokes import Sketch, Stroke, check_sketch, parse_sketch, stroke_problem
-from workbench.transfer.edit import JAW_RELEASE_MM, IdentityEdit, load_identity_edit, transfer_edit
-from workbench.transfer.solvers import Constraints, TransferWeights
+from workbench.transfer.edit import JAW_RELEASE_MM, IdentityEdit, edit_identity, load_identity_edit
+from workbench.transfer.solvers import TransferWeights
 
 PROJECT_FORMAT = "workbench.gui_project"
 PROJECT_VERSION = 1
@@ -267,18 +267,15 @@ class Session:
         self.params = params
         self.remap()
 
-    def matcher(self):
-        return load_matcher(self.params.matcher, self.groups, self.params.sigma)
-
     def remap(self) -> SketchEdit | None:
         """Map the current strokes (HMM over all of them, in drawing order); None without strokes or fit."""
         sk = self.sketch
         if not sk.strokes or not self.perf.valid[sk.frame]:
             self.mapping = None
             return None
-        self.mapping = map_sketch(self.perf.landmarks[sk.frame], sk, matcher=self.matcher(), groups=self.groups,
-                                  sigma=self.params.sigma, weight=self.params.shape_weight,
-                                  performance_checksum=self.performance_checksum)
+        self.mapping = map_strokes(self.perf, sk, matcher=self.params.matcher, sigma=self.params.sigma,
+                                   weight=self.params.shape_weight, groups=self.groups,
+                                   performance_checksum=self.performance_checksum)
         return self.mapping
 
     def stroke_labels(self) -> list[tuple[str | None, str]]:
@@ -423,23 +420,12 @@ def open_project(path: str | os.PathLike, *, force: bool = False) -> Session:
 
 def compute_apply(perf: Performance, mapping: SketchEdit, params: Parameters, boundary: np.ndarray,
                   previous: IdentityEdit | None, meta: dict) -> IdentityEdit:
-    """The identity edit of a sketch mapping (as ``workbench edit`` makes it).
-
-    Contour refinements of ``previous`` are kept: their constraints go in as extra constraints and
-    their record is carried over, so they can still be undone one by one.
-    """
-    extra = None
-    refinements = list(previous.meta.get("refinements", [])) if previous is not None else []
-    if refinements:
-        k = sum(int(r["constraints"]) for r in refinements)
-        extra = (Constraints(previous.constraint_faces[-k:], previous.constraint_bary[-k:]), previous.targets[-k:])
-    w = TransferWeights(smooth=params.ws, identity=params.wr, landmark=params.wl)
-    edit = transfer_edit(perf, mapping.frame, mapping.landmarks, mapping.edited_landmarks, mapping.edited, boundary,
-                         method=params.method, weights=w, jaw_release_mm=params.jaw_release, extra=extra,
-                         meta=dict(meta))
-    if refinements:
-        edit.meta["refinements"] = refinements
-    return edit
+    """The identity edit of a sketch mapping with the window's parameters
+    (:func:`workbench.transfer.edit.edit_identity`, as ``workbench edit`` makes it); the contour
+    refinements of ``previous`` are kept."""
+    return edit_identity(perf, mapping, boundary, method=params.method,
+                         weights=TransferWeights(smooth=params.ws, identity=params.wr, landmark=params.wl),
+                         jaw_release_mm=params.jaw_release, previous=previous, meta=meta)
 
 
 def compute_refine(edit: IdentityEdit, camera, lines: list, erase: dict, stroke: np.ndarray) -> IdentityEdit:

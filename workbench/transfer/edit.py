@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -271,10 +270,6 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
     if not np.all(np.isfinite(I_hat)):
         raise WorkbenchError(f"the {method} solve produced non-finite vertices")
     tm = solver.timings
-    if hasattr(solver, "backsubstitute"):  # dt: also time a true back-substitution through the LU factors
-        t_bs = time.perf_counter()
-        solver.backsubstitute(targets)
-        tm.extra["backsubstitute"] = time.perf_counter() - t_bs
     achieved = cons.points(I_hat, F)
     B_hat = None
     if transfer_expression:
@@ -295,7 +290,7 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
                 released_boundary=[int(v) for v in released], n_constraints=int(len(targets)),
                 n_edited_constraints=int(lt.edited.sum()),
                 timings={"assemble_s": tm.assemble, "factorise_s": tm.factorise, "solve_s": tm.solve,
-                         **{(k + "_s" if k in ("response", "backsubstitute") else k): v
+                         **{(k + "_s" if k == "response" else k): v
                             for k, v in tm.extra.items()}},
                 constraint_residual_mm=float(np.linalg.norm(achieved - targets, axis=1).mean()))
     return IdentityEdit(
@@ -304,6 +299,63 @@ def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_land
         targets=targets, targets_2d=lt.targets_2d, fixed_vertices=fixed,
         landmarks=np.asarray(landmarks, float), edited_landmarks=np.asarray(edited_landmarks, float),
         edited_expression_basis=B_hat, meta=info)
+
+
+def edit_identity(perf: Performance, sketch_edit, boundary: np.ndarray, *, method: str = "dt",
+                  weights: TransferWeights = TransferWeights(), jaw_release_mm: float = JAW_RELEASE_MM,
+                  transfer_expression: bool = False, previous: IdentityEdit | None = None,
+                  meta: dict | None = None) -> IdentityEdit:
+    """The identity edit of a sketch edit: the one sketch-to-identity step (paper sec. 6).
+
+    ``workbench edit``, the window's Apply, the stream and :func:`workbench.edit_identity` all come
+    through here. It lifts the sketch edit's landmarks at its frame t0 (:func:`transfer_edit`), keeps
+    the contour refinements of ``previous`` (their constraints go in again and their record is carried
+    over, so they can still be undone one by one), and records the checksum of the Performance the
+    sketch was made for and the landmark residual of the result.
+
+    Parameters
+    ----------
+    perf : Performance
+    sketch_edit : SketchEdit
+        From :func:`workbench.sketch.edit.map_strokes` or :func:`~workbench.sketch.edit.load_sketch_edit`.
+    boundary : (B,) int
+        The face model's mask boundary loop (``model.boundary_loop``).
+    method : str
+        A transfer-solver plugin: ``dt`` (the paper's), ``biharmonic``, ``arap``.
+    weights : TransferWeights
+    jaw_release_mm : float
+    transfer_expression : bool
+        Also carry the expression shapes over to I^.
+    previous : IdentityEdit, optional
+        The edit this one replaces; its contour refinements are kept.
+    meta : dict, optional
+        More entries for the edit's ``meta``.
+
+    Returns
+    -------
+    IdentityEdit
+        ``meta["residual_px_edited"]`` is the mean pixel distance at t0 between the edited landmarks
+        (off the mask boundary) and their targets.
+    """
+    sk = sketch_edit
+    extra = None
+    refinements = list(previous.meta.get("refinements", [])) if previous is not None else []
+    if refinements:
+        k = sum(int(r["constraints"]) for r in refinements)
+        extra = (Constraints(previous.constraint_faces[-k:], previous.constraint_bary[-k:]), previous.targets[-k:])
+    info = {"performance_checksum": sk.performance_checksum} if sk.performance_checksum else {}
+    info.update(meta or {})
+    edit = transfer_edit(perf, sk.frame, sk.landmarks, sk.edited_landmarks, sk.edited, boundary, method=method,
+                         weights=weights, jaw_release_mm=jaw_release_mm, extra=extra,
+                         transfer_expression=transfer_expression, meta=info)
+    if refinements:
+        edit.meta["refinements"] = refinements
+    res, ids = reprojection_residual(perf, edit, sk.frame)
+    on_boundary = np.isin(perf.landmark_vertices[sk.frame, ids], boundary)
+    sel = np.asarray(sk.edited, bool)[ids] & ~on_boundary
+    edit.meta["residual_px_edited"] = float(res[sel].mean()) if sel.any() else 0.0
+    edit.meta["residual_px_unedited"] = float(res[~np.asarray(sk.edited, bool)[ids]].mean()) if len(ids) else 0.0
+    return edit
 
 
 def reprojection_residual(perf: Performance, edit: IdentityEdit, t0: int) -> tuple[np.ndarray, np.ndarray]:

@@ -30,15 +30,14 @@ def _dashed(img, p: np.ndarray, colour, dash: float = 6.0) -> None:
         cv2.line(img, tuple(_pts(a)), tuple(_pts(b)), colour, 2, cv2.LINE_AA, _SUB)
 
 
-def draw_sketch(frame: np.ndarray, edit: dict, group_names: tuple) -> np.ndarray:
-    """Draw an edit document (as saved by :class:`workbench.sketch.edit.SketchEdit`) on its frame.
+def draw_sketch(frame: np.ndarray, edit) -> np.ndarray:
+    """Draw a sketch edit on its frame.
 
     Parameters
     ----------
     frame : (h, w, 3) uint8
-    edit : dict
-        The edit file's JSON.
-    group_names : tuple of str
+    edit : SketchEdit
+        From :func:`workbench.sketch.edit.map_strokes` or :func:`~workbench.sketch.edit.load_sketch_edit`.
 
     Returns
     -------
@@ -48,20 +47,18 @@ def draw_sketch(frame: np.ndarray, edit: dict, group_names: tuple) -> np.ndarray
         their originals.
     """
     out = frame.copy()
-    L = np.asarray(edit["landmarks"], dtype=float)
-    Lh = np.asarray(edit["edited_landmarks"], dtype=float)
-    strokes = edit["strokes"]["strokes"]
-    for k, (s, m) in enumerate(zip(strokes, edit["mapping"])):
-        p = np.asarray(s["points"], dtype=float).reshape(-1, 2)
+    L, Lh = edit.landmarks, edit.edited_landmarks
+    for k, (s, m) in enumerate(zip(edit.sketch.strokes, edit.matches)):
+        p = np.asarray(s.points, dtype=float).reshape(-1, 2)
         if len(p) < 2 or not np.all(np.isfinite(p)):
             continue
-        if m["group"] is None:
+        if m.group is None:
             _dashed(out, p, REJECTED)
             label, colour = f"{k}: rejected", REJECTED
         else:
-            colour = GROUP_COLOURS[group_names.index(m["group"]) % len(GROUP_COLOURS)]
+            colour = GROUP_COLOURS[m.group % len(GROUP_COLOURS)]
             cv2.polylines(out, [_pts(p)], False, colour, 2, cv2.LINE_AA, _SUB)
-            label = f"{k}: {m['group']}"
+            label = f"{k}: {edit.groups.names[m.group]}"
         cv2.putText(out, label, tuple(int(v) for v in p[0] + [4, -4]), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1,
                     cv2.LINE_AA)
     for a, b in zip(L, Lh):
@@ -69,6 +66,6 @@ def draw_sketch(frame: np.ndarray, edit: dict, group_names: tuple) -> np.ndarray
             cv2.line(out, tuple(_pts(a)), tuple(_pts(b)), EDITED, 1, cv2.LINE_AA, _SUB)
     for p in L:
         cv2.circle(out, tuple(_pts(p)), 2 << _SUB, ORIGINAL, -1, cv2.LINE_AA, _SUB)
-    for i in edit.get("edited", []):
+    for i in np.flatnonzero(edit.edited):
         cv2.circle(out, tuple(_pts(Lh[i])), 3 << _SUB, EDITED, -1, cv2.LINE_AA, _SUB)
     return out
