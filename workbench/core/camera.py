@@ -1,4 +1,4 @@
-"""Pinhole camera in OpenCV's convention, and rotation helpers.
+"""Pinhole camera in OpenCV's convention, and rotation helpers: the camera of the whole project.
 
 Camera space: x right, y down, z forward (into the scene). A model point ``v``
 (mm, model frame) of frame t is at ``X = R_t v + t_t`` and projects to pixel
@@ -6,9 +6,17 @@ Camera space: x right, y down, z forward (into the scene). A model point ``v``
 
 The SFM's model frame has y up and z towards the viewer, so a face looking
 straight into the camera has ``R = diag(1, -1, -1)`` (:data:`R_FRONTAL`).
+
+:class:`Camera` is that camera as an object (perspective or orthographic,
+with its image size), the one the contour drawings (paper sec. 7), the
+window and the API place in front of a mesh; :meth:`Camera.look_at` frames a
+mesh from a head pose. Every rotation of the project is built here
+(:func:`rot_x`, :func:`rot_y`, :func:`rodrigues`, :func:`head_rotation`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -72,6 +80,36 @@ def skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
+def normalize(a: np.ndarray) -> np.ndarray:
+    """Unit vectors along the last axis of ``a`` (..., k); zero vectors stay zero."""
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    return a / np.where(n > 0, n, 1.0)
+
+
+def rot_x(deg: float) -> np.ndarray:
+    """Rotation (3, 3) by ``deg`` degrees about the x axis, right-handed (positive turns y towards z).
+
+    In the SFM's model frame (y up, z towards the viewer) a positive angle
+    lifts the chin: the pitch of :func:`head_angles`.
+    """
+    a = np.radians(deg)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(deg: float) -> np.ndarray:
+    """Rotation (3, 3) by ``deg`` degrees about the y axis, right-handed (positive turns z towards x).
+
+    In the SFM's model frame a positive angle turns the face towards the
+    image's right: the yaw of :func:`head_angles`. ``R_FRONTAL @ rot_y(yaw) @
+    rot_x(pitch)`` is :func:`head_rotation` ``(yaw, pitch, 0)`` up to
+    rounding (a few 1e-16: the two formulas round differently).
+    """
+    a = np.radians(deg)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
 def rodrigues(w: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector ``w`` (3,), angle ``|w|`` in radians."""
     w = np.asarray(w, dtype=np.float64)
@@ -116,3 +154,157 @@ def head_angles(R: np.ndarray) -> np.ndarray:
     pitch = np.arcsin(np.clip(-H[..., 1, 2], -1, 1))
     roll = np.arctan2(H[..., 1, 0], H[..., 1, 1])
     return np.degrees(np.stack([yaw, pitch, roll], axis=-1))
+
+
+@dataclass
+class Camera:
+    """A perspective (``f``) or orthographic (``scale``) camera in the workbench's OpenCV convention.
+
+    A model point ``v`` is at ``X = R v + t`` in camera space (x right, y
+    down, z forward) and lands on pixel ``f X_xy / X_z + c`` (perspective) or
+    ``scale X_xy + c`` (orthographic); pixel centres are at integers.
+
+    Attributes
+    ----------
+    R : (3, 3) float
+    t : (3,) float
+        mm.
+    width, height : int
+        Image size in pixels.
+    f : float, optional
+        Focal length in pixels (perspective camera).
+    c : (2,) float, optional
+        Principal point; default the image centre ``((w - 1) / 2, (h - 1) / 2)``.
+    scale : float, optional
+        Pixels per mm (orthographic camera); give either ``f`` or ``scale``.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+    width: int
+    height: int
+    f: float | None = None
+    c: np.ndarray | None = None
+    scale: float | None = None
+
+    def __post_init__(self):
+        self.R = np.asarray(self.R, dtype=np.float64).reshape(3, 3)
+        self.t = np.asarray(self.t, dtype=np.float64).reshape(3)
+        self.width, self.height = int(self.width), int(self.height)
+        if (self.f is None) == (self.scale is None):
+            raise ValueError("give exactly one of f (perspective) or scale (orthographic)")
+        if self.f is not None:
+            self.f = float(self.f)
+        if self.scale is not None:
+            self.scale = float(self.scale)
+        if self.c is None:
+            self.c = np.array([(self.width - 1) / 2.0, (self.height - 1) / 2.0])
+        self.c = np.asarray(self.c, dtype=np.float64).reshape(2)
+
+    @property
+    def orthographic(self) -> bool:
+        return self.scale is not None
+
+    def to_camera(self, V: np.ndarray) -> np.ndarray:
+        """Camera-space coordinates ``R v + t`` of (..., 3) points."""
+        return np.asarray(V, dtype=np.float64) @ self.R.T + self.t
+
+    def project(self, V: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (..., 2) of model points (..., 3)."""
+        X = self.to_camera(V)
+        if self.orthographic:
+            return self.scale * X[..., :2] + self.c
+        return self.f * X[..., :2] / X[..., 2:3] + self.c
+
+    @property
+    def eye(self) -> np.ndarray:
+        """Centre of projection in the model frame (perspective cameras)."""
+        return -self.R.T @ self.t
+
+    @property
+    def view_axis(self) -> np.ndarray:
+        """Unit direction the camera looks along, in the model frame."""
+        return self.R[2].copy()
+
+    def view_dirs(self, V: np.ndarray) -> np.ndarray:
+        """Unit vectors (..., 3) from the camera to the points (orthographic: the view axis everywhere)."""
+        V = np.asarray(V, dtype=np.float64)
+        if self.orthographic:
+            return np.broadcast_to(self.view_axis, V.shape).copy()
+        return normalize(V - self.eye)
+
+    def pixel_size(self, V: np.ndarray) -> np.ndarray:
+        """Size in mm of one pixel at the points' depth, shape (...,)."""
+        V = np.asarray(V, dtype=np.float64)
+        if self.orthographic:
+            return np.full(V.shape[:-1], 1.0 / self.scale)
+        return self.to_camera(V)[..., 2] / self.f
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (``R``, ``t``, ``f`` or ``scale``, ``c``, image size)."""
+        d = {"projection": "orthographic" if self.orthographic else "perspective",
+             "R": self.R.tolist(), "t": self.t.tolist(), "c": self.c.tolist(),
+             "width": self.width, "height": self.height}
+        d["scale" if self.orthographic else "f"] = self.scale if self.orthographic else self.f
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Camera":
+        return cls(R=d["R"], t=d["t"], width=d["width"], height=d["height"], f=d.get("f"), c=d.get("c"),
+                   scale=d.get("scale"))
+
+    @classmethod
+    def look_at(cls, V: np.ndarray, yaw_deg: float = 0.0, pitch_deg: float = 0.0, width: int = 800,
+                height: int = 800, *, orthographic: bool = False, fov_deg: float = 20.0,
+                distance: float | None = None, margin: float = 0.05) -> "Camera":
+        """A camera that frames the mesh ``V`` seen from the viewpoint ``(yaw, pitch)``.
+
+        The model frame is the SFM's (x from the subject's right to left, i.e.
+        image left to right in a frontal view, y up, z towards the viewer); the
+        frontal view is ``R = diag(1, -1, -1)``. The view is that of the head
+        turned by ``yaw`` (towards the image's right positive) and pitched by
+        ``pitch`` (chin up positive) in front of a frontal camera:
+        ``R = R_FRONTAL @ Ry(yaw) @ Rx(pitch)``, so that
+        :func:`head_angles` reads ``(yaw, pitch, 0)``
+        back. Equivalently the camera orbits the head by ``-yaw``.
+
+        Parameters
+        ----------
+        V : (N, 3) float
+        yaw_deg, pitch_deg : float
+        width, height : int
+        orthographic : bool
+            Orthographic camera (``scale`` px/mm) instead of perspective.
+        fov_deg : float
+            Horizontal field of view of the perspective camera; the distance is
+            chosen so that the mesh fills the image up to ``margin``.
+        distance : float, optional
+            Distance (mm) from the camera to the centre of the mesh's box
+            instead; the focal length is then chosen to frame the mesh.
+        margin : float
+            Fraction of the half-image left free on each side.
+        """
+        V = np.asarray(V, dtype=np.float64)
+        R = R_FRONTAL @ rot_y(yaw_deg) @ rot_x(pitch_deg)
+        Y = V @ R.T
+        m = (Y.min(0) + Y.max(0)) / 2
+        Y = Y - m
+        hw, hh = width / 2.0 * (1 - margin), height / 2.0 * (1 - margin)
+        ext = float(np.linalg.norm(V.max(0) - V.min(0)))
+        if orthographic:
+            sx = hw / max(np.abs(Y[:, 0]).max(), 1e-9)
+            sy = hh / max(np.abs(Y[:, 1]).max(), 1e-9)
+            d = ext if distance is None else float(distance)
+            return cls(R=R, t=-m + [0, 0, d], width=width, height=height, scale=min(sx, sy))
+        if distance is None:
+            f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
+            need = np.maximum(f * np.abs(Y[:, 0]) / hw, f * np.abs(Y[:, 1]) / hh) - Y[:, 2]
+            d = float(need.max())
+        else:
+            d = float(distance)
+            Z = Y[:, 2] + d
+            if np.any(Z <= 0):
+                raise ValueError(f"distance {d} puts part of the mesh behind the camera")
+            f = float(min((hw * Z / np.maximum(np.abs(Y[:, 0]), 1e-9)).min(),
+                          (hh * Z / np.maximum(np.abs(Y[:, 1]), 1e-9)).min()))
+        return cls(R=R, t=-m + [0, 0, d], width=width, height=height, f=f)
