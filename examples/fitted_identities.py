@@ -19,7 +19,8 @@ import numpy as np
 
 from _common import SMALL_FRAMES, example_args, wrote
 from workbench.contours.contourmap import render_image
-from workbench.contours.extract import Camera, extract_contours
+from workbench.contours.drawing import extract_contours
+from workbench.core.camera import Camera
 from workbench.core.paths import shared_dir
 from workbench.evaluate.fit3d import identity_error, render_and_track, similarity_align
 from workbench.fitting.fit import EXACT_LANDMARKS, FitOptions, fit_landmarks

@@ -17,8 +17,9 @@ import numpy as np
 
 from _common import d18_performance, demo_identity_edit, example_args, wrote
 from workbench.contours.contourmap import render_image
-from workbench.contours.extract import Camera, extract_contours
+from workbench.contours.drawing import extract_contours
 from workbench.contours.refine import refine
+from workbench.core.camera import Camera
 from workbench.model.sfm import load_model
 
 args = example_args("refine_side_view", __doc__)

@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from workbench.contours.extract import Camera, extract_contours
+from workbench.contours.drawing import extract_contours
 from workbench.contours.refine import refine, undo_refinement
+from workbench.core.camera import Camera
 from workbench.core.errors import WorkbenchError
 from workbench.transfer.edit import reprojection_residual
 

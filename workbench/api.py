@@ -142,9 +142,9 @@ def render_video(video: str | os.PathLike, perf, edit, output: str | os.PathLike
 
 
 def view(mesh: np.ndarray, yaw: float = 0.0, pitch: float = 0.0, size: tuple = (800, 800)):
-    """A camera (:class:`workbench.contours.extract.Camera`) that frames ``mesh`` (N, 3) mm from ``yaw``,
+    """A camera (:class:`workbench.core.camera.Camera`) that frames ``mesh`` (N, 3) mm from ``yaw``,
     ``pitch`` degrees, ``size`` (width, height) pixels."""
-    from workbench.contours.extract import Camera
+    from workbench.core.camera import Camera
 
     return Camera.look_at(np.asarray(mesh, dtype=np.float64), yaw, pitch, int(size[0]), int(size[1]))
 
@@ -159,10 +159,10 @@ def _mesh(mesh):
 
 def contour_lines(mesh, camera, **options) -> list:
     """The line drawing of ``mesh`` (an IdentityEdit, or (V (N, 3), F (M, 3))) seen by ``camera``
-    (:func:`view`): a list of :class:`~workbench.contours.extract.Polyline` (paper sec. 7).
+    (:func:`view`): a list of :class:`~workbench.contours.polyline.Polyline` (paper sec. 7).
 
     (Not named ``contours``: that is the stage package, ``workbench.contours``.)"""
-    from workbench.contours.extract import extract_contours
+    from workbench.contours.drawing import extract_contours
 
     V, F = _mesh(mesh)
     return extract_contours(V, F, camera, **options)

@@ -279,7 +279,9 @@ def cmd_contours(args) -> int:
     import time
 
     from workbench.contours.contourmap import render_png, write_json, write_svg
-    from workbench.contours.extract import Camera, extract_contours, landmark_feature_chains
+    from workbench.contours.drawing import extract_contours
+    from workbench.contours.surface_lines import landmark_feature_chains
+    from workbench.core.camera import Camera
     from workbench.model.sfm import load_model
 
     model = load_model()
@@ -313,8 +315,9 @@ def cmd_contours(args) -> int:
 
 
 def cmd_refine(args) -> int:
-    from workbench.contours.extract import Camera, extract_contours
+    from workbench.contours.drawing import extract_contours
     from workbench.contours.refine import refine, undo_refinement
+    from workbench.core.camera import Camera
     from workbench.core.io import read_json
     from workbench.transfer.edit import load_identity_edit
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.contours.extract import KINDS, Polyline
+from workbench.contours.polyline import KINDS, Polyline
 from workbench.core.errors import FormatVersionError, InputFileError
 from workbench.core.io import atomic_path, read_json
 

@@ -118,7 +118,7 @@ def refine(edit: IdentityEdit, cam, polylines: list, erase: dict, stroke: np.nda
     edit : IdentityEdit
         The current edit; ``polylines`` must have been extracted from its
         ``edited_identity_vertices`` with camera ``cam``.
-    cam : workbench.contours.extract.Camera
+    cam : workbench.core.camera.Camera
     polylines : list of Polyline
     erase : dict
         See :func:`select_run`.

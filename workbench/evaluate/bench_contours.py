@@ -8,8 +8,9 @@ import numpy as np
 
 
 def run(args) -> int:
-    from workbench.contours.extract import Camera, extract_contours
+    from workbench.contours.drawing import extract_contours
     from workbench.contours.refine import refine
+    from workbench.core.camera import Camera
     from workbench.core.paths import demo_video
     from workbench.evaluate.bench_transfer import bench_edit
     from workbench.fitting.pipeline import fit_file

@@ -72,8 +72,8 @@ def render_edit(video, perf, output, edit, params, texcoords, *, progress):
 
 
 def contour_lines(V, F, camera, features):
-    """The contour lines of one mesh and camera (:func:`workbench.contours.extract.extract_contours`)."""
-    from workbench.contours.extract import extract_contours
+    """The contour lines of one mesh and camera (:func:`workbench.contours.drawing.extract_contours`)."""
+    from workbench.contours.drawing import extract_contours
 
     t0 = time.perf_counter()
     lines = extract_contours(V, F, camera, features=features)
@@ -884,7 +884,7 @@ class MainWindow(QMainWindow):
             return
         self._contour_pending = None
         if self._features is None:
-            from workbench.contours.extract import landmark_feature_chains
+            from workbench.contours.surface_lines import landmark_feature_chains
 
             self._features = landmark_feature_chains(s.model)
         self._contour_key = key

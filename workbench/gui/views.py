@@ -481,7 +481,7 @@ class MeshView(QWidget):
                 self._throttle.start()
 
     def contour_camera(self, width: int, height: int):
-        """The library :class:`~workbench.contours.extract.Camera` of this view's camera for a w x h image."""
+        """The library :class:`~workbench.core.camera.Camera` of this view's camera for a w x h image."""
         return vtk_to_camera(self.camera_pose(), width, height)
 
 
@@ -491,7 +491,7 @@ def vtk_to_camera(pose: dict, width: int, height: int):
     VTK looks along ``d = focal - position`` with ``up`` up the screen, so screen right is ``d x up``;
     the library's camera has x right, y down, z forward: ``R = [right; -up; d]``, ``t = -R position``.
     """
-    from workbench.contours.extract import Camera
+    from workbench.core.camera import Camera
 
     pos = np.asarray(pose["position"], float)
     d = np.asarray(pose["focal_point"], float) - pos
