@@ -4,7 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.core.camera import R_FRONTAL, head_angles, project, project_jacobian, rodrigues, rotation_angle
+from workbench.core.camera import (
+    R_FRONTAL,
+    head_angles,
+    head_rotation,
+    normalize,
+    project,
+    project_jacobian,
+    rodrigues,
+    rot_x,
+    rot_y,
+    rotation_angle,
+)
 
 
 def test_projection_jacobian_matches_finite_differences():
@@ -37,3 +48,17 @@ def test_head_angles_of_a_yaw():
     ang = head_angles(R_FRONTAL @ yaw)
     np.testing.assert_allclose(ang, [20.0, 0.0, 0.0], atol=1e-9)
     assert np.allclose(head_angles(R_FRONTAL), 0.0)
+
+
+def test_rot_x_and_rot_y_are_pitch_and_yaw_in_degrees():
+    rng = np.random.default_rng(1)
+    for yaw, pitch in rng.uniform(-80, 80, size=(20, 2)):
+        np.testing.assert_allclose(rot_y(yaw), rodrigues([0.0, np.radians(yaw), 0.0]), atol=1e-15)
+        np.testing.assert_allclose(rot_x(pitch), rodrigues([np.radians(pitch), 0.0, 0.0]), atol=1e-15)
+        R = R_FRONTAL @ rot_y(yaw) @ rot_x(pitch)
+        np.testing.assert_allclose(R, head_rotation(yaw, pitch, 0.0), atol=1e-15)
+        np.testing.assert_allclose(head_angles(R), [yaw, pitch, 0.0], atol=1e-9)
+
+
+def test_normalize_keeps_zero_vectors():
+    np.testing.assert_allclose(normalize(np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0]])), [[0.6, 0.8, 0.0], [0, 0, 0]])
