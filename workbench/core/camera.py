@@ -10,8 +10,9 @@ straight into the camera has ``R = diag(1, -1, -1)`` (:data:`R_FRONTAL`).
 :class:`Camera` is that camera as an object (perspective or orthographic,
 with its image size), the one the contour drawings (paper sec. 7), the
 window and the API place in front of a mesh; :meth:`Camera.look_at` frames a
-mesh from a head pose. Every rotation of the project is built here
-(:func:`rot_x`, :func:`rot_y`, :func:`rodrigues`, :func:`head_rotation`).
+mesh from a head pose. The project's rotation matrices are built here:
+:func:`rot_x`, :func:`rot_y` (degrees), :func:`rodrigues` (a rotation vector,
+radians) and :func:`head_rotation` (yaw, pitch, roll in degrees).
 """
 
 from __future__ import annotations
