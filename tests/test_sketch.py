@@ -312,3 +312,41 @@ def test_builtin_demo_sketch_maps_as_documented(frame40):
     # Bigger mouth: the deformed outer lips span wider and taller than the originals.
     lips = np.r_[48:60]
     assert np.ptp(edit.edited_landmarks[lips], axis=0).min() > 1.15 * np.ptp(frame40[lips], axis=0).min()
+
+
+def test_a_sketch_edit_file_reads_back_as_a_validated_sketch_edit(tmp_path, d18_fit, frame40):
+    from workbench.core.io import file_checksum
+    from workbench.sketch.edit import load_sketch_edit, map_strokes
+
+    perf = d18_fit[0].performance
+    perf_path = tmp_path / "d18.perf.npz"
+    perf.save(perf_path)
+    L = frame40
+    c = L[48:68].mean(0)
+    sketch = _sketch([(L[48:55] - c) * 1.3 + c, np.array([[20.0, 20.0], [40.0, 30.0]])])
+    edit = map_strokes(perf, sketch, 40, performance_path=perf_path)
+    path = tmp_path / "edit.json"
+    edit.save(path)
+    back = load_sketch_edit(path, performance_checksum=file_checksum(perf_path))
+    assert back.frame == 40 and back.performance_checksum == file_checksum(perf_path)
+    assert np.abs(back.edited_landmarks - edit.edited_landmarks).max() < 1e-4  # stored to 4 decimals
+    assert np.array_equal(back.edited, edit.edited) and np.flatnonzero(back.edited).tolist() == list(range(48, 55))
+    assert [m.group for m in back.matches] == [m.group for m in edit.matches] == [GROUPS.index("upper_outer_lip"), None]
+    assert back.matches[1].reason == edit.matches[1].reason and back.sigma == edit.sigma == 0.1
+    assert len(back.sketch.strokes) == 2 and np.allclose(back.sketch.strokes[0].points, sketch.strokes[0].points)
+
+    doc = json.loads(path.read_text())
+    bad = {"67 landmarks": (dict(doc, landmarks=doc["landmarks"][:67]), r"must be \(68, 2\)"),
+           "an unknown group": (dict(doc, mapping=[dict(doc["mapping"][0], group="tail")] + doc["mapping"][1:]),
+                                "group 'tail' is not one of the landmark scheme's"),
+           "an index past the landmarks": (dict(doc, edited=[3, 70]), "'edited' must be landmark indices 0-67"),
+           "NaN": (dict(doc, edited_landmarks=[[float("nan"), 0.0]] + doc["edited_landmarks"][1:]), "NaN"),
+           "a lost stroke": (dict(doc, mapping=doc["mapping"][:1]), "1 mapping entries for 2 strokes")}
+    for why, (broken, message) in bad.items():
+        p = tmp_path / "bad.json"
+        p.write_text(json.dumps(broken))
+        with pytest.raises(InputFileError, match=message) as exc:
+            load_sketch_edit(p)
+        assert str(p) in str(exc.value), why
+    with pytest.raises(InputFileError, match="another Performance|made for"):
+        load_sketch_edit(path, performance_checksum="0" * 16)
