@@ -37,7 +37,7 @@ doubled.edited_landmarks = edit.landmarks + SCALE * (edit.edited_landmarks - edi
 start, stop = (SKETCH_FRAME - 6, SKETCH_FRAME + 10) if args.small else (0, perf.n_frames)
 stills = [SKETCH_FRAME] + ([] if args.small else [95])  # 95: eyes shut, mouth open
 video = demo_video()
-first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
+first = perf.first_frame  # video frame of the Performance's row 0
 runs = {"ours": ("3d", edit), "2D MLS": ("2d-mls", edit), f"2D MLS x{SCALE:g}": ("2d-mls", doubled)}
 keep = lambda t: (t - start) % EVERY == 0 or t in stills  # noqa: E731  (only these frames are held)
 original = open_frames(video).frames(first + start, first + stop)

@@ -26,7 +26,7 @@ src = open_frames(demo_video())
 mean, seen = mean_isomap(src, perf, model.texcoords, 256)  # from up to 60 frames spread over the fit
 
 t = min(140, perf.n_frames - 1)  # mouth wide open (the last frame of a --small fit)
-first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
+first = perf.first_frame  # video frame of the Performance's row 0
 X = perf.camera_vertices(t)  # frame t's mesh in camera space (mm)
 iso, mask = extract_isomap(src.read(first + t), X, perf.project(X), perf.triangles, model.texcoords, 256)
 refined = refine_isomap(iso, mask, mean, sigma=3.0)  # the frame's texels where seen, the mean elsewhere

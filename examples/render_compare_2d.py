@@ -42,7 +42,7 @@ for name, method in renders.items():
     wrote(args.out / f"{name}.mp4")
 
 # Original | ours | 2D baseline, frame by frame; keep two rows for the still.
-first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
+first = perf.first_frame  # video frame of the Performance's row 0
 original = open_frames(video)
 streams = [original.frames(first + start, first + stop)] + [open_frames(args.out / f"{n}.mp4").frames()
                                                               for n in renders]

@@ -51,7 +51,7 @@ wrote(args.out / "identity_edit.npz")
 # 3. Draw: the mapping on t0, and the edited identity posed in t0 and in a later frame, where it
 #    moves with that frame's expression and head pose.
 src = open_frames(demo_video())
-first = int(perf.meta.get("first_frame", 0))  # video frame of the Performance's row 0
+first = perf.first_frame  # video frame of the Performance's row 0
 later = min(140, perf.n_frames - 1)  # mouth wide open (the last frame of a --small fit)
 panels = [draw_sketch(src.read(first + t0), sketch)]
 for t in (t0, later):

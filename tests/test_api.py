@@ -15,7 +15,7 @@ STROKES = Path(__file__).resolve().parents[1] / "workbench" / "sketch" / "data" 
 def test_fit_sketch_edit_render_from_the_top_level(tmp_path):
     model = wb.load_model()
     perf = wb.fit_video(D18, frames=(0, 60), model=model)
-    assert perf.n_frames == 60 and perf.valid.all() and perf.meta["first_frame"] == 0
+    assert perf.n_frames == 60 and perf.valid.all() and perf.first_frame == 0
     sketch = wb.map_strokes(perf, STROKES, frame=40)
     assert sketch.frame == 40 and sketch.edited.sum() >= 10
     edit = wb.edit_identity(perf, sketch, model=model)

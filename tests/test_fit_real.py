@@ -53,7 +53,7 @@ def test_d18_one_identity_and_consistent_outputs(model, d18_fit):
     X = perf.camera_vertices(t)
     lv = perf.landmark_vertices[t]
     has = lv >= 0
-    off = np.asarray(perf.meta["landmark_offsets"])
+    off = perf.landmark_offsets
     assert perf.meta["landmark_offsets_from"] == "detector dlib" and np.abs(off[17:]).max() > 1.0
     np.testing.assert_allclose(perf.project(X[lv[has]] + off[has] @ perf.rotation[t].T),
                                perf.fitted_landmarks[t, has], atol=1e-6)

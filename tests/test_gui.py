@@ -44,10 +44,9 @@ def mean_iso(d18_dir, model):
     """The mean isomap of d18 (what the window computes after the first apply), made once."""
     from workbench.fitting.performance import load_performance
     from workbench.gui.project import compute_mean_isomap
-    from workbench.render.pipeline import stabilised
 
     perf = load_performance(d18_dir / (D18.stem + ".perf.npz"))
-    return compute_mean_isomap(D18, stabilised(perf, 1.5), model.texcoords, 256)
+    return compute_mean_isomap(D18, perf.smoothed(1.5), model.texcoords, 256)
 
 
 def make_window(qtbot, path=None, mean_iso=None):

@@ -42,9 +42,8 @@ def _face_masks(d18, frames, grow: int = 0):
     import cv2
 
     from workbench.render.background import face_hull_mask
-    from workbench.render.pipeline import stabilised
 
-    p = stabilised(d18, RenderSettings().stabilise_sigma)
+    p = d18.smoothed(RenderSettings().stabilise_sigma)
     k = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
     return [cv2.dilate(face_hull_mask(p.project(p.camera_vertices(t)), (480, 480)).astype(np.uint8), k)
             .astype(bool) for t in frames]
@@ -215,11 +214,10 @@ def test_background_moves_with_the_outline_and_the_open_mouth(tmp_path, d18, mod
     warp across the face's outline and across the open mouth's (the mesh has a hole there, through which
     the frame's mouth interior shows). Before the background took its handles from these outlines the
     flow jumped by 0.83 px (mean; 3.05 px 95th percentile) across the outline and 4.4 px across the mouth."""
-    from workbench.render.pipeline import stabilised
     from workbench.render.raster import rasterize
 
     _, frames = _render(tmp_path, d18, model, "seam.mp4", edit=d18_edit, background="warp", frames=(140, 141))
-    p = stabilised(d18, RenderSettings().stabilise_sigma)
+    p = d18.smoothed(RenderSettings().stabilise_sigma)
     Xh = p.camera_vertices(140, d18_edit.edited_identity_vertices)
     r = rasterize(p.project(Xh), Xh[:, 2], p.triangles, 480, 480, bbox="mesh", cull_backfaces=True)
     mask = np.zeros((480, 480), bool)

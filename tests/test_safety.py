@@ -140,7 +140,7 @@ def test_frames_past_the_end_are_refused_and_first_frame_is_row_0(tmp_path, caps
 
     assert main(["fit", str(D18), "--frames", "210:", "-o", str(tmp_path / "tail.npz")]) == 0
     perf = load_performance(tmp_path / "tail.npz")
-    assert perf.meta["first_frame"] == 210 and perf.n_frames == 6
+    assert perf.first_frame == 210 and perf.n_frames == 6
 
 
 def _bad_edit(path, edit, n, perf_checksum):

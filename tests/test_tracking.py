@@ -237,3 +237,51 @@ def test_a_plugin_with_the_two_argument_protocol_still_tracks(model):
     ref = track_frames(enumerate(frames), len(frames), inner, model)
     assert track.valid.all()
     np.testing.assert_allclose(track.landmarks, ref.landmarks)
+
+
+def test_performance_fields_that_change_behaviour_are_typed_and_survive_a_file(tmp_path, d18_fit):
+    import dataclasses
+
+    from workbench.fitting.performance import load_performance
+
+    perf = d18_fit[0].performance
+    assert perf.first_frame == 0 and perf.confidence_threshold == 0.3 and perf.landmark_offsets.shape == (68, 3)
+    assert not {"first_frame", "confidence_threshold", "landmark_offsets"} & set(perf.meta)
+    cut = dataclasses.replace(perf, first_frame=40, confidence_threshold=0.5)
+    path = tmp_path / "p.perf.npz"
+    cut.save(path)
+    back = load_performance(path)
+    assert (back.first_frame, back.confidence_threshold) == (40, 0.5)
+    np.testing.assert_array_equal(back.landmark_offsets, perf.landmark_offsets)
+    assert back.trusted.sum() == (perf.valid & (perf.confidence >= 0.5)).sum()
+    # Older code that passes them as meta entries still builds the same Performance.
+    old = dataclasses.replace(perf, first_frame=None, confidence_threshold=None, landmark_offsets=None,
+                              meta=dict(perf.meta, first_frame=7, landmark_offsets=perf.landmark_offsets.tolist()))
+    assert old.first_frame == 7 and "first_frame" not in old.meta
+    np.testing.assert_array_equal(old.landmark_offsets, perf.landmark_offsets)
+
+
+def test_a_scaled_performance_projects_its_meshes_onto_its_scaled_landmarks(d18_fit):
+    perf = d18_fit[0].performance
+    t = 100
+    for k, size, offset in ((0.5, None, (0.0, 0.0)), (1.5, (1280, 720), (100.0, 0.0))):
+        p = perf.scaled(k, image_size=size, offset=offset)
+        assert tuple(p.image_size) == (size or (240, 240))
+        # The same meshes, seen by the scaled camera, land on the scaled fitted landmarks.
+        np.testing.assert_allclose(p.landmark_points(t), p.fitted_landmarks[t], atol=1e-9, equal_nan=True)
+        np.testing.assert_allclose(p.fitted_landmarks[t], (perf.fitted_landmarks[t] + 0.5) * k - 0.5 + offset,
+                                   atol=1e-9)
+        np.testing.assert_allclose(p.residual, p.landmarks - p.fitted_landmarks, atol=1e-9, equal_nan=True)
+    assert perf.scaled(1.0).focal == perf.focal
+
+
+def test_a_smoothed_performance_keeps_the_motion_and_removes_jitter(d18_fit):
+    perf = d18_fit[0].performance
+    s = perf.smoothed(1.5)
+    assert s is not perf and perf.smoothed(0) is perf
+    # Frame-to-frame translation jumps (jitter) shrink; the mean pose over the clip does not move.
+    jump = lambda p: np.median(np.linalg.norm(np.diff(p.translation[p.trusted], axis=0), axis=1))
+    assert jump(s) < 0.8 * jump(perf)
+    np.testing.assert_allclose(s.translation[s.trusted].mean(0), perf.translation[perf.trusted].mean(0), atol=0.2)
+    R = s.rotation[s.trusted]
+    np.testing.assert_allclose(np.einsum("tij,tkj->tik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-9)

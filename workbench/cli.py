@@ -228,7 +228,7 @@ def cmd_render(args) -> int:
     bar.close()
     print(f"wrote {args.output}: {summary.frames} frames, {summary.edited} re-rendered, "
           f"{len(summary.passed_through)} passed through unedited")
-    first = int(perf.meta.get("first_frame", 0))
+    first = perf.first_frame
     if summary.frames < src.frame_count:
         print(f"  the Performance covers frames {first}-{first + perf.n_frames - 1} of the video's "
               f"{src.frame_count}: only those were written")

@@ -37,16 +37,12 @@ def scale_points(points: np.ndarray, height: int, size: tuple) -> np.ndarray:
     return (np.asarray(points) + 0.5) * s - 0.5 + np.array([pad, 0.0])
 
 
-def scaled_performance(perf, height: int):
+def widescreen_performance(perf, height: int):
     """The Performance of d18 scaled to ``height`` and padded to 16:9 (see :func:`scaled_frame`)."""
-    size = tuple(int(v) for v in perf.image_size)
-    p = copy.copy(perf)
-    p.focal = perf.focal * height / size[1]
-    p.principal_point = scale_points(perf.principal_point, height, size)
-    p.image_size = np.array([int(round(height * 16 / 9)), height])
-    p.landmarks = scale_points(perf.landmarks, height, size)
-    p.fitted_landmarks = scale_points(perf.fitted_landmarks, height, size)
-    return p
+    w, h = (int(v) for v in perf.image_size)
+    s = height / h
+    width = int(round(height * 16 / 9))
+    return perf.scaled(s, image_size=(width, height), offset=((width - int(round(w * s))) // 2, 0.0))
 
 
 def scaled_frame(frame: np.ndarray, height: int) -> np.ndarray:
@@ -97,7 +93,7 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
     warper = load("workbench.warpers_2d", "2d-mls")
     rows = []
     for h in heights:
-        p = scaled_performance(perf, h)
+        p = widescreen_performance(perf, h)
         fr = [scaled_frame(f, h) for f in frames]
         settings = RenderSettings()
         mean = np.full((settings.size_for(h), settings.size_for(h), 3), 128, np.float32)

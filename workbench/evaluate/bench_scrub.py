@@ -27,7 +27,7 @@ def make_720p(out_dir: Path, height: int = 720) -> Path:
     import cv2
 
     from workbench.core.paths import demo_video
-    from workbench.evaluate.bench_render import scaled_frame, scaled_performance
+    from workbench.evaluate.bench_render import scaled_frame, widescreen_performance
     from workbench.fitting.performance import load_performance
     from workbench.gui.project import find_performance
     from workbench.video.io import open_frames
@@ -51,12 +51,12 @@ def make_720p(out_dir: Path, height: int = 720) -> Path:
     for _, f in src.frames():
         vw.write(scaled_frame(f, height))
     vw.release()
-    p = scaled_performance(perf, height)
+    p = widescreen_performance(perf, height)
     p.residual = p.landmarks - p.fitted_landmarks
     # The window checks that a Performance belongs to its footage: fingerprint the scaled video.
     from workbench.video.io import footage_fingerprint
 
-    first = int(perf.meta.get("first_frame", 0))
+    first = perf.first_frame
     p.meta = dict(copy.deepcopy(perf.meta), video=str(video.resolve()),
                   footage=footage_fingerprint(open_frames(video), first, first + p.n_frames))
     p.save(perf_path)

@@ -236,7 +236,7 @@ def _photo_texture(path: str, model: FaceModel, size: int) -> np.ndarray:
     if frame is None:  # a video: use its first fitted frame
         from workbench.video.io import open_frames
 
-        frame = open_frames(path).read(int(perf.meta.get("first_frame", 0)) + t)
+        frame = open_frames(path).read(perf.first_frame + t)
     iso, mask = extract_isomap(frame, X, perf.project(X), model.triangles, model.texcoords, size,
                                facing_threshold=0.1)
     # Drop the rim, where hair and background bleed in. (Mirroring the other face side was tried:

@@ -369,8 +369,6 @@ def fit_landmarks(
         weights=W.__dict__, identity_cost=float(key_cost),
         identity_max_sigma=identity_plausibility(model, u)["max_vertex_sigma"],
     )
-    if offsets is not None:
-        info["landmark_offsets"] = np.round(offsets, 4).tolist()
     info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}" if isinstance(options.landmark_offsets, str)
                                      else "given" if offsets is not None else "none")
     perf = Performance(
@@ -378,5 +376,6 @@ def fit_landmarks(
         translation=tr, focal=focal, principal_point=c, image_size=np.array([w, h]),
         residual=lms - fitted, identity_vertices=I, expression_basis=np.asarray(basis.shapes),
         triangles=model.triangles, landmark_vertices=lm_vertices, meta=info, confidence=conf,
+        landmark_offsets=None if offsets is None else np.asarray(offsets, dtype=np.float64),
     )
     return FitResult(perf, timings)

@@ -7,6 +7,7 @@ rebuild every frame's mesh without the model:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
@@ -68,10 +69,23 @@ class Performance:
         How much each frame's landmarks can be trusted, in [0, 1]
         (:func:`workbench.fitting.landmarks.landmark_confidence`); 0 where
         invalid. Defaults to 1 on every valid frame (version-1 files).
+    first_frame : int
+        The video frame that row 0 describes (a fit of ``--frames A:B`` starts at A).
+    confidence_threshold : float
+        Frames below this confidence are not trusted (default :data:`LOW_CONFIDENCE`).
+    landmark_offsets : (68, 3) float
+        mm, model frame: where the detector's landmarks sit relative to their vertices, as fitted
+        (zeros when the fit used none; docs/fitting.md).
     meta : dict
-        format, version, model, model_checksum, expression_basis,
-        expression_names, video, fps, frame_count, software, reasons (per
-        invalid frame), ``confidence_threshold``, fit statistics.
+        What informs but does not change behaviour: format, version, model, model_checksum,
+        expression_basis, expression_names, video, fps, frame_count, footage, software, reasons (per
+        invalid frame), fit statistics.
+
+    Notes
+    -----
+    The three typed fields are stored in the file's ``meta`` JSON (docs/formats.md), so files of every
+    version load; given as ``meta`` entries to the constructor (as older code did), they are moved into
+    the fields.
     """
 
     landmarks: np.ndarray
@@ -91,18 +105,27 @@ class Performance:
     landmark_vertices: np.ndarray
     meta: dict = field(default_factory=dict)
     confidence: np.ndarray | None = None
+    first_frame: int | None = None
+    confidence_threshold: float | None = None
+    landmark_offsets: np.ndarray | None = None
 
     def __post_init__(self):
         if self.confidence is None:
             self.confidence = self.valid.astype(np.float64)
+        # The typed fields: given ones win, else the meta entries a file stores them in.
+        self.meta = dict(self.meta)
+        first = self.meta.pop("first_frame", 0)
+        threshold = self.meta.pop("confidence_threshold", LOW_CONFIDENCE)
+        offsets = self.meta.pop("landmark_offsets", None)
+        self.first_frame = int(first if self.first_frame is None else self.first_frame)
+        self.confidence_threshold = float(threshold if self.confidence_threshold is None
+                                          else self.confidence_threshold)
+        if self.landmark_offsets is None:
+            self.landmark_offsets = np.zeros((68, 3)) if offsets is None else np.asarray(offsets, dtype=np.float64)
 
     @property
     def n_frames(self) -> int:
         return self.valid.shape[0]
-
-    @property
-    def confidence_threshold(self) -> float:
-        return float(self.meta.get("confidence_threshold", LOW_CONFIDENCE))
 
     @property
     def trusted(self) -> np.ndarray:
@@ -141,13 +164,6 @@ class Performance:
         """Pixels of camera-space points (..., 3)."""
         return project(X, self.focal, self.principal_point)
 
-    @property
-    def landmark_offsets(self) -> np.ndarray:
-        """(68, 3) mm, model frame: where the detector's landmarks sit relative to their vertices, as
-        fitted (``meta["landmark_offsets"]``; zeros when the fit used none)."""
-        off = self.meta.get("landmark_offsets")
-        return np.zeros((68, 3)) if off is None else np.asarray(off, dtype=np.float64)
-
     def landmark_points(self, t: int, identity_vertices: np.ndarray | None = None,
                         expression_basis: np.ndarray | None = None) -> np.ndarray:
         """(68, 2) pixels: frame ``t``'s landmark vertices plus their offsets, projected (NaN for a landmark
@@ -160,10 +176,66 @@ class Performance:
         out[has] = self.project(X + self.landmark_offsets[has] @ self.rotation[t].T)
         return out
 
+    def scaled(self, k: float, *, image_size: tuple | None = None, offset: tuple = (0.0, 0.0)) -> Performance:
+        """A copy whose camera makes images ``k`` times the size, shifted by ``offset`` pixels.
+
+        Every image point p (pixel centres at integers) becomes ``(p + 0.5) k - 0.5 + offset``: the
+        principal point, the detected and fitted landmarks; the focal length and the residual scale
+        by k. The meshes are the same.
+
+        Parameters
+        ----------
+        k : float
+            Scale of the new images.
+        image_size : (2,) int, optional
+            (width, height) of the new images; default the old size times k, rounded.
+        offset : (2,) float
+            Pixels added after scaling (padding on the left and top).
+        """
+        def points(p):
+            return (np.asarray(p, dtype=np.float64) + 0.5) * k - 0.5 + np.asarray(offset, dtype=np.float64)
+
+        size = np.round(np.asarray(self.image_size) * k) if image_size is None else np.asarray(image_size)
+        return dataclasses.replace(self, focal=self.focal * k, principal_point=points(self.principal_point),
+                                   image_size=size.astype(int), landmarks=points(self.landmarks),
+                                   fitted_landmarks=points(self.fitted_landmarks), residual=self.residual * k)
+
+    def smoothed(self, sigma: float) -> Performance:
+        """A copy whose rotations, translations and expressions are smoothed over time.
+
+        A zero-lag Gaussian of ``sigma`` frames over each run of consecutive trusted frames. The fit's
+        temporal prior is causal (it must work on a stream); a finished video can use both neighbours.
+        The per-frame pose jitter left by landmark noise otherwise makes the edit's displacement field
+        shimmer on a still face. Rotations are averaged as matrices and projected back onto SO(3).
+        ``sigma`` <= 0 returns the Performance itself.
+        """
+        if sigma <= 0:
+            return self
+        R, t, e = self.rotation.copy(), self.translation.copy(), self.expression.copy()
+        valid = self.trusted  # an untrusted frame is not rendered, and its pose must not pull its neighbours
+        radius = int(np.ceil(3 * sigma))
+        k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+        starts = np.flatnonzero(valid & ~np.r_[False, valid[:-1]])
+        for a in starts:
+            b = a
+            while b < len(valid) and valid[b]:
+                b += 1
+            for i in range(a, b):
+                lo, hi = max(a, i - radius), min(b, i + radius + 1)
+                w = k[lo - i + radius: hi - i + radius]
+                w = w / w.sum()
+                t[i] = w @ self.translation[lo:hi]
+                e[i] = w @ self.expression[lo:hi]
+                U, _, Vt = np.linalg.svd(np.tensordot(w, self.rotation[lo:hi], axes=1))
+                R[i] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+        return dataclasses.replace(self, rotation=R, translation=t, expression=e)
+
     def save(self, path: str | os.PathLike) -> None:
         """Write the ``.npz`` atomically (temporary name, then rename)."""
-        meta = dict(self.meta, format=FORMAT, version=FORMAT_VERSION, software=__version__)
-        meta.setdefault("confidence_threshold", LOW_CONFIDENCE)
+        meta = dict(self.meta, format=FORMAT, version=FORMAT_VERSION, software=__version__,
+                    first_frame=self.first_frame, confidence_threshold=self.confidence_threshold)
+        if np.any(self.landmark_offsets):
+            meta["landmark_offsets"] = self.landmark_offsets.tolist()
         arrays = {k: np.asarray(getattr(self, k)) for k in ARRAYS + OPTIONAL}
         with atomic_path(path, suffix=".npz") as tmp:
             with open(tmp, "wb") as fh:
@@ -245,7 +317,7 @@ def check_match(src, perf: Performance, *, force: bool = False) -> int:
                                            f"give --force to use it anyway")
         print(f"warning: {src.path} is not the footage the Performance was fitted on ({fitted}): {why}",
               file=sys.stderr)
-    first = int(perf.meta.get("first_frame", 0))
+    first = perf.first_frame
     if first + perf.n_frames > src.frame_count:
         raise InputFileError(src.path, f"has {src.frame_count} frames but the Performance covers frames "
                                        f"{first}-{first + perf.n_frames - 1}")

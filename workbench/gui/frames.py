@@ -18,7 +18,6 @@ import numpy as np
 
 from workbench.core.errors import InputFileError
 from workbench.render.compose import FaceRenderer, RenderSettings
-from workbench.render.pipeline import stabilised
 from workbench.viz.overlay import MESH
 
 
@@ -147,17 +146,6 @@ def draw_wireframe(image: np.ndarray, uv: np.ndarray, triangles: np.ndarray, col
     cv2.addWeighted(layer, alpha, box, 1 - alpha, 0.0, dst=box)
 
 
-def scaled_performance(perf, k: float):
-    """A shallow copy of ``perf`` whose camera makes images ``k`` times the size (pixel centres at integers)."""
-    import copy
-
-    p = copy.copy(perf)
-    p.focal = perf.focal * k
-    p.principal_point = (np.asarray(perf.principal_point, float) + 0.5) * k - 0.5
-    p.image_size = np.round(np.asarray(perf.image_size) * k).astype(int)
-    return p
-
-
 class FrameComposer:
     """The picture of the frame view for a frame: the frame (or the edited frame) and the wireframe.
 
@@ -175,7 +163,7 @@ class FrameComposer:
         self.cache = FrameCache(session.source)
         self.settings = RenderSettings(mode=session.params.mode)
         # the on-the-fly edit uses the same smoothed poses as the rendered video
-        self.stable = stabilised(session.perf, self.settings.stabilise_sigma)
+        self.stable = session.perf.smoothed(self.settings.stabilise_sigma)
         self._renderer: FaceRenderer | None = None
         self._renderer_key = None
         self._scaled: dict = {}
@@ -206,7 +194,7 @@ class FrameComposer:
         if k == 1.0:
             return self.stable, self.session.perf
         if k not in self._scaled:
-            self._scaled = {k: (scaled_performance(self.stable, k), scaled_performance(self.session.perf, k))}
+            self._scaled = {k: (self.stable.scaled(k), self.session.perf.scaled(k))}
         return self._scaled[k]
 
     def frame_at(self, t: int, k: float) -> np.ndarray:

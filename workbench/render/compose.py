@@ -61,7 +61,7 @@ class RenderSettings:
         Relative slack of the visibility test in direct mode.
     stabilise_sigma : float
         Frames of zero-lag Gaussian smoothing of pose and expression before rendering (0: off);
-        see :func:`workbench.render.pipeline.stabilised`.
+        see :meth:`workbench.fitting.performance.Performance.smoothed`.
     """
 
     mode: str = "direct"

@@ -89,7 +89,7 @@ def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size
 
     Uses up to ``max_frames`` trusted frames spread evenly over the video.
     """
-    first = int(perf.meta.get("first_frame", 0))
+    first = perf.first_frame
     valid = np.flatnonzero(perf.trusted)
     if valid.size == 0:
         raise InputFileError(src.path, "no frame has a fit: nothing to render")
@@ -104,40 +104,6 @@ def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size
         acc.add(iso, mask, facing_weight(X, perf.triangles, texcoords, size))
     mean, seen = acc.result()
     return fill_holes(mean, seen, erode=1, smooth=2.0), seen
-
-
-def stabilised(perf: Performance, sigma: float) -> Performance:
-    """A copy of ``perf`` whose rotations, translations and expressions are smoothed over time.
-
-    A zero-lag Gaussian of ``sigma`` frames over each run of consecutive trusted frames. The fit's
-    temporal prior is causal (it must work on a stream); a finished video can use both neighbours.
-    The per-frame pose jitter left by landmark noise otherwise makes the edit's displacement field
-    shimmer on a still face. Rotations are averaged as matrices and projected back onto SO(3).
-    """
-    import copy
-
-    if sigma <= 0:
-        return perf
-    p = copy.copy(perf)
-    R, t, e = perf.rotation.copy(), perf.translation.copy(), perf.expression.copy()
-    valid = perf.trusted  # an untrusted frame is not rendered, and its pose must not pull its neighbours
-    radius = int(np.ceil(3 * sigma))
-    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
-    starts = np.flatnonzero(valid & ~np.r_[False, valid[:-1]])
-    for a in starts:
-        b = a
-        while b < len(valid) and valid[b]:
-            b += 1
-        for i in range(a, b):
-            lo, hi = max(a, i - radius), min(b, i + radius + 1)
-            w = k[lo - i + radius: hi - i + radius]
-            w = w / w.sum()
-            t[i] = w @ perf.translation[lo:hi]
-            e[i] = w @ perf.expression[lo:hi]
-            U, _, Vt = np.linalg.svd(np.tensordot(w, perf.rotation[lo:hi], axes=1))
-            R[i] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    p.rotation, p.translation, p.expression = R, t, e
-    return p
 
 
 def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, edit=None,
@@ -177,7 +143,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
     if not src.is_image:  # before the mean isomap's work, not when the disk fills
         check_room(output, (src.width, src.height), stop - start, lossless=lossless)
-    perf = stabilised(perf, settings.stabilise_sigma)
+    perf = perf.smoothed(settings.stabilise_sigma)
     summary = RenderSummary()
     f, c = perf.focal, perf.principal_point
     size = settings.size_for(src.height)
