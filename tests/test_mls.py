@@ -12,7 +12,8 @@ from conftest import D18
 from workbench.render.background import BackgroundAnchors, distance_to_mask, frame_border_points, warp_background
 from workbench.render.mls import (backward_displacement, inverse_map, mls_affine, mls_deform, mls_displacement,
                                   remap, warp_region)
-from workbench_plugins.warp2d import MLSWarp2D, face_ring, factory, propagate_edit, similarity_transform
+from workbench.render.propagate import propagate_edit, similarity_transform
+from workbench_plugins.warp2d import MLSWarp2D, face_ring, factory
 
 RNG = np.random.default_rng(7)
 

@@ -67,11 +67,9 @@ def stroke_features(p: np.ndarray) -> np.ndarray:
 @lru_cache(maxsize=2)
 def _training_set(n_faces: int, seed: int):
     """Features and labels (-1 = no feature) of strokes over ``n_faces`` synthetic faces."""
-    from workbench.core.camera import project
-    from workbench.core.camera import head_rotation
-    from workbench.evaluate.synth import outline_jaw_landmarks
+    from workbench.core.camera import head_rotation, project
     from workbench.model.expressions import expression_basis
-    from workbench.model.landmarks import load_groups
+    from workbench.model.landmarks import load_groups, outline_jaw_landmarks
     from workbench.model.sfm import load_model
     from workbench.sketch.generate import clean_stroke, invalid_stroke, noisy_stroke
     from workbench.sketch.keypoints import face_frame, normalise

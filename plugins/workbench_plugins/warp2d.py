@@ -7,10 +7,8 @@
     optionally background anchors, which stay where they are. Only the
     ring's box is warped; the rest of the frame is untouched.
 
-:func:`propagate_edit` carries an edit made on frame t0 to any frame t, so
-that the baseline renders every frame: the t0 displacement of each landmark
-is rotated and scaled by the similarity transform (Procrustes) that aligns
-t0's landmarks with t's, and added to t's landmarks.
+:func:`workbench.render.propagate.propagate_edit` carries an edit made on
+frame t0 to any frame t, so that the baseline renders every frame.
 """
 
 from __future__ import annotations
@@ -18,58 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.render.mls import warp_region
-
-
-def similarity_transform(A: np.ndarray, B: np.ndarray) -> tuple:
-    """Least-squares similarity ``B ~ A @ S.T + t`` (Umeyama 1991, no reflection).
-
-    Parameters
-    ----------
-    A, B : (n, 2) float
-        Corresponding points; rows with a NaN in either are ignored.
-
-    Returns
-    -------
-    S : (2, 2) float
-        Scale times rotation.
-    t : (2,) float
-    """
-    A = np.asarray(A, np.float64)
-    B = np.asarray(B, np.float64)
-    ok = np.isfinite(A).all(1) & np.isfinite(B).all(1)
-    if ok.sum() < 2:
-        raise ValueError("a similarity transform needs at least two finite point pairs")
-    A, B = A[ok], B[ok]
-    ma, mb = A.mean(0), B.mean(0)
-    A0, B0 = A - ma, B - mb
-    var = (A0 ** 2).sum()
-    if var <= 0:
-        return np.eye(2), mb - ma
-    U, sig, Vt = np.linalg.svd(B0.T @ A0)  # cross-covariance (target x source)
-    D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    R = U @ D @ Vt
-    s = float((sig * np.diag(D)).sum() / var)
-    S = s * R
-    return S, mb - ma @ S.T
-
-
-def propagate_edit(L_t0: np.ndarray, L_t0_edited: np.ndarray, L_t: np.ndarray) -> np.ndarray:
-    """Edited landmarks of frame t (68, 2): t's landmarks plus t0's edit carried by the t0 -> t similarity.
-
-    ``L_t + (L_t0_edited - L_t0) @ S.T`` with ``S`` from
-    :func:`similarity_transform` ``(L_t0, L_t)``; exactly ``S L_t0_edited + t``
-    when frame t is a similarity transform of frame t0. Landmarks that are
-    NaN in ``L_t`` stay NaN; a landmark whose edit is NaN is not moved.
-    """
-    L_t0 = np.asarray(L_t0, np.float64)
-    L_e = np.asarray(L_t0_edited, np.float64)
-    L_t = np.asarray(L_t, np.float64)
-    if not (L_t0.shape == L_e.shape == L_t.shape) or L_t.ndim != 2 or L_t.shape[1] != 2:
-        raise ValueError(f"landmark arrays must have one (n, 2) shape, got {L_t0.shape}, {L_e.shape}, {L_t.shape}")
-    S, _ = similarity_transform(L_t0, L_t)
-    delta = L_e - L_t0
-    delta[~np.isfinite(delta).all(1)] = 0.0
-    return L_t + delta @ S.T
+from workbench.render.propagate import propagate_edit, similarity_transform  # noqa: F401  (re-exported: their home before workbench.render.propagate)
 
 
 def face_ring(landmarks: np.ndarray, *, scale: float = 1.6, count: int = 16) -> tuple:

@@ -121,6 +121,25 @@ def rodrigues(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * (K @ K)
 
 
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) of a rotation matrix ``R`` (3, 3), angle in radians: the inverse of
+    :func:`rodrigues` (accurate for small angles, robust at 0).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> w = np.array([0.1, -0.2, 0.05])
+    >>> bool(np.allclose(rotation_vector(rodrigues(w)), w))
+    True
+    """
+    cos = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
+    theta = np.arccos(cos)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
+    if theta < 1e-8:
+        return w
+    return w * theta / np.sin(theta)
+
+
 def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     """Angle in degrees between rotations (..., 3, 3) ``Ra`` and ``Rb``."""
     Rd = np.einsum("...ji,...jk->...ik", Ra, Rb)

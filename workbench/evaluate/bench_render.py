@@ -87,7 +87,7 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
     from workbench.render.background import VideoAnchors
     from workbench.render.compose import FaceRenderer, RenderSettings
     from workbench.video.io import open_frames
-    from workbench_plugins.warp2d import propagate_edit
+    from workbench.render.propagate import propagate_edit
 
     frames = [f for _, f in open_frames(video).frames(0, n_frames)]
     warper = load("workbench.warpers_2d", "2d-mls")
@@ -149,7 +149,7 @@ def content_cases(model, fitted: Mapping | None = None) -> list:
     from workbench.sketch.edit import map_sketch
     from workbench.sketch.strokes import load_sketch
     from workbench.transfer.edit import transfer_edit
-    from workbench_plugins.warp2d import propagate_edit
+    from workbench.render.propagate import propagate_edit
 
     cases, demo = [], None
     for name in ("liveportrait_d18.mp4", "liveportrait_d13.mp4"):
@@ -179,10 +179,10 @@ def turn_from_first(rotation: np.ndarray) -> np.ndarray:
     rotation : (T, 3, 3) float
         Per-frame rotations (a Performance's ``rotation``).
     """
+    from workbench.core.camera import rotation_angle
+
     R = np.asarray(rotation, np.float64)
-    rel = np.einsum("tij,kj->tik", R, R[0])  # R_t R_0^T
-    cos = (np.trace(rel, axis1=1, axis2=2) - 1) / 2
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return rotation_angle(R, R[0])
 
 
 def content_distances(model, out_dir: Path, *, max_frames: int | None = None,

@@ -13,7 +13,7 @@ Landmark definition. Fixed landmarks use the SFM mapping
 corners 60 and 64, which the SFM leaves undefined, use the outer corners'
 vertices (48, 54). The sliding jaw points 0-7 and 9-16 are placed as a
 detector places them: on the face's projected *outline* (the convex hull of
-the projected mesh, see :func:`outline_jaw_landmarks`), spaced by equal arc
+the projected mesh, see :func:`workbench.model.landmarks.outline_jaw_landmarks`), spaced by equal arc
 length from the outer eye corners' height down to the chin (landmark 8).
 Frontally the outline is the mask edge (the SFM's jaw line); under a head
 turn the far side's points slide onto the cheek's silhouette.
@@ -38,7 +38,7 @@ from workbench.core.camera import R_FRONTAL, head_rotation, project, transform
 from workbench.core.errors import InputFileError
 from workbench.core.io import atomic_path
 from workbench.model.expressions import ExpressionBasis
-from workbench.model.landmarks import CHIN, JAW_LEFT, JAW_RIGHT, LEFT_EYE_OUTER, RIGHT_EYE_OUTER
+from workbench.model.landmarks import outline_jaw_landmarks
 from workbench.model.sfm import FaceModel
 from workbench.render.isomap import extract_isomap, fill_holes, render_textured
 from workbench.render.raster import rasterize
@@ -72,54 +72,6 @@ MOUTH_COLOUR = (40.0, 38.0, 80.0)
 MOUTH_DEPTH = 20.0
 #: Texture region kept for the mouth cavity: a corner the SFM's UV layout leaves empty.
 MOUTH_TEXCOORD = (0.02, 0.98)
-
-
-def outline_jaw_landmarks(uv: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Jaw landmarks 0-16 on the projected face outline.
-
-    Parameters
-    ----------
-    uv : (N, 2) float
-        Projected vertices of the whole mesh (pixels).
-    L : (68,) int
-        Vertex of the fixed landmarks (uses the chin 8 and eye corners 36, 45).
-
-    Returns
-    -------
-    points : (17, 2) float
-        Jaw points; point 8 is the chin vertex's projection.
-    vertices : (17,) int
-        Nearest mesh vertex of each point (the chin's own vertex for 8).
-    """
-    uv = np.asarray(uv, dtype=np.float64)[:, :2]
-    hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel()
-    hp = uv[hull]
-    chin = uv[L[CHIN]]
-    start = int(np.argmin(np.linalg.norm(hp - chin, axis=1)))
-    points = np.empty((17, 2))
-    points[CHIN] = chin
-    for eye, lms in ((RIGHT_EYE_OUTER, JAW_RIGHT), (LEFT_EYE_OUTER, JAW_LEFT[::-1])):
-        eye_uv = uv[L[eye]]
-        # Walk the hull from the chin towards this eye's side, up to the eye corners' height.
-        towards = np.sign(hp[(start + 1) % len(hp), 0] - hp[start, 0]) == np.sign(eye_uv[0] - chin[0])
-        step = 1 if towards else -1
-        path = [chin]
-        k = start
-        for _ in range(len(hp)):
-            k = (k + step) % len(hp)
-            q = hp[k]
-            if q[1] <= eye_uv[1]:  # crossed the eye height (image y grows downwards)
-                a = path[-1]
-                path.append(a + (a[1] - eye_uv[1]) / max(a[1] - q[1], 1e-9) * (q - a))
-                break
-            path.append(q)
-        path = np.array(path[::-1])  # eye height -> chin
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-        at = arc[-1] * np.arange(8) / 8.0
-        points[lms] = np.column_stack([np.interp(at, arc, path[:, 0]), np.interp(at, arc, path[:, 1])])
-    nearest = np.argmin(np.linalg.norm(uv[None, :, :] - points[:, None, :], axis=2), axis=1)
-    nearest[CHIN] = L[CHIN]
-    return points, nearest
 
 
 def _smooth_signals(rng, n: int, t: np.ndarray, periods: tuple) -> np.ndarray:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.core.camera import project, project_jacobian, rodrigues, skew
+from workbench.core.camera import project, project_jacobian, rodrigues, rotation_vector, skew
 from workbench.model.expressions import ExpressionBasis
 from workbench.model.landmarks import JAW_LEFT, JAW_RIGHT
 from workbench.model.sfm import FaceModel
@@ -288,7 +288,7 @@ def levenberg_marquardt(
             r = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - l_s) * w).ravel()
             total += r @ r + weights.expression * (s.e @ s.e)
             if prev is not None:
-                dr = _rotvec(s.R @ prev.R.T)
+                dr = rotation_vector(s.R @ prev.R.T)
                 total += (weights.temporal_expression * np.sum((s.e - prev.e) ** 2)
                           + weights.temporal_translation * np.sum((s.t - prev.t) ** 2)
                           + weights.temporal_rotation * (dr @ dr))
@@ -335,7 +335,7 @@ def levenberg_marquardt(
                 diag[3:6] += weights.temporal_translation
                 gi[3:6] += weights.temporal_translation * (s.t - prev.t)
                 diag[0:3] += weights.temporal_rotation
-                gi[0:3] += weights.temporal_rotation * _rotvec(s.R @ prev.R.T)
+                gi[0:3] += weights.temporal_rotation * rotation_vector(s.R @ prev.R.T)
             Ai[np.diag_indices(npf)] += diag
             # Expressions at a bound whose gradient pushes them outwards are held there.
             ge = gi[6:]
@@ -394,13 +394,3 @@ def _median(z: np.ndarray) -> float:
     z = np.sort(z)
     m = z.shape[0]
     return 0.5 * (z[(m - 1) // 2] + z[m // 2])
-
-
-def _rotvec(R: np.ndarray) -> np.ndarray:
-    """Rotation vector of a rotation matrix (small-angle accurate, robust at 0)."""
-    cos = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
-    theta = np.arccos(cos)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
-    if theta < 1e-8:
-        return w
-    return w * theta / np.sin(theta)

@@ -122,3 +122,54 @@ def load_groups(path=None) -> LandmarkGroups:
             raise InputFileError(path, f"related pair {pair!r} names an unknown group")
         related.append(frozenset(pair))
     return LandmarkGroups(names, indices, frozenset(related))
+
+
+def outline_jaw_landmarks(uv: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Jaw landmarks 0-16 on the projected face outline, as an annotator places them (the synthetic
+    truth of :mod:`workbench.evaluate.synth` and the matchers' training faces).
+
+    Parameters
+    ----------
+    uv : (N, 2) float
+        Projected vertices of the whole mesh (pixels).
+    L : (68,) int
+        Vertex of the fixed landmarks (uses the chin 8 and eye corners 36, 45).
+
+    Returns
+    -------
+    points : (17, 2) float
+        Jaw points; point 8 is the chin vertex's projection.
+    vertices : (17,) int
+        Nearest mesh vertex of each point (the chin's own vertex for 8).
+    """
+    import cv2
+
+    uv = np.asarray(uv, dtype=np.float64)[:, :2]
+    hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel()
+    hp = uv[hull]
+    chin = uv[L[CHIN]]
+    start = int(np.argmin(np.linalg.norm(hp - chin, axis=1)))
+    points = np.empty((17, 2))
+    points[CHIN] = chin
+    for eye, lms in ((RIGHT_EYE_OUTER, JAW_RIGHT), (LEFT_EYE_OUTER, JAW_LEFT[::-1])):
+        eye_uv = uv[L[eye]]
+        # Walk the hull from the chin towards this eye's side, up to the eye corners' height.
+        towards = np.sign(hp[(start + 1) % len(hp), 0] - hp[start, 0]) == np.sign(eye_uv[0] - chin[0])
+        step = 1 if towards else -1
+        path = [chin]
+        k = start
+        for _ in range(len(hp)):
+            k = (k + step) % len(hp)
+            q = hp[k]
+            if q[1] <= eye_uv[1]:  # crossed the eye height (image y grows downwards)
+                a = path[-1]
+                path.append(a + (a[1] - eye_uv[1]) / max(a[1] - q[1], 1e-9) * (q - a))
+                break
+            path.append(q)
+        path = np.array(path[::-1])  # eye height -> chin
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        at = arc[-1] * np.arange(8) / 8.0
+        points[lms] = np.column_stack([np.interp(at, arc, path[:, 0]), np.interp(at, arc, path[:, 1])])
+    nearest = np.argmin(np.linalg.norm(uv[None, :, :] - points[:, None, :], axis=2), axis=1)
+    nearest[CHIN] = L[CHIN]
+    return points, nearest

@@ -156,7 +156,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     else:
         from workbench.plugins import load
 
-        from workbench_plugins.warp2d import propagate_edit
+        from workbench.render.propagate import propagate_edit
 
         warper = load("workbench.warpers_2d", method, Warper2D)  # names the installed ones if unknown
         if edit is None:
