@@ -69,7 +69,35 @@ class StreamSummary:
 
 
 
-def _line(t, fps, state, times, qlen, qsize, rss, tids, pid) -> str:
+def _line(t: float, fps: float, counts: tuple, times: dict, qlen: int, qsize: int, rss: float, tids: dict,
+          pid: int | None) -> str:
+    """One progress line of a running stream.
+
+    Parameters
+    ----------
+    t : float
+        Seconds since the stream started.
+    fps : float
+        Frames out per second since the last line.
+    counts : (3,) int
+        Frames in, frames out, frames dropped so far.
+    times : dict of str to _Reservoir
+        Step -> milliseconds per frame (the medians of the latest 30 are shown).
+    qlen, qsize : int
+        Frames in the input queue now, and its capacity.
+    rss : float
+        Resident memory now, MiB.
+    tids : dict of str to int
+        Native thread ids of the ``decode``, ``fit`` and ``encode`` threads (their CPU seconds are shown).
+    pid : int or None
+        The encoder process (ffmpeg), whose CPU seconds are shown too.
+
+    Returns
+    -------
+    str
+    """
+    n_in, n_out, dropped = counts
+
     def last(k):
         v = times[k].values
         if not v:
@@ -79,7 +107,7 @@ def _line(t, fps, state, times, qlen, qsize, rss, tids, pid) -> str:
 
     cpu = {k: _cpu_seconds(f"/proc/self/task/{tid}/stat") for k, tid in tids.items()}
     ff = f" ffmpeg {_cpu_seconds(f'/proc/{pid}/stat'):.1f}" if pid else ""
-    return (f"[{t:6.1f}s] {fps:5.1f} FPS | in {state['in']} out {state['out']} dropped {state['dropped']} "
+    return (f"[{t:6.1f}s] {fps:5.1f} FPS | in {n_in} out {n_out} dropped {dropped} "
             f"queue {qlen}/{qsize} | ms landmarks {last('landmarks')} fit {last('fit')} bg {last('background')} "
             f"render {last('render')} = pipeline {last('pipeline')} | decode {last('decode')} encode "
             f"{last('encode')} (own threads) | CPU s: decode {cpu.get('decode', 0):.1f} fit {cpu.get('fit', 0):.1f} "

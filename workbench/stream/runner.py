@@ -19,13 +19,325 @@ from typing import Callable
 
 import numpy as np
 
-from workbench.stream.editor import STEPS, StreamEditor, StreamSettings
+from workbench.stream.editor import STEPS, FrameResult, StreamEditor, StreamSettings
 from workbench.stream.process_stats import _cpu_seconds, _Reservoir, peak_rss_mb, rss_mb
 from workbench.stream.report import StreamSummary, _line, final_report
 from workbench.stream.sinks import _Preview, _Tee
 from workbench.stream.sources import FrameStream
 
 _END = object()  # the end marker a thread posts on its queue
+
+
+class StreamRunner:
+    """One run of :func:`run_stream`: its queues, counters and threads, one method per step.
+
+    The decode thread runs :meth:`_read`, the encode thread :meth:`_write`, with ``overlap`` a
+    stage-1 thread :meth:`_analyse`; the thread calling :meth:`run` runs :meth:`_compose_all`.
+    The counters that the decode and encode threads update are guarded by ``lock``.
+
+    Parameters
+    ----------
+    source, editor, sink, settings, report, warmup, on_frame, overlap
+        As in :func:`run_stream`.
+
+    Attributes
+    ----------
+    qsize : int
+        Capacity (frames) of ``q_in`` and ``q_out``.
+    q_in, q_mid, q_out : queue.Queue
+        Decode -> pipeline frames ``(h, w, 3) uint8``; stage 1 -> stage 2 :class:`FrameAnalysis`
+        (2 at most); pipeline -> encode frames.
+    frames_in, dropped, frames_out : int
+        Frames read from the source, dropped at ``q_in`` (live sources), given to the sink.
+    error : BaseException or None
+        The first error of any thread; :meth:`run` raises it.
+    t_warm, n_warm : float or None, int
+        ``time.perf_counter()`` seconds and frames out when the ``warmup``-th frame was written.
+    t_last : float or None
+        ``time.perf_counter()`` seconds when the last frame was written.
+    times : dict of str to _Reservoir
+        Milliseconds per frame after ``warmup``: the steps of :data:`STEPS`, ``pipeline``, ``decode``
+        and ``encode``.
+    tids : dict of str to int
+        Native thread ids (``render``, ``decode``, ``fit``, ``encode``), for the progress lines' CPU split.
+    cpu_end : dict of str to float
+        Thread CPU seconds of each worker thread when it ended (``decode``, ``fit``, ``encode``).
+    pid : int or None
+        The sink's encoder process (a VideoEncoder's ffmpeg), for the CPU split.
+    stop : threading.Event
+        Set when the run ends or fails: the threads stop taking work.
+    summary : StreamSummary
+        Filled in as the run goes; returned by :meth:`run`.
+    """
+
+    def __init__(self, source: FrameStream, editor: StreamEditor, sink=None, *,
+                 settings: StreamSettings | None = None, report: Callable[[str], None] | None = print,
+                 warmup: int = 5, on_frame=None, overlap: bool = True):
+        self.source, self.editor, self.sink = source, editor, sink
+        self.settings = settings or editor.settings
+        self.report, self.warmup, self.on_frame, self.overlap = report, warmup, on_frame, overlap
+        self.qsize = max(1, int(self.settings.queue_size))
+        self.q_in: queue.Queue = queue.Queue(maxsize=self.qsize)
+        self.q_out: queue.Queue = queue.Queue(maxsize=self.qsize)
+        self.q_mid: queue.Queue = queue.Queue(maxsize=2)
+        self.summary = StreamSummary()
+        self.times = {k: _Reservoir() for k in (*STEPS, "pipeline", "decode", "encode")}
+        self.lock = threading.Lock()
+        self.frames_in = self.dropped = self.frames_out = 0
+        self.error: BaseException | None = None
+        self.t_warm: float | None = None
+        self.n_warm = 0
+        self.t_last: float | None = None
+        self.tids: dict = {}
+        self.cpu_end: dict = {}
+        self.stop = threading.Event()
+        self.pid: int | None = None
+        self.threads: dict = {}
+        self.t_start = self.cpu0 = self.ff0 = self.main_cpu0 = self.last_report = 0.0
+        self.last_out = 0
+
+    def run(self) -> StreamSummary:
+        """Start the threads, edit every frame in this thread, stop the threads; the summary.
+
+        Raises the first error of any thread (after all of them ended and the source and the editor
+        were closed).
+        """
+        self._start()
+        try:
+            self._compose_all()
+        except BaseException:
+            self.stop.set()
+            raise
+        finally:
+            self._shut_down()
+        if self.error is not None:
+            raise self.error
+        return self._finish()
+
+    # ------------------------------------------------------------------------------- decode thread
+
+    def _read(self) -> None:
+        """Decode thread: the source's frames into ``q_in`` until it ends or the run stops."""
+        self.tids["decode"] = threading.get_native_id()
+        try:
+            while not self.stop.is_set():
+                t0 = time.perf_counter()
+                frame = self.source.read()
+                dt = time.perf_counter() - t0 - getattr(self.source, "last_wait", 0.0)  # pacing is not decoding
+                if frame is None:
+                    break
+                with self.lock:
+                    self.frames_in += 1
+                    if self.frames_in > self.warmup:
+                        self.times["decode"].add(1000 * dt)
+                if self.source.live:
+                    self._put_dropping_oldest(frame)
+                else:
+                    self._put_waiting(frame)
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            self._fail(exc)
+        finally:
+            self.cpu_end["decode"] = time.thread_time()
+            self.q_in.put(_END)  # never dropped: the pipeline drains the queue
+
+    def _put_dropping_oldest(self, frame: np.ndarray) -> None:
+        """A live source never waits: while ``q_in`` is full its oldest frame is dropped (and counted)."""
+        while True:
+            try:
+                self.q_in.put_nowait(frame)
+                return
+            except queue.Full:
+                try:
+                    self.q_in.get_nowait()  # the oldest frame goes: lower latency than dropping the newest
+                    with self.lock:
+                        self.dropped += 1
+                except queue.Empty:
+                    pass
+
+    def _put_waiting(self, frame: np.ndarray) -> None:
+        """Any other source waits until the pipeline takes the frame (or the run stops)."""
+        while not self.stop.is_set():
+            try:
+                self.q_in.put(frame, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    # ----------------------------------------------------------------------- the pipeline's stages
+
+    def _analyse(self) -> None:
+        """Stage-1 thread (``overlap``): landmarks and fit of each frame of ``q_in``, into ``q_mid``."""
+        self.tids["fit"] = threading.get_native_id()
+        try:
+            while True:
+                item = self.q_in.get()
+                if item is _END:
+                    break
+                if self.error is None and not self.stop.is_set():
+                    self.q_mid.put(self.editor.analyse(item))
+        except BaseException as exc:  # noqa: BLE001
+            self._fail(exc, drain=self.q_in)  # let the reader finish
+        finally:
+            self.cpu_end["fit"] = time.thread_time()
+            self.q_mid.put(_END)
+
+    def _compose_all(self) -> None:
+        """This thread: stage 2 of each frame (both stages without ``overlap``), counted, handed to the writer."""
+        q_work = self.q_mid if self.overlap else self.q_in
+        index = 0
+        while True:
+            item = q_work.get()
+            if item is _END or self.error is not None:
+                break
+            res = self.editor.compose(item) if self.overlap else self.editor.process(item)
+            index += 1
+            self._count_edited(index, res)
+            if self.on_frame is not None:
+                self.on_frame(index - 1, res)
+            self.q_out.put(res.image)
+            self._report_progress()
+
+    def _count_edited(self, index: int, res: FrameResult) -> None:
+        """Count frame number ``index`` (1-based) as edited or passed through; its step times after warmup."""
+        dt = sum(res.ms.values())
+        s = self.summary
+        if res.face:
+            s.edited += 1
+        else:
+            s.passed_through += 1
+            s.low_confidence += res.reason.startswith("landmark confidence")
+        if index > self.warmup:
+            for k, v in res.ms.items():
+                self.times[k].add(v)
+            self.times["pipeline"].add(dt)
+
+    def _report_progress(self) -> None:
+        """A progress line (and a memory sample) when ``settings.report_every`` seconds have passed."""
+        now = time.perf_counter()
+        every = self.settings.report_every
+        if not (every and self.report is not None and now - self.last_report >= every):
+            return
+        with self.lock:
+            out = self.frames_out
+        fps = (out - self.last_out) / (now - self.last_report)
+        self.last_out, self.last_report = out, now
+        self.summary.rss_mb.append((now - self.t_start, rss_mb()))
+        self.report(_line(now - self.t_start, fps, (self.frames_in, self.frames_out, self.dropped), self.times,
+                          self.q_in.qsize(), self.qsize, self.summary.rss_mb[-1][1], self.tids, self.pid))
+
+    # ------------------------------------------------------------------------------- encode thread
+
+    def _write(self) -> None:
+        """Encode thread: the frames of ``q_out`` to the sink (timed) until the end marker."""
+        self.tids["encode"] = threading.get_native_id()
+        try:
+            while True:
+                item = self.q_out.get()
+                if item is _END:
+                    break
+                if self.sink is not None and self.error is None:
+                    t0 = time.perf_counter()
+                    self.sink.write(item)
+                    dt = time.perf_counter() - t0
+                else:
+                    dt = 0.0
+                self._count_written(dt)
+        except BaseException as exc:  # noqa: BLE001
+            self._fail(exc, drain=self.q_out)  # unblock the pipeline
+        finally:
+            self.cpu_end["encode"] = time.thread_time()
+
+    def _count_written(self, dt: float) -> None:
+        """Count one frame out that took ``dt`` seconds to write; note the time of the warmup-th and the last."""
+        with self.lock:
+            self.frames_out += 1
+            n = self.frames_out
+            now = time.perf_counter()
+            self.t_last = now
+            if n == self.warmup:
+                self.t_warm, self.n_warm = now, n
+            if n > self.warmup:
+                self.times["encode"].add(1000 * dt)
+
+    # ------------------------------------------------------------------------------ start and end
+
+    def _fail(self, exc: BaseException, drain: queue.Queue | None = None) -> None:
+        """Keep the first error; with ``drain``: stop the run and empty that queue up to its end marker."""
+        self.error = self.error or exc
+        if drain is not None:
+            self.stop.set()
+            while drain.get() is not _END:
+                pass
+
+    def _start(self) -> None:
+        """Note the CPU counters and start the decode, encode (and stage-1) threads."""
+        self.tids["render"] = threading.get_native_id()
+        proc = getattr(self.sink, "_proc", None)  # VideoEncoder's ffmpeg process, for the CPU split
+        self.pid = getattr(proc, "pid", None)
+        self.t_start = time.perf_counter()
+        self.cpu0 = _cpu_seconds("/proc/self/stat")
+        self.ff0 = _cpu_seconds(f"/proc/{self.pid}/stat") if self.pid else 0.0
+        self.main_cpu0 = time.thread_time()
+        self.threads = {"decode": threading.Thread(target=self._read, name="workbench-decode", daemon=True),
+                        "encode": threading.Thread(target=self._write, name="workbench-encode", daemon=True)}
+        if self.overlap:
+            self.threads["fit"] = threading.Thread(target=self._analyse, name="workbench-fit", daemon=True)
+        for t in self.threads.values():
+            t.start()
+        self.last_report, self.last_out = self.t_start, 0
+        self.summary.rss_mb.append((0.0, rss_mb()))
+
+    def _shut_down(self) -> None:
+        """Stop the threads and close the source and the editor.
+
+        Drains ``q_in`` (and ``q_mid``) so that the reader (and the analyser) can post their end
+        markers, then ends the writer.
+        """
+        self.stop.set()
+        producers = [t for k, t in self.threads.items() if k != "encode"]
+        queues = (self.q_in, self.q_mid) if self.overlap else (self.q_in,)
+        while any(t.is_alive() for t in producers):
+            for q in queues:
+                try:
+                    q.get(timeout=0.02)
+                except queue.Empty:
+                    pass
+        self.q_out.put(_END)
+        for t in self.threads.values():
+            t.join()
+        self.source.close()
+        self.editor.close()
+
+    def _finish(self) -> StreamSummary:
+        """The summary's counts, FPS, medians, CPU split and memory; the final report."""
+        t_end = time.perf_counter()
+        s = self.summary
+        s.frames_in, s.dropped, s.frames_out = self.frames_in, self.dropped, self.frames_out
+        s.seconds = (self.t_last or t_end) - self.t_start
+        if self.t_warm is not None and self.frames_out > self.n_warm:
+            s.fps = (self.frames_out - self.n_warm) / max(self.t_last - self.t_warm, 1e-9)
+        else:
+            s.fps = self.frames_out / max(s.seconds, 1e-9)
+        for k, r in self.times.items():
+            if r.values:
+                v = np.fromiter(r.values, float)
+                s.ms[k] = float(np.median(v))
+                s.ms_p90[k] = float(np.percentile(v, 90))
+        s.cpu = self._cpu_split()
+        s.rss_mb.append((t_end - self.t_start, rss_mb()))
+        s.peak_rss_mb = peak_rss_mb()
+        if self.report is not None:
+            self.report(final_report(s))
+        return s
+
+    def _cpu_split(self) -> dict:
+        """CPU seconds of the run by thread and of the encoder process (:attr:`StreamSummary.cpu`)."""
+        total = _cpu_seconds("/proc/self/stat") - self.cpu0
+        main = time.thread_time() - self.main_cpu0
+        dec, enc, fit = (self.cpu_end.get(k, 0.0) for k in ("decode", "encode", "fit"))
+        ff = (_cpu_seconds(f"/proc/{self.pid}/stat") - self.ff0) if self.pid else 0.0
+        return {"decode": dec, "landmarks+fit": fit, "render+bg": main, "encode": enc, "encoder_process": ff,
+                "other": max(total - dec - main - enc - fit, 0.0), "total": total}
 
 
 def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings: StreamSettings | None = None,
@@ -61,193 +373,9 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
     -------
     StreamSummary
     """
-    settings = settings or editor.settings
-    qsize = max(1, int(settings.queue_size))
-    q_in: queue.Queue = queue.Queue(maxsize=qsize)
-    q_out: queue.Queue = queue.Queue(maxsize=qsize)
-    q_mid: queue.Queue = queue.Queue(maxsize=2)
-    summary = StreamSummary()
-    times = {k: _Reservoir() for k in (*STEPS, "pipeline", "decode", "encode")}
-    lock = threading.Lock()
-    state = {"in": 0, "dropped": 0, "out": 0, "error": None, "t_warm": None, "n_warm": 0, "t_last": None}
-    tids = {"render": threading.get_native_id()}
-    cpu_end = {}
-    stop = threading.Event()
+    return StreamRunner(source, editor, sink, settings=settings, report=report, warmup=warmup, on_frame=on_frame,
+                        overlap=overlap).run()
 
-    def reader():
-        tids["decode"] = threading.get_native_id()
-        try:
-            while not stop.is_set():
-                t0 = time.perf_counter()
-                frame = source.read()
-                dt = time.perf_counter() - t0 - getattr(source, "last_wait", 0.0)  # pacing is not decoding
-                if frame is None:
-                    break
-                with lock:
-                    state["in"] += 1
-                    if state["in"] > warmup:
-                        times["decode"].add(1000 * dt)
-                if source.live:
-                    while True:
-                        try:
-                            q_in.put_nowait(frame)
-                            break
-                        except queue.Full:
-                            try:
-                                q_in.get_nowait()  # the oldest frame goes: lower latency than dropping the newest
-                                with lock:
-                                    state["dropped"] += 1
-                            except queue.Empty:
-                                pass
-                else:
-                    while not stop.is_set():
-                        try:
-                            q_in.put(frame, timeout=0.1)
-                            break
-                        except queue.Full:
-                            continue
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
-            state["error"] = state["error"] or exc
-        finally:
-            cpu_end["decode"] = time.thread_time()
-            q_in.put(_END)  # never dropped: the pipeline drains the queue
-
-    def analyser():
-        tids["fit"] = threading.get_native_id()
-        try:
-            while True:
-                item = q_in.get()
-                if item is _END:
-                    break
-                if state["error"] is None and not stop.is_set():
-                    q_mid.put(editor.analyse(item))
-        except BaseException as exc:  # noqa: BLE001
-            state["error"] = state["error"] or exc
-            stop.set()
-            while q_in.get() is not _END:  # let the reader finish
-                pass
-        finally:
-            cpu_end["fit"] = time.thread_time()
-            q_mid.put(_END)
-
-    def writer():
-        tids["encode"] = threading.get_native_id()
-        try:
-            while True:
-                item = q_out.get()
-                if item is _END:
-                    break
-                if sink is not None and state["error"] is None:
-                    t0 = time.perf_counter()
-                    sink.write(item)
-                    dt = time.perf_counter() - t0
-                else:
-                    dt = 0.0
-                with lock:
-                    state["out"] += 1
-                    n = state["out"]
-                    now = time.perf_counter()
-                    state["t_last"] = now
-                    if n == warmup:
-                        state["t_warm"], state["n_warm"] = now, n
-                    if n > warmup:
-                        times["encode"].add(1000 * dt)
-        except BaseException as exc:  # noqa: BLE001
-            state["error"] = state["error"] or exc
-            stop.set()
-            while q_out.get() is not _END:  # unblock the pipeline
-                pass
-        finally:
-            cpu_end["encode"] = time.thread_time()
-
-    proc = getattr(sink, "_proc", None)  # VideoEncoder's ffmpeg process, for the CPU split
-    pid = getattr(proc, "pid", None)
-    t_start = time.perf_counter()
-    cpu0 = _cpu_seconds("/proc/self/stat")
-    ff0 = _cpu_seconds(f"/proc/{pid}/stat") if pid else 0.0
-    main_cpu0 = time.thread_time()
-    threads = [threading.Thread(target=reader, name="workbench-decode", daemon=True),
-               threading.Thread(target=writer, name="workbench-encode", daemon=True)]
-    if overlap:
-        threads.append(threading.Thread(target=analyser, name="workbench-fit", daemon=True))
-    q_work = q_mid if overlap else q_in
-    for t in threads:
-        t.start()
-    last_report = t_start
-    last_out = 0
-    summary.rss_mb.append((0.0, rss_mb()))
-    index = 0
-    try:
-        while True:
-            item = q_work.get()
-            if item is _END or state["error"] is not None:
-                break
-            res = editor.compose(item) if overlap else editor.process(item)
-            dt = sum(res.ms.values())
-            index += 1
-            if res.face:
-                summary.edited += 1
-            else:
-                summary.passed_through += 1
-                summary.low_confidence += res.reason.startswith("landmark confidence")
-            if index > warmup:
-                for k, v in res.ms.items():
-                    times[k].add(v)
-                times["pipeline"].add(dt)
-            if on_frame is not None:
-                on_frame(index - 1, res)
-            q_out.put(res.image)
-            now = time.perf_counter()
-            if settings.report_every and report is not None and now - last_report >= settings.report_every:
-                with lock:
-                    out = state["out"]
-                fps = (out - last_out) / (now - last_report)
-                last_out, last_report = out, now
-                summary.rss_mb.append((now - t_start, rss_mb()))
-                report(_line(now - t_start, fps, state, times, q_in.qsize(), qsize, summary.rss_mb[-1][1],
-                             tids, pid))
-    except BaseException:
-        stop.set()
-        raise
-    finally:
-        stop.set()
-        # Drain so that the reader (and the analyser) can post their end markers, then end the writer.
-        while threads[0].is_alive() or (overlap and threads[2].is_alive()):
-            for q in ((q_in, q_mid) if overlap else (q_in,)):
-                try:
-                    q.get(timeout=0.02)
-                except queue.Empty:
-                    pass
-        q_out.put(_END)
-        for t in threads:
-            t.join()
-        source.close()
-        editor.close()
-    if state["error"] is not None:
-        raise state["error"]
-    t_end = time.perf_counter()
-    summary.frames_in, summary.dropped, summary.frames_out = state["in"], state["dropped"], state["out"]
-    summary.seconds = (state["t_last"] or t_end) - t_start
-    if state["t_warm"] is not None and state["out"] > state["n_warm"]:
-        summary.fps = (state["out"] - state["n_warm"]) / max(state["t_last"] - state["t_warm"], 1e-9)
-    else:
-        summary.fps = state["out"] / max(summary.seconds, 1e-9)
-    for k, r in times.items():
-        if r.values:
-            v = np.fromiter(r.values, float)
-            summary.ms[k] = float(np.median(v))
-            summary.ms_p90[k] = float(np.percentile(v, 90))
-    total = _cpu_seconds("/proc/self/stat") - cpu0
-    main = time.thread_time() - main_cpu0
-    dec, enc, fit = cpu_end.get("decode", 0.0), cpu_end.get("encode", 0.0), cpu_end.get("fit", 0.0)
-    summary.cpu = {"decode": dec, "landmarks+fit": fit, "render+bg": main, "encode": enc,
-                   "encoder_process": (_cpu_seconds(f"/proc/{pid}/stat") - ff0) if pid else 0.0,
-                   "other": max(total - dec - main - enc - fit, 0.0), "total": total}
-    summary.rss_mb.append((t_end - t_start, rss_mb()))
-    summary.peak_rss_mb = peak_rss_mb()
-    if report is not None:
-        report(final_report(summary))
-    return summary
 
 def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings = StreamSettings(),
                 realtime: bool = False, preview: bool = False, max_frames: int | None = None, model=None,
