@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from workbench.core.camera import project
 from workbench.core.errors import InputFileError
 from workbench.fitting.performance import LOW_CONFIDENCE
 
@@ -190,7 +191,8 @@ class StreamEditor:
         return V @ R.T + t, Vh @ R.T + t
 
     def _project(self, X: np.ndarray) -> np.ndarray:
-        return self.focal * X[:, :2] / X[:, 2:3] + self.c
+        """Pixel coordinates (N, 2) of camera-space points ``X`` (N, 3) (mm) with the stream's camera."""
+        return project(X, self.focal, self.c)
 
     def _add_to_mean(self, frame: np.ndarray, X: np.ndarray):
         """Fold one frame into the running mean isomap; a renderer using the new mean (worker thread)."""
