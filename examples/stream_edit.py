@@ -22,7 +22,8 @@ import numpy as np
 from _common import d18_performance, demo_identity_edit, example_args, wrote
 from workbench.core.paths import shared_dir
 from workbench.model.sfm import load_model
-from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+from workbench.stream.editor import StreamEditor, StreamSettings
+from workbench.stream.runner import run_stream
 from workbench.stream.sources import FileStream
 from workbench.video.encode import VideoEncoder
 

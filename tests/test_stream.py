@@ -17,7 +17,7 @@ D13 = DATA / "videos" / "liveportrait_d13.mp4"
 def d18_edit(model, d18_fit, tmp_path_factory):
     """The demo strokes on d18 frame 40, mapped and transferred (what `workbench edit --strokes` does); saved."""
     from workbench.core.paths import demo_strokes
-    from workbench.stream.pipeline import edit_from_strokes
+    from workbench.stream.editor import edit_from_strokes
 
     edit = edit_from_strokes(d18_fit[0].performance, demo_strokes(), model)
     path = tmp_path_factory.mktemp("stream") / "d18.identity_edit.npz"
@@ -39,7 +39,8 @@ def _frames(path, n):
 
 def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
     """Every frame comes out, the edit shows in the face and nowhere else, a no-edit stream reproduces the input."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
     from workbench.video.io import open_frames
@@ -86,7 +87,8 @@ def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
 
 
 def test_live_source_faster_than_pipeline_drops_and_counts(model, d18_edit):
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import ArrayStream
 
     edit, _ = d18_edit
@@ -115,7 +117,9 @@ def test_live_source_faster_than_pipeline_drops_and_counts(model, d18_edit):
 
 def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):
     """Resident memory after N frames and after 2N frames of a looped real source, encoded to H.264."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, rss_mb, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.process_stats import rss_mb
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
 
@@ -141,7 +145,8 @@ def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):
 def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
     from workbench.cli import main
     from workbench.core.errors import InputFileError
-    from workbench.stream.pipeline import StreamEditor, stream_edit
+    from workbench.stream.editor import StreamEditor
+    from workbench.stream.runner import stream_edit
     from workbench.stream.sources import CameraStream
     from workbench.video.io import open_frames
 
@@ -166,7 +171,7 @@ def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
 
 def test_a_covered_face_passes_through_the_stream_unedited(model, d18_edit):
     """d18 with the lower half of the face covered on frames 20-22: those frames come out as they went in."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings
+    from workbench.stream.editor import StreamEditor, StreamSettings
 
     edit, _ = d18_edit
     frames = _frames(D18, 30)

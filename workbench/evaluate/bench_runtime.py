@@ -6,8 +6,8 @@ bigger mouth, raised brow, wider jaw) and transfers it, as a user would
 before streaming. Then, at 360p, 480p, 720p and 1080p (the first frames
 scaled to each height and padded to 16:9, :func:`bench_render.scaled_frame`):
 
-* **the per-frame pipeline as it streams** (:class:`workbench.stream.pipeline.StreamEditor`
-  run by :func:`workbench.stream.pipeline.run_stream`, frames from memory, no
+* **the per-frame pipeline as it streams** (:class:`workbench.stream.editor.StreamEditor`
+  run by :func:`workbench.stream.runner.run_stream`, frames from memory, no
   output), ``--repeats`` times, without and with the background warp, in
   steady state (the mean isomap's refinements on a worker thread in a
   stream's first minutes left out): per-step medians of *model fitting*
@@ -98,7 +98,8 @@ def _spread(values) -> dict:
 def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> dict:
     """Stream the scaled frames through the per-frame pipeline, without and with the background warp."""
     from workbench.model.landmarks import normalised_error
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import ArrayStream
 
     perf, edit = v["perf"], v["edit"]
@@ -192,7 +193,8 @@ def remap_ms(frame: np.ndarray, repeats: int = 20) -> float:
 
 def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: str) -> dict:
     """H.264 in, H.264 out: the whole stream with decode and encode in their own threads."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
 
@@ -217,7 +219,7 @@ def measure(model, *, heights=HEIGHTS, videos=VIDEOS, n_frames: int = 90, repeat
     from workbench.evaluate.bench_render import speed as render_speed
     from workbench.evaluate.bench_sketch import sketch_time
     from workbench.evaluate.bench_transfer import solve_times
-    from workbench.stream.pipeline import peak_rss_mb
+    from workbench.stream.process_stats import peak_rss_mb
     from workbench.video.io import open_frames
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -437,7 +439,8 @@ def chart(doc: dict, path: Path) -> None:
 
 def long_run(model, minutes: float, out_dir: Path, log=print) -> dict:
     """Stream an M-minute 1080p H.264 video (d13 looped, scaled and padded) with the bench edit; RSS per minute."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder, ffmpeg_exe
 

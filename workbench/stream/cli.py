@@ -4,7 +4,8 @@ from __future__ import annotations
 
 
 def cmd_stream(args) -> int:
-    from workbench.stream.pipeline import StreamSettings, stream_edit
+    from workbench.stream.editor import StreamSettings
+    from workbench.stream.runner import stream_edit
 
     settings = StreamSettings(background=args.background, basis=args.basis, detector=args.detector, focal=args.focal,
                               queue_size=args.queue, report_every=args.report_every)

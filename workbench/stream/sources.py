@@ -5,7 +5,7 @@ through :meth:`FrameStream.read` (None at the end), so nothing is held beyond
 the current frame. A *live* source (a camera, a file paced at its frame rate
 with ``realtime=True``, an :class:`ArrayStream` with ``live=True``) does not
 wait for the pipeline: when the pipeline falls behind, frames are dropped at
-the queue (:func:`workbench.stream.pipeline.run_stream`) and counted.
+the queue (:func:`workbench.stream.runner.run_stream`) and counted.
 """
 
 from __future__ import annotations
