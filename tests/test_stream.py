@@ -193,3 +193,67 @@ def test_a_covered_face_passes_through_the_stream_unedited(model, d18_edit):
             assert np.array_equal(res.image, frames[t])
         elif t < 19 or t > 24:
             assert res.face and a.confidence >= 0.3, (t, a.confidence)
+
+
+def test_old_pipeline_path_gives_the_new_modules_objects():
+    """workbench.stream.pipeline (kept for compatibility) re-exports the objects of the modules it was split into."""
+    import importlib
+
+    import workbench.stream.pipeline as old
+
+    homes = {"editor": ("STEPS", "FrameAnalysis", "FrameResult", "StreamEditor", "StreamSettings", "edit_from_strokes"),
+             "runner": ("_END", "run_stream", "stream_edit"),
+             "process_stats": ("_cpu_seconds", "_proc_status_mb", "_Reservoir", "peak_rss_mb", "rss_mb"),
+             "report": ("StreamSummary", "_line", "final_report"),
+             "sinks": ("_Preview", "_Tee")}
+    for module, names in homes.items():
+        new = importlib.import_module(f"workbench.stream.{module}")
+        for name in names:
+            assert getattr(old, name) is getattr(new, name), (module, name)
+    assert sorted(old.__all__) == sorted(n for names in homes.values() for n in names)
+
+
+@pytest.mark.parametrize("overlap", [True, False])
+def test_run_stream_builds_and_runs_a_stream_runner(monkeypatch, overlap):
+    """run_stream (new and old path) is StreamRunner(...).run(): one runner per call, its summary returned."""
+    from workbench.stream import runner
+    from workbench.stream.editor import FrameResult, StreamSettings
+    from workbench.stream.pipeline import run_stream
+    from workbench.stream.report import final_report
+    from workbench.stream.sources import ArrayStream
+
+    class NoFace:  # an editor that finds no face in any frame: no model, no fit
+        settings = StreamSettings(report_every=0)
+        closed = False
+
+        def analyse(self, frame):
+            return frame
+
+        def compose(self, frame):
+            return FrameResult(frame, False, {"landmarks": 1.0}, "no face")
+
+        def process(self, frame):
+            return self.compose(self.analyse(frame))
+
+        def close(self):
+            self.closed = True
+
+    runs = []
+    real_run = runner.StreamRunner.run
+
+    def run(self):
+        runs.append(self)
+        return real_run(self)
+
+    monkeypatch.setattr(runner.StreamRunner, "run", run)
+    assert run_stream is runner.run_stream
+    frames = [np.full((4, 6, 3), i, np.uint8) for i in range(7)]
+    ed, lines, seen = NoFace(), [], []
+    s = run_stream(ArrayStream(frames, live=False), ed, None, report=lines.append, warmup=2, overlap=overlap,
+                   on_frame=lambda i, r: seen.append((i, int(r.image[0, 0, 0]))))
+    assert len(runs) == 1 and isinstance(runs[0], runner.StreamRunner) and runs[0].summary is s
+    assert runs[0].editor is ed and runs[0].overlap is overlap and ed.closed
+    assert (s.frames_in, s.frames_out, s.dropped, s.edited, s.passed_through) == (7, 7, 0, 0, 7)
+    assert seen == [(i, i) for i in range(7)]
+    assert s.ms["landmarks"] == s.ms["pipeline"] == 1.0
+    assert lines == [final_report(s)]
