@@ -257,3 +257,52 @@ def test_run_stream_builds_and_runs_a_stream_runner(monkeypatch, overlap):
     assert seen == [(i, i) for i in range(7)]
     assert s.ms["landmarks"] == s.ms["pipeline"] == 1.0
     assert lines == [final_report(s)]
+
+
+@pytest.mark.parametrize("overlap", [True, False])
+def test_an_editor_error_ends_the_stream_with_that_error(overlap):
+    """A failing fit stage raises its error from run_stream, every time: it once hung in about 3 runs of 4
+    (the fit thread and the shutdown both drained the input queue, and one of them lost the end marker)."""
+    import threading
+
+    from workbench.stream.editor import FrameResult, StreamSettings
+    from workbench.stream.runner import run_stream
+    from workbench.stream.sources import ArrayStream
+
+    class FailsOnFrame3:
+        settings = StreamSettings(report_every=0, queue_size=2)
+
+        def __init__(self):
+            self.n = 0
+
+        def analyse(self, frame):
+            self.n += 1
+            if self.n == 3:
+                raise RuntimeError("the fit failed on frame 3")
+            return frame
+
+        def compose(self, frame):
+            return FrameResult(frame, False, {"landmarks": 1.0}, "no face")
+
+        def process(self, frame):
+            return self.compose(self.analyse(frame))
+
+        def close(self):
+            pass
+
+    frames = [np.full((4, 6, 3), i, np.uint8) for i in range(40)]
+    for _ in range(12):
+        outcome = []
+
+        def go():
+            try:
+                run_stream(ArrayStream(frames, live=False), FailsOnFrame3(), None, report=lambda line: None,
+                           warmup=0, overlap=overlap)
+            except RuntimeError as exc:
+                outcome.append(str(exc))
+
+        t = threading.Thread(target=go, daemon=True)
+        t.start()
+        t.join(timeout=20)
+        assert not t.is_alive(), "run_stream hung after an editor error"
+        assert outcome == ["the fit failed on frame 3"]

@@ -234,7 +234,7 @@ class Camera:
         X = self.to_camera(V)
         if self.orthographic:
             return self.scale * X[..., :2] + self.c
-        return self.f * X[..., :2] / X[..., 2:3] + self.c
+        return project(X, self.f, self.c)
 
     @property
     def eye(self) -> np.ndarray:

@@ -35,6 +35,7 @@ import cv2
 import numba
 import numpy as np
 
+from workbench.core.camera import project
 from workbench.render.background import background_map
 from workbench.render.isomap import extract_isomap, texture_pixels, texture_raster
 from workbench.render.raster import rasterize
@@ -199,7 +200,7 @@ class FaceRenderer:
         h, w = frame.shape[:2]
         F = self.F
         c = np.asarray(c, dtype=np.float64)
-        uv_hat = f * X_hat[:, :2] / X_hat[:, 2:3] + c
+        uv_hat = project(X_hat, f, c)
         direct = self.settings.mode == "direct"
         need_maps = direct or anchors is not None
         if need_maps:
@@ -207,7 +208,7 @@ class FaceRenderer:
             # while this one rasterises the edited mesh: the numba kernels release the GIL.
             # Back faces are culled: behind the front surface they are hidden anyway, and at the outline of
             # the open face mask they would show its inside (about 0.2 % of the pixels; 12 % less raster time).
-            pending = _POOL.submit(rasterize, f * X[:, :2] / X[:, 2:3] + c, X[:, 2], F, w, h, bbox="mesh",
+            pending = _POOL.submit(rasterize, project(X, f, c), X[:, 2], F, w, h, bbox="mesh",
                                    cull_backfaces=True)
         r = rasterize(uv_hat, X_hat[:, 2], F, w, h, bbox="mesh", cull_backfaces=True)
         out = frame.copy()

@@ -353,14 +353,7 @@ def edit_from_strokes(perf, strokes, model, *, frame: int | None = None):
     frame : int, optional
         Frame the strokes were drawn on (default: the stroke file's).
     """
-    from workbench.sketch.edit import map_sketch
-    from workbench.sketch.strokes import load_sketch
-    from workbench.transfer.edit import transfer_edit
+    from workbench.sketch.edit import map_strokes
+    from workbench.transfer.edit import edit_identity
 
-    sketch = load_sketch(strokes)
-    t0 = sketch.frame if frame is None else int(frame)
-    if not 0 <= t0 < perf.n_frames or not perf.valid[t0]:
-        raise InputFileError(strokes, f"frame {t0} has no fit in the Performance")
-    sk = map_sketch(perf.landmarks[t0], sketch)
-    return transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop,
-                         meta={"sketch": str(strokes)})
+    return edit_identity(perf, map_strokes(perf, strokes, frame), model.boundary_loop, meta={"sketch": str(strokes)})

@@ -176,7 +176,10 @@ class StreamRunner:
                 if self.error is None and not self.stop.is_set():
                     self.q_mid.put(self.editor.analyse(item))
         except BaseException as exc:  # noqa: BLE001
-            self._fail(exc, drain=self.q_in)  # let the reader finish
+            # Stop, but do not drain q_in here: the shutdown drains it until the reader has ended, and a
+            # drain here could lose the reader's end marker to the shutdown's and wait for ever.
+            self._fail(exc)
+            self.stop.set()
         finally:
             self.cpu_end["fit"] = time.thread_time()
             self.q_mid.put(_END)
