@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from workbench.cli.options import detector_option
+
 
 def cmd_stream(args) -> int:
     from workbench.stream.editor import StreamSettings
@@ -35,8 +37,6 @@ def add_stream_command(sub) -> None:
     s.add_argument("--basis", default="extended", choices=("extended", "sfm"),
                    help="expression basis (the one the edit's video was fitted with)")
     s.add_argument("--max-frames", type=int, help="stop after this many input frames")
-    from workbench.cli import detector_option
-
     detector_option(s)
     s.add_argument("--preset", default="veryfast", choices=PRESETS,
                    help="libx264 preset of the output (default veryfast; ultrafast leaves more CPU to the edit)")
