@@ -29,6 +29,7 @@ from qtpy.QtWidgets import (QApplication, QCheckBox, QComboBox, QDoubleSpinBox, 
 
 from workbench.core.errors import WorkbenchError
 from workbench.gui import project as proj
+from workbench.gui.controller import ContourRequests, PlaybackClock, RefreshSchedule, SpeculativeTransfer
 from workbench.gui.frames import FrameComposer
 from workbench.gui.timeline import ConfidenceStrip
 from workbench.gui.views import ContourView, FrameView, MeshView
@@ -113,11 +114,15 @@ class MainWindow(QMainWindow):
         self._face_picker = None  # the open "choose the face" dialog, if any
         self._error_box: QMessageBox | None = None
         self._features = None
-        self._contour_pending = None  # the newest contour request while one is being extracted
-        self._contour_key = None
         self._contour_source = None  # ("edited" | "original", with expression?) of the shown lines
         self._erase = None  # (erase region, selected run points)
-        self._dirty = set()
+        # The decisions (workbench.gui.controller); the timers below only wake them up.
+        self.refresh_schedule = RefreshSchedule(MESH_INTERVAL_S)
+        self.playback = PlaybackClock()
+        self.contour_requests = ContourRequests(lambda: self.jobs.running("contours") is not None)
+        self.transfer = SpeculativeTransfer(session=lambda: self.session, start=self._start_transfer,
+                                            running=lambda: self.jobs.running("transfer") is not None,
+                                            commit=self._apply_done, error=self.show_error, status=self.status)
         self._refresh_timer = QTimer(self)
         self._refresh_timer.setSingleShot(True)
         self._refresh_timer.setInterval(0)
@@ -125,9 +130,6 @@ class MainWindow(QMainWindow):
         self._mesh_timer = QTimer(self)
         self._mesh_timer.setSingleShot(True)
         self._mesh_timer.timeout.connect(self._refresh)
-        self._last_mesh = 0.0
-        self._play_origin = (0, 0.0)  # (frame, clock) when playing started
-        self._play_pos = 0  # the last frame shown while playing, counted from the start without wrapping
         self._play_timer = QTimer(self)
         self._play_timer.timeout.connect(self._play_step)
         self._contour_timer = QTimer(self)  # contours wait until the mesh stops changing for a moment
@@ -135,10 +137,6 @@ class MainWindow(QMainWindow):
         self._contour_timer.setInterval(150)
         self._contour_timer.timeout.connect(self._request_contours)
         self.teaching = None
-        self._transfer_key = None  # (EditState, Parameters) the last transfer job was made from
-        self._transfer_result = None
-        self._transfer_again = False
-        self._apply_requested = False
         self.frame_rendered = False  # whether the frame view shows the edit rendered into the frame
         self.contour_ms = float("nan")  # time of the last contour extraction
         self._build_ui()
@@ -462,10 +460,10 @@ class MainWindow(QMainWindow):
         self.composer = FrameComposer(session)
         self._prefetch()
         self._features = None
-        self._contour_key = None
-        self._transfer_key = self._transfer_result = None
-        self._apply_requested = self._transfer_again = False
+        self.contour_requests.reset()
+        self.transfer.reset()
         perf = session.perf
+        self.playback.load(perf.n_frames, session.fps)
         self.mesh_view.build(perf.identity_vertices, perf.triangles)
         self._set_params_widgets(session.params)
         self._apply_view_settings(session.view)
@@ -669,9 +667,7 @@ class MainWindow(QMainWindow):
         self.btn_cancel.setVisible(bool(long_jobs))
         if long_jobs:
             self.btn_cancel.setText(f"Cancel {long_jobs[0].name}")
-        if self._transfer_again and not self.jobs.running("transfer"):
-            self._transfer_again = False
-            self._speculate()
+        self.transfer.jobs_changed()  # a transfer that waited for the running one may start now
         self._update_enabled()
 
     def cancel_jobs(self) -> None:
@@ -705,13 +701,13 @@ class MainWindow(QMainWindow):
                 self.teaching.refresh()
 
     # ---------------------------------------------------------------------------------------------------
-    # frames and the timeline
+    # frames and the timeline (which frame when: controller.PlaybackClock)
 
     def set_frame(self, t: int) -> None:
         s = self.session
         if s is None:
             return
-        t = int(np.clip(t, 0, s.perf.n_frames - 1))
+        t = self.playback.clip(t)
         if self.slider.value() != t:
             self.slider.setValue(t)  # comes back here through valueChanged
             return
@@ -720,8 +716,9 @@ class MainWindow(QMainWindow):
         self._mark("frame", "mesh")
 
     def step(self, k: int) -> None:
+        """Go ``k`` frames forwards (backwards if negative), stopping at the ends."""
         if self.session is not None:
-            self.set_frame(self.session.frame + k)
+            self.set_frame(self.playback.step(self.session.frame, k))
 
     def goto_frontal(self) -> None:
         if self.session is not None:
@@ -729,12 +726,11 @@ class MainWindow(QMainWindow):
 
     def _play_toggled(self, on: bool) -> None:
         if on and self.session is not None:
-            self._play_origin = (self.session.frame, time.monotonic())
-            self._play_pos = self.session.frame
-            # ticks at twice the frame rate, so clock jitter does not skip frames
-            self._play_timer.start(max(1, int(500.0 / self.session.fps)))
+            self.playback.play(self.session.frame)
+            self._play_timer.start(self.playback.tick_ms)
             self.btn_play.setText("Pause")
         else:
+            self.playback.pause()
             self._play_timer.stop()
             self.btn_play.setText("Play")
 
@@ -742,21 +738,15 @@ class MainWindow(QMainWindow):
         self.btn_play.setChecked(False)
 
     def _play_step(self) -> None:
-        # The frame follows the clock, so playback keeps the video's speed (skipping frames on a
-        # machine too slow to show them all) instead of slowing down.
-        s = self.session
-        if s is not None:
-            t0, start = self._play_origin
-            t = t0 + int((time.monotonic() - start) * s.fps)  # frames since the start, not wrapped
-            if t > self._play_pos:
-                self._play_pos = t
-                self.set_frame(t % s.perf.n_frames)
+        t = self.playback.frame_due()
+        if t is not None:
+            self.set_frame(t)
 
     # ---------------------------------------------------------------------------------------------------
-    # refresh (coalesced)
+    # refresh (coalesced: controller.RefreshSchedule)
 
     def _mark(self, *what) -> None:
-        self._dirty.update(("frame", "mesh", "strokes") if "all" in what else what)
+        self.refresh_schedule.mark(*what)
         if not self._refresh_timer.isActive():
             self._refresh_timer.start()
 
@@ -770,21 +760,20 @@ class MainWindow(QMainWindow):
         s = self.session
         if s is None:
             return
-        dirty, self._dirty = self._dirty, set()
+        dirty = self.refresh_schedule.take()
         t = s.frame
         if "strokes" in dirty:
             self._update_strokes()
-            self._speculate()
+            self.transfer.speculate()
         if "frame" in dirty or "strokes" in dirty:
             self._update_frame_view(t)
         if "mesh" in dirty:
-            wait = self._last_mesh + MESH_INTERVAL_S - time.monotonic()
-            if wait > 0 and not force:
-                self._dirty.add("mesh")
-                self._mesh_timer.start(int(1000 * wait) + 1)
+            wait_ms = self.refresh_schedule.mesh_wait_ms(force)
+            if wait_ms is not None:
+                self._mesh_timer.start(wait_ms)
             else:
                 self._update_mesh_view(t)
-                self._last_mesh = time.monotonic()
+                self.refresh_schedule.mesh_shown()
         self.lbl_frame.setText(f"frame {t} / {s.perf.n_frames - 1}   fit: {s.frame_status(t)}")
         self._update_enabled()
 
@@ -856,7 +845,7 @@ class MainWindow(QMainWindow):
         self._schedule_contours()
 
     # ---------------------------------------------------------------------------------------------------
-    # contours
+    # contours (one extraction at a time: controller.ContourRequests)
 
     def _schedule_contours(self) -> None:
         if self.session is not None:
@@ -877,25 +866,19 @@ class MainWindow(QMainWindow):
         V, source = self._contour_mesh()
         key = (source, s.frame if source[1] else -1, id(s.edit), w, h, tuple(np.round(cam.R, 9).ravel()),
                tuple(np.round(cam.t, 6)), cam.f)
-        if key == self._contour_key:
+        if not self.contour_requests.request(key):
             return
-        if self.jobs.running("contours"):
-            self._contour_pending = True
-            return
-        self._contour_pending = None
         if self._features is None:
             from workbench.contours.extract import landmark_feature_chains
 
             self._features = landmark_feature_chains(s.model)
-        self._contour_key = key
         job = Job("contours", contour_lines, np.array(V), s.perf.triangles, cam, self._features)
         self.jobs.start(job, on_done=self._for_session(lambda r, src=source: self._contours_done(r, src)),
                         on_error=self._contours_failed)
 
     def _contours_failed(self, message: str) -> None:
         self.status(f"contours: {message.splitlines()[0]}")
-        if self._contour_pending:
-            self._contour_pending = None
+        if self.contour_requests.finished():
             self._request_contours()
 
     def _contours_done(self, result, source) -> None:
@@ -906,8 +889,7 @@ class MainWindow(QMainWindow):
             self._erase = None
             self.contour_view.clear_refinement()
         self.contour_ms = 1000 * seconds
-        if self._contour_pending:
-            self._contour_pending = None
+        if self.contour_requests.finished():
             self._request_contours()
 
     # ---------------------------------------------------------------------------------------------------
@@ -929,74 +911,18 @@ class MainWindow(QMainWindow):
             self.session.clear_strokes()
             self._mark("strokes", "frame")
 
-    # The transfer is started as soon as the mapped strokes (or the parameters) change, so that
-    # Apply usually finds its result ready: the factorisation alone takes most of a second.
+    # The transfer starts as soon as the mapped strokes (or the parameters) change, so that Apply
+    # usually finds its result ready: when to start, keep or drop it is controller.SpeculativeTransfer's.
 
-    def _transfer_is_for_now(self) -> bool:
-        s, key = self.session, self._transfer_key
-        return s is not None and key is not None and key[0] is s.state and key[1] == s.params
-
-    def _speculate(self) -> None:
-        """Start the transfer of the current mapping in the background (nothing is committed)."""
-        s = self.session
-        if s is None or s.mapping is None or not s.mapping.edited.any() or s.is_applied:
-            self._apply_requested = False
-            return
-        if self._transfer_is_for_now():
-            return
-        if self.jobs.running("transfer"):
-            self._transfer_again = True  # after the running one
-            return
-        self._start_transfer()
-
-    def _start_transfer(self) -> None:
-        s = self.session
-        inputs = s.apply_inputs()
-        key = (s.state, s.params)
-        self._transfer_key, self._transfer_result = key, None
+    def _start_transfer(self, key: tuple, inputs: dict) -> None:
         self.jobs.start(Job("transfer", proj.compute_apply, **inputs),
-                        on_done=self._for_session(lambda edit, key=key: self._transfer_done(key, edit)),
-                        on_error=self._for_session(lambda msg, key=key: self._transfer_failed(key, msg)))
-
-    def _transfer_done(self, key, edit) -> None:
-        if key is self._transfer_key:
-            self._transfer_result = edit
-        if self._apply_requested and self._transfer_is_for_now():
-            self._apply_requested = False
-            self._apply_done(edit, key[1])
-        elif self._apply_requested:
-            self._transfer_again = True  # for the current state, once this job is gone (_jobs_changed)
-
-    def _transfer_failed(self, key, message: str) -> None:
-        if key is self._transfer_key:
-            self._transfer_key = None  # Apply tries again, and shows the error then
-        if self._apply_requested:
-            self._apply_requested = False
-            self.show_error("Apply failed", message)
-        else:
-            self.status(f"transfer: {message.splitlines()[0]}")
+                        on_done=self._for_session(lambda edit: self.transfer.done(key, edit)),
+                        on_error=self._for_session(lambda msg: self.transfer.failed(key, msg)))
 
     def apply(self) -> None:
         """Commit the transfer of the mapped sketch (computed in a worker); the middle view updates."""
-        s = self.session
-        if s is None:
-            return
-        try:
-            s.apply_inputs()
-        except WorkbenchError as exc:
-            self.show_error("Apply", str(exc))
-            return
-        if s.is_applied:
-            self.status("already applied: draw, load or clear strokes, or change a parameter first")
-            return
-        if self._transfer_is_for_now() and self._transfer_result is not None:
-            self._apply_done(self._transfer_result, self._transfer_key[1])
-            return
-        self._apply_requested = True
-        self.status("transferring the sketch to the identity...")
-        if not self._transfer_is_for_now():
-            self._speculate()
-        self._update_enabled()
+        if self.transfer.apply():  # now waiting for the transfer: Apply is disabled meanwhile
+            self._update_enabled()
 
     def _apply_done(self, edit, params: proj.Parameters) -> None:
         s = self.session
@@ -1219,7 +1145,7 @@ class MainWindow(QMainWindow):
         while time.monotonic() < end:
             app.processEvents()
             if not self.jobs.busy and not self._refresh_timer.isActive() and not self._contour_timer.isActive() \
-                    and not self._dirty:
+                    and not self.refresh_schedule.dirty:
                 return True
             time.sleep(0.01)
         return False
@@ -1261,7 +1187,7 @@ class MainWindow(QMainWindow):
         for b in (self.btn_frontal, self.btn_clear, self.btn_play):
             b.setEnabled(has)
         self.btn_apply.setEnabled(has and s.mapping is not None and bool(s.mapping.edited.any())
-                                  and not self._apply_requested and not s.is_applied)
+                                  and not self.transfer.apply_requested and not s.is_applied)
         self.btn_undo.setEnabled(has and bool(s.undo_stack))
         self.btn_redo.setEnabled(has and bool(s.redo_stack))
         self.btn_render.setEnabled(has and not self.jobs.running("render"))
