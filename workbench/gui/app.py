@@ -8,7 +8,7 @@ the status bar with a progress bar and a cancel button for the running job.
 
 Threads: fitting, transfer, refinement, the mean isomap, contour extraction
 and video rendering run in :mod:`workbench.gui.workers` jobs (library code
-only); everything that touches Qt or VTK happens here, on the GUI thread.
+only, :mod:`workbench.gui.job_functions`); everything that touches Qt or VTK happens here, on the GUI thread.
 A frame change only marks the window dirty: one zero-delay timer then
 updates the views once, so a fast slider drag shows the latest frame instead
 of queueing every one it passed.
@@ -31,6 +31,7 @@ from workbench.core.errors import WorkbenchError
 from workbench.gui import project as proj
 from workbench.gui.controller import ContourRequests, PlaybackClock, RefreshSchedule, SpeculativeTransfer
 from workbench.gui.frames import FrameComposer
+from workbench.gui.job_functions import anchor_tracks, contour_lines, fit_video, render_edit
 from workbench.gui.timeline import ConfidenceStrip
 from workbench.gui.views import ContourView, FrameView, MeshView
 from workbench.gui.workers import Job, JobRunner
@@ -41,60 +42,6 @@ MESH_MODES = ("original", "edited", "both")
 #: software-OpenGL render would otherwise halve the frame view's rate on a small machine.
 MESH_INTERVAL_S = 0.1
 VIDEO_FILTER = "Videos and projects (*.mp4 *.avi *.mov *.mkv *.webm *.wbproj *.png *.jpg);;All files (*)"
-
-
-# -- job functions (worker threads: library calls only) ---------------------------------------------------
-
-
-def fit_video(video, output, *, progress, face="largest") -> Path:
-    """Fit ``video`` (as ``workbench fit --face FACE``) and save the Performance to ``output``."""
-    from workbench.fitting.pipeline import fit_file
-    from workbench.video.io import open_frames
-
-    n = open_frames(video).frame_count
-    progress(0, 2 * n, "tracking landmarks")
-    result, _ = fit_file(video, face=face, on_frame=lambda: progress(text="tracking landmarks"),
-                         on_fit=lambda k: progress(n + k, 2 * n, "fitting"))
-    result.performance.save(output)
-    return Path(output)
-
-
-def render_edit(video, perf, output, edit, params, texcoords, *, progress):
-    """Render the edited video (as ``workbench render``); returns the output path and the summary."""
-    from workbench.render.compose import RenderSettings
-    from workbench.render.pipeline import render_video
-    from workbench.video.io import open_frames
-
-    progress(0, perf.n_frames, "rendering")
-    summary = render_video(open_frames(video), perf, output, texcoords=texcoords, edit=edit,
-                           settings=RenderSettings(mode=params.mode), background=params.background,
-                           progress=lambda: progress(text="rendering"))
-    return Path(output), summary
-
-
-def contour_lines(V, F, camera, features):
-    """The contour lines of one mesh and camera (:func:`workbench.contours.extract.extract_contours`)."""
-    from workbench.contours.extract import extract_contours
-
-    t0 = time.perf_counter()
-    lines = extract_contours(V, F, camera, features=features)
-    return lines, camera, time.perf_counter() - t0
-
-
-def anchor_tracks(video, perf, first_frame, start, stop, *, progress) -> list:
-    """Background control points tracked over frames start..stop-1 (their positions per frame)."""
-    from workbench.render.background import VideoAnchors
-    from workbench.video.io import open_frames
-
-    src = open_frames(video)
-    anchors, tracks = VideoAnchors(), {}
-    for i, frame in src.frames(first_frame + start, first_frame + stop):
-        t = i - first_frame
-        progress(t - start + 1, stop - start, "tracking background points")
-        pts = anchors.update(frame, perf.project(perf.camera_vertices(t)) if perf.valid[t] else None)
-        for k, p in zip(anchors.tracker.ids.tolist(), pts):
-            tracks.setdefault(k, []).append(p)
-    return [np.array(v) for v in tracks.values()]
 
 
 class MainWindow(QMainWindow):
