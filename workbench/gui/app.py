@@ -22,18 +22,17 @@ from pathlib import Path
 
 import numpy as np
 from qtpy.QtCore import Qt, QTimer, QUrl, Signal
-from qtpy.QtGui import QAction, QDesktopServices, QKeySequence
-from qtpy.QtWidgets import (QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFrame,
-                            QGridLayout, QGroupBox, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar,
-                            QPushButton, QSlider, QSplitter, QToolButton, QVBoxLayout, QWidget)
+from qtpy.QtGui import QDesktopServices
+from qtpy.QtWidgets import (QApplication, QComboBox, QDoubleSpinBox, QFileDialog, QGridLayout, QGroupBox,
+                            QHBoxLayout, QLabel, QMainWindow, QMessageBox, QToolButton, QWidget)
 
 from workbench.core.errors import WorkbenchError
 from workbench.gui import project as proj
 from workbench.gui.controller import ContourRequests, PlaybackClock, RefreshSchedule, SpeculativeTransfer
 from workbench.gui.frames import FrameComposer
 from workbench.gui.job_functions import anchor_tracks, contour_lines, fit_video, render_edit
-from workbench.gui.timeline import ConfidenceStrip
-from workbench.gui.views import ContourView, FrameView, MeshView
+from workbench.gui.window_layout import WindowLayout
+from workbench.gui.window_menus import WindowMenus
 from workbench.gui.workers import Job, JobRunner
 
 CONTOUR_KINDS = ("silhouette", "occluding", "suggestive", "boundary", "feature")
@@ -44,7 +43,7 @@ MESH_INTERVAL_S = 0.1
 VIDEO_FILTER = "Videos and projects (*.mp4 *.avi *.mov *.mkv *.webm *.wbproj *.png *.jpg);;All files (*)"
 
 
-class MainWindow(QMainWindow):
+class MainWindow(WindowLayout, WindowMenus, QMainWindow):
     """The workbench window (see the module docstring). ``open_path`` loads a video or a project."""
 
     sessionChanged = Signal()
@@ -91,142 +90,7 @@ class MainWindow(QMainWindow):
         self._update_enabled()
 
     # ---------------------------------------------------------------------------------------------------
-    # layout
-
-    def _header(self, title: str, *widgets) -> QWidget:
-        w = QWidget()
-        lay = QHBoxLayout(w)
-        lay.setContentsMargins(2, 0, 2, 0)
-        label = QLabel(f"<b>{title}</b>")
-        lay.addWidget(label)
-        lay.addStretch(1)
-        for x in widgets:
-            lay.addWidget(x)
-        return w
-
-    def _check(self, text: str, checked: bool, slot, tip: str = "") -> QCheckBox:
-        c = QCheckBox(text)
-        c.setChecked(checked)
-        c.setToolTip(tip)
-        c.toggled.connect(slot)
-        return c
-
-    def _build_ui(self) -> None:
-        central = QWidget()
-        outer = QVBoxLayout(central)
-        outer.setContentsMargins(4, 4, 4, 4)
-        self.setCentralWidget(central)
-
-        # -- the three views
-        self.frame_view = FrameView()
-        self.frame_view.strokeDrawn.connect(self._stroke_drawn)
-        self.frame_view.resized.connect(lambda: self._mark("frame"))  # the preview is made at the view's size
-        self.chk_landmarks = self._check("Landmarks", True, self._overlay_toggled, "detected landmarks (L)")
-        self.chk_wireframe = self._check("Wireframe", True, self._overlay_toggled, "fitted mesh wireframe (W)")
-        self.chk_strokes = self._check("Strokes", True, self._overlay_toggled, "strokes, coloured by group (S)")
-        self.chk_edit = self._check("Edit", True, self._overlay_toggled,
-                                    "show the edited frame, rendered on the fly (E)")
-        left = self._panel(self._header("Frame", self.chk_landmarks, self.chk_wireframe, self.chk_strokes,
-                                        self.chk_edit), self.frame_view)
-
-        self.mesh_view = MeshView()
-        self.mesh_view.cameraChanged.connect(self._schedule_contours)
-        self.cmb_mesh = QComboBox()
-        self.cmb_mesh.addItems(MESH_MODES)
-        self.cmb_mesh.setCurrentText("edited")
-        self.cmb_mesh.setToolTip("original, edited, or both with a displacement-magnitude colour map (1, 2, 3)")
-        self.cmb_mesh.currentTextChanged.connect(self._mesh_mode_changed)
-        self.chk_expr = self._check("Expression", True, self._mesh_toggled,
-                                    "the frame's expression (off: the neutral identity) (X)")
-        self.chk_mesh_lm = self._check("Landmarks", True, self._mesh_toggled, "landmark vertices as points")
-        middle = self._panel(self._header("Mesh", self.cmb_mesh, self.chk_expr, self.chk_mesh_lm), self.mesh_view)
-
-        self.contour_view = ContourView()
-        self.contour_view.eraseDrawn.connect(self._erase_drawn)
-        self.contour_view.resized.connect(self._schedule_contours)
-        self.contour_view.redrawDrawn.connect(lambda pts: self._update_enabled())
-        self.kind_checks = {}
-        for k in CONTOUR_KINDS:
-            self.kind_checks[k] = self._check(k[:4], True, self._kinds_toggled, f"{k} lines")
-        right = self._panel(self._header("Contours", *self.kind_checks.values()), self.contour_view,
-                            self._refine_bar())
-
-        self.splitter = QSplitter(Qt.Orientation.Horizontal)
-        for w in (left, middle, right):
-            self.splitter.addWidget(w)
-        self.splitter.setSizes([1, 1, 1])
-        outer.addWidget(self.splitter, 1)
-
-        # -- timeline
-        tl = QHBoxLayout()
-        self.btn_play = QPushButton("Play")
-        self.btn_play.setCheckable(True)
-        self.btn_play.setToolTip("play / pause at the video's fps (Space)")
-        self.btn_play.toggled.connect(self._play_toggled)
-        self.slider = QSlider(Qt.Orientation.Horizontal)
-        self.slider.setMinimum(0)
-        self.slider.valueChanged.connect(self.set_frame)
-        self.confidence_strip = ConfidenceStrip()
-        self.confidence_strip.frameClicked.connect(self.set_frame)
-        track = QVBoxLayout()
-        track.setSpacing(1)
-        track.addWidget(self.slider)
-        track.addWidget(self.confidence_strip)
-        self.lbl_frame = QLabel("-")
-        self.lbl_frame.setMinimumWidth(260)
-        tl.addWidget(self.btn_play)
-        tl.addLayout(track, 1)
-        tl.addWidget(self.lbl_frame)
-        outer.addLayout(tl)
-
-        # -- workflow buttons, parameters
-        bottom = QHBoxLayout()
-        flow = QGroupBox("Workflow")
-        g = QGridLayout(flow)
-        self.btn_open = self._button("Open...", self.open_dialog, "open a video or a project (Ctrl+O)")
-        self.btn_fit = self._button("Fit", self.start_fit, "fit the face model to every frame (worker thread)")
-        self.btn_frontal = self._button("Most frontal frame", self.goto_frontal, "jump to the most frontal frame (F)")
-        self.btn_clear = self._button("Clear strokes", self.clear_strokes, "remove the strokes (undoable)")
-        self.btn_apply = self._button("Apply", self.apply, "transfer the sketch to the identity (Ctrl+Return)")
-        self.btn_render = self._button("Render video...", self.render_dialog, "render the edited video (worker)")
-        self.btn_result = self._button("Open result", self.open_result, "open the rendered video")
-        self.btn_undo = self._button("Undo", self.undo, "undo (Ctrl+Z)")
-        self.btn_redo = self._button("Redo", self.redo, "redo (Ctrl+Shift+Z)")
-        for i, b in enumerate((self.btn_open, self.btn_fit, self.btn_frontal, self.btn_clear, self.btn_apply,
-                               self.btn_undo, self.btn_redo, self.btn_render, self.btn_result)):
-            g.addWidget(b, i // 5, i % 5)
-        bottom.addWidget(flow)
-        bottom.addWidget(self._params_panel(), 1)
-        outer.addLayout(bottom)
-
-        # -- status bar: message, progress of the running job, cancel
-        self.progress = QProgressBar()
-        self.progress.setMaximumWidth(260)
-        self.progress.setVisible(False)
-        self.btn_cancel = QPushButton("Cancel")
-        self.btn_cancel.setVisible(False)
-        self.btn_cancel.clicked.connect(self.cancel_jobs)
-        self.statusBar().addPermanentWidget(self.progress)
-        self.statusBar().addPermanentWidget(self.btn_cancel)
-        self.resize(1500, 820)
-
-    @staticmethod
-    def _panel(header: QWidget, view: QWidget, footer: QWidget | None = None) -> QWidget:
-        w = QFrame()
-        w.setFrameShape(QFrame.Shape.StyledPanel)
-        lay = QVBoxLayout(w)
-        lay.setContentsMargins(2, 2, 2, 2)
-        lay.addWidget(header)
-        lay.addWidget(view, 1)
-        if footer is not None:
-            lay.addWidget(footer)
-        return w
-
-    def _button(self, text, slot, tip="") -> QPushButton:
-        b = QPushButton(text)
-        b.setToolTip(tip)
-        b.clicked.connect(slot)
-        return b
+    # the refinement bar and the parameter panel (the other widgets: window_layout.py)
 
     def _refine_bar(self) -> QWidget:
         w = QWidget()
@@ -292,76 +156,6 @@ class MainWindow(QMainWindow):
             grid.addWidget(QLabel(label), i // 4, 2 * (i % 4))
             grid.addWidget(w, i // 4, 2 * (i % 4) + 1)
         return box
-
-    def _build_menus(self) -> None:
-        mb = self.menuBar()
-
-        def act(menu, text, slot, shortcut=None, checkable=False, checked=False):
-            a = QAction(text, self)
-            if shortcut:
-                a.setShortcut(QKeySequence(shortcut))
-            a.setCheckable(checkable)
-            if checkable:
-                a.setChecked(checked)
-                a.toggled.connect(slot)
-            else:
-                a.triggered.connect(slot)
-            menu.addAction(a)
-            return a
-
-        f = mb.addMenu("&File")
-        act(f, "&Open video or project...", self.open_dialog, "Ctrl+O")
-        act(f, "&Save project", self.save_project, "Ctrl+S")
-        act(f, "Save project &as...", self.save_project_as, "Ctrl+Shift+S")
-        f.addSeparator()
-        act(f, "Load strokes...", self.load_strokes_dialog)
-        act(f, "Save strokes...", self.save_strokes_dialog)
-        f.addSeparator()
-        act(f, "&Render video...", self.render_dialog, "Ctrl+R")
-        act(f, "Open rendered result", self.open_result)
-        act(f, "Save screenshot...", self.screenshot_dialog)
-        f.addSeparator()
-        act(f, "&Quit", self.close, "Ctrl+Q")
-
-        e = mb.addMenu("&Edit")
-        act(e, "&Undo", self.undo, QKeySequence.StandardKey.Undo)
-        act(e, "&Redo", self.redo, "Ctrl+Shift+Z")
-        act(e, "Apply sketch", self.apply, "Ctrl+Return")
-        act(e, "Clear strokes", self.clear_strokes)
-        act(e, "Fit video", self.start_fit)
-        act(e, "Cancel running job", self.cancel_jobs, "Esc")
-
-        v = mb.addMenu("&View")
-        for key, chk in (("L", self.chk_landmarks), ("W", self.chk_wireframe), ("S", self.chk_strokes),
-                         ("E", self.chk_edit), ("X", self.chk_expr)):
-            act(v, f"Toggle {chk.text().lower()}", chk.toggle, key)
-        for i, m in enumerate(MESH_MODES):
-            act(v, f"Mesh: {m}", lambda _=False, m=m: self.cmb_mesh.setCurrentText(m), str(i + 1))
-        act(v, "Most frontal frame", self.goto_frontal, "F")
-        act(v, "Reset mesh camera", self.reset_camera, "R")
-        act(v, "Play / pause", self.btn_play.toggle, "Space")
-        act(v, "Next frame", lambda: self.step(1), "Right")
-        act(v, "Previous frame", lambda: self.step(-1), "Left")
-
-        t = mb.addMenu("&Teaching")
-        self.act_residuals = act(t, "D_t residual vectors (x4)", self._residuals_toggled, "D", checkable=True)
-        act(t, "HMM emissions and Viterbi path", lambda: self._teaching().show_hmm())
-        act(t, "Displacement heat map", lambda: self.cmb_mesh.setCurrentText("both"))
-        act(t, "Isomaps: frame, mean, hole mask", self._show_isomaps)
-        self.act_tracks = act(t, "Background control points and flow tracks", self._tracks_toggled,
-                              checkable=True)
-        act(t, "Expression coefficients over time", lambda: self._teaching().show_expressions())
-
-    def _show_isomaps(self) -> None:
-        self._ensure_mean_isomap(force=True)
-        self._teaching().show_isomaps()
-
-    def _teaching(self):
-        from workbench.gui.teaching import TeachingViews
-
-        if self.teaching is None:
-            self.teaching = TeachingViews(self)
-        return self.teaching
 
     # ---------------------------------------------------------------------------------------------------
     # opening
