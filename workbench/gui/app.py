@@ -30,6 +30,7 @@ from workbench.gui import project as proj
 from workbench.gui.controller import ContourRequests, PlaybackClock, RefreshSchedule, SpeculativeTransfer
 from workbench.gui.frames import FrameComposer
 from workbench.gui.job_functions import contour_lines
+from workbench.gui.window_files import WindowFiles
 from workbench.gui.window_jobs import WindowJobs
 from workbench.gui.window_layout import WindowLayout
 from workbench.gui.window_menus import WindowMenus
@@ -43,7 +44,7 @@ MESH_INTERVAL_S = 0.1
 VIDEO_FILTER = "Videos and projects (*.mp4 *.avi *.mov *.mkv *.webm *.wbproj *.png *.jpg);;All files (*)"
 
 
-class MainWindow(WindowLayout, WindowMenus, WindowJobs, QMainWindow):
+class MainWindow(WindowLayout, WindowMenus, WindowJobs, WindowFiles, QMainWindow):
     """The workbench window (see the module docstring). ``open_path`` loads a video or a project."""
 
     sessionChanged = Signal()
@@ -259,24 +260,6 @@ class MainWindow(WindowLayout, WindowMenus, WindowJobs, QMainWindow):
                 "mesh_mode": self.cmb_mesh.currentText(),
                 "contour_kinds": sorted(k for k, c in self.kind_checks.items() if c.isChecked()),
                 "camera": self.mesh_view.camera_pose()}
-
-    # ---------------------------------------------------------------------------------------------------
-    # outputs (the worker jobs: window_jobs.py)
-
-    def _writable(self, title: str, output, *, project: bool = True) -> bool:
-        """The pre-flight of the command line (docs/safety.md): False, with the error shown, when ``output``
-        is one of the session's files (the project file too, unless ``project`` is False: saving a project
-        rewrites it in place, atomically) or cannot be written."""
-        from workbench.core.io import check_outputs
-
-        s = self.session
-        inputs = [] if s is None else [s.video, s.performance_path] + ([s.project_path] if project else [])
-        try:
-            check_outputs([output], inputs)
-        except WorkbenchError as exc:
-            self.show_error(title, str(exc))
-            return False
-        return True
 
     # ---------------------------------------------------------------------------------------------------
     # frames and the timeline (which frame when: controller.PlaybackClock)
@@ -639,68 +622,7 @@ class MainWindow(WindowLayout, WindowMenus, WindowJobs, QMainWindow):
         self.mesh_view.plotter.render()
 
     # ---------------------------------------------------------------------------------------------------
-    # files
-
-    def save_project(self) -> Path | None:
-        if self.session is None:
-            return None
-        if self.session.project_path is None:
-            return self.save_project_as()
-        return self.save_project_to(self.session.project_path)
-
-    def save_project_as(self) -> Path | None:
-        if self.session is None:
-            return None
-        default = str(self.session.video.with_suffix(proj.PROJECT_SUFFIX).name)
-        path, _ = QFileDialog.getSaveFileName(self, "Save the project", default, "workbench project (*.wbproj)")
-        return self.save_project_to(path) if path else None
-
-    def save_project_to(self, path) -> Path | None:
-        s = self.session
-        if not self._writable("Save project", path, project=False):
-            return None
-        s.view = self.view_settings()
-        try:
-            out = s.save(path)
-        except (WorkbenchError, OSError) as exc:
-            self.show_error("Save project", str(exc))
-            return None
-        self.setWindowTitle(f"workbench - {out}")
-        self.status(f"saved {out}")
-        return out
-
-    def load_strokes_dialog(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Load a stroke file", "", "Stroke files (*.json)")
-        if path:
-            self.load_strokes(path)
-
-    def load_strokes(self, path) -> bool:
-        from workbench.sketch.strokes import load_sketch
-
-        if self.session is None:
-            return False
-        try:
-            sk = load_sketch(path)
-            self.session.set_sketch(sk, path)
-        except WorkbenchError as exc:
-            self.show_error("Load strokes", str(exc))
-            return False
-        self.set_frame(sk.frame)
-        self._mark("strokes", "frame")
-        return True
-
-    def save_strokes_dialog(self) -> None:
-        if self.session is None:
-            return
-        path, _ = QFileDialog.getSaveFileName(self, "Save the strokes", "strokes.json", "Stroke files (*.json)")
-        if path and self._writable("Save strokes", path):
-            self.session.sketch.save(path)
-            self.status(f"saved {path}")
-
-    def screenshot_dialog(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(self, "Save a screenshot", "workbench.png", "PNG (*.png)")
-        if path:
-            self.save_screenshot(path)
+    # waiting (tests, screenshots)
 
     def wait_idle(self, timeout_s: float = 120.0) -> bool:
         """Process events until no job runs and no refresh is pending (screenshots, tests)."""
@@ -713,17 +635,6 @@ class MainWindow(WindowLayout, WindowMenus, WindowJobs, QMainWindow):
                 return True
             time.sleep(0.01)
         return False
-
-    def save_screenshot(self, path) -> Path:
-        """Render every view and save a picture of the whole window."""
-        self.wait_idle()
-        self.mesh_view.plotter._render()  # noqa: SLF001 - pyvistaqt's synchronous render
-        QApplication.instance().processEvents()
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if not self.grab().save(str(path)):
-            raise WorkbenchError(f"{path}: cannot write the screenshot")
-        return path
 
     # ---------------------------------------------------------------------------------------------------
     # messages
