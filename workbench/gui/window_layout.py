@@ -3,8 +3,8 @@
 :class:`WindowLayout` is a part of :class:`~workbench.gui.app.MainWindow`
 (a mixin: its methods run on the window, whose slots the widgets connect
 to). The parameter panel is built by the window itself
-(``MainWindow._params_panel``), as is the refinement bar under the contour
-view (``MainWindow._refine_bar``).
+(``MainWindow._params_panel``) and the refinement bar under the contour
+view by :class:`~workbench.gui.window_contours.WindowContours`.
 """
 
 from __future__ import annotations
