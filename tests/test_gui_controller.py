@@ -182,6 +182,18 @@ def test_a_parameter_change_makes_the_transfer_stale_an_equal_one_does_not():
     assert len(w.started) == 2 and w.started[1][1].ws == 2.0 and t.phase == "computing"
 
 
+def test_an_undo_back_to_the_transferred_strokes_makes_its_result_ready_again():
+    w = Window()
+    t, s = w.transfer, w.session
+    t.speculate()
+    w.finish("edit 1")
+    before = s.state
+    s.draw()
+    assert t.phase == "stale"
+    s.state = before  # Session.undo brings back the very EditState object the transfer was made from
+    assert t.phase == "ready" and t.apply() is False and w.commits == [("edit 1", Parameters())]
+
+
 def test_a_failed_transfer_is_a_status_message_or_apply_s_error():
     w = Window()
     t = w.transfer
