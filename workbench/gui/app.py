@@ -6,12 +6,23 @@ middle view's mesh from its camera (:class:`~workbench.gui.views.ContourView`);
 below them the timeline, the workflow buttons and the stage parameters, and
 the status bar with a progress bar and a cancel button for the running job.
 
+:class:`MainWindow` keeps the widgets, their signals and the drawing of the
+frame and mesh views; it asks the Qt-free objects of
+:mod:`workbench.gui.controller` what to do (the speculative transfer, the
+contour-request coalescing, the playback clock, the refresh schedule). Its
+other parts are mixins, one module each: the widgets' layout
+(:mod:`~workbench.gui.window_layout`), the menus
+(:mod:`~workbench.gui.window_menus`), the worker jobs
+(:mod:`~workbench.gui.window_jobs`), the files
+(:mod:`~workbench.gui.window_files`) and the contour view with its
+refinement tools (:mod:`~workbench.gui.window_contours`).
+
 Threads: fitting, transfer, refinement, the mean isomap, contour extraction
 and video rendering run in :mod:`workbench.gui.workers` jobs (library code
-only); everything that touches Qt or VTK happens here, on the GUI thread.
-A frame change only marks the window dirty: one zero-delay timer then
-updates the views once, so a fast slider drag shows the latest frame instead
-of queueing every one it passed.
+only, :mod:`workbench.gui.job_functions`); everything that touches Qt or VTK
+happens on the GUI thread. A frame change only marks the window dirty: one
+zero-delay timer then updates the views once, so a fast slider drag shows
+the latest frame instead of queueing every one it passed.
 """
 
 from __future__ import annotations
@@ -21,17 +32,19 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from qtpy.QtCore import Qt, QTimer, QUrl, Signal
-from qtpy.QtGui import QAction, QDesktopServices, QKeySequence
-from qtpy.QtWidgets import (QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFrame,
-                            QGridLayout, QGroupBox, QHBoxLayout, QLabel, QMainWindow, QMessageBox, QProgressBar,
-                            QPushButton, QSlider, QSplitter, QToolButton, QVBoxLayout, QWidget)
+from qtpy.QtCore import Qt, QTimer, Signal
+from qtpy.QtWidgets import (QApplication, QComboBox, QDoubleSpinBox, QFileDialog, QGridLayout, QGroupBox, QLabel,
+                            QMainWindow, QMessageBox, QWidget)
 
 from workbench.core.errors import WorkbenchError
 from workbench.gui import project as proj
+from workbench.gui.controller import ContourRequests, PlaybackClock, RefreshSchedule, SpeculativeTransfer
 from workbench.gui.frames import FrameComposer
-from workbench.gui.timeline import ConfidenceStrip
-from workbench.gui.views import ContourView, FrameView, MeshView
+from workbench.gui.window_contours import WindowContours
+from workbench.gui.window_files import WindowFiles
+from workbench.gui.window_jobs import WindowJobs
+from workbench.gui.window_layout import WindowLayout
+from workbench.gui.window_menus import WindowMenus
 from workbench.gui.workers import Job, JobRunner
 
 CONTOUR_KINDS = ("silhouette", "occluding", "suggestive", "boundary", "feature")
@@ -42,61 +55,7 @@ MESH_INTERVAL_S = 0.1
 VIDEO_FILTER = "Videos and projects (*.mp4 *.avi *.mov *.mkv *.webm *.wbproj *.png *.jpg);;All files (*)"
 
 
-# -- job functions (worker threads: library calls only) ---------------------------------------------------
-
-
-def fit_video(video, output, *, progress, face="largest") -> Path:
-    """Fit ``video`` (as ``workbench fit --face FACE``) and save the Performance to ``output``."""
-    from workbench.fitting.pipeline import fit_file
-    from workbench.video.io import open_frames
-
-    n = open_frames(video).frame_count
-    progress(0, 2 * n, "tracking landmarks")
-    result, _ = fit_file(video, face=face, on_frame=lambda: progress(text="tracking landmarks"),
-                         on_fit=lambda k: progress(n + k, 2 * n, "fitting"))
-    result.performance.save(output)
-    return Path(output)
-
-
-def render_edit(video, perf, output, edit, params, texcoords, *, progress):
-    """Render the edited video (as ``workbench render``); returns the output path and the summary."""
-    from workbench.render.compose import RenderSettings
-    from workbench.render.pipeline import render_video
-    from workbench.video.io import open_frames
-
-    progress(0, perf.n_frames, "rendering")
-    summary = render_video(open_frames(video), perf, output, texcoords=texcoords, edit=edit,
-                           settings=RenderSettings(mode=params.mode), background=params.background,
-                           progress=lambda: progress(text="rendering"))
-    return Path(output), summary
-
-
-def contour_lines(V, F, camera, features):
-    """The contour lines of one mesh and camera (:func:`workbench.contours.drawing.extract_contours`)."""
-    from workbench.contours.drawing import extract_contours
-
-    t0 = time.perf_counter()
-    lines = extract_contours(V, F, camera, features=features)
-    return lines, camera, time.perf_counter() - t0
-
-
-def anchor_tracks(video, perf, first_frame, start, stop, *, progress) -> list:
-    """Background control points tracked over frames start..stop-1 (their positions per frame)."""
-    from workbench.render.background import VideoAnchors
-    from workbench.video.io import open_frames
-
-    src = open_frames(video)
-    anchors, tracks = VideoAnchors(), {}
-    for i, frame in src.frames(first_frame + start, first_frame + stop):
-        t = i - first_frame
-        progress(t - start + 1, stop - start, "tracking background points")
-        pts = anchors.update(frame, perf.project(perf.camera_vertices(t)) if perf.valid[t] else None)
-        for k, p in zip(anchors.tracker.ids.tolist(), pts):
-            tracks.setdefault(k, []).append(p)
-    return [np.array(v) for v in tracks.values()]
-
-
-class MainWindow(QMainWindow):
+class MainWindow(WindowLayout, WindowMenus, WindowJobs, WindowFiles, WindowContours, QMainWindow):
     """The workbench window (see the module docstring). ``open_path`` loads a video or a project."""
 
     sessionChanged = Signal()
@@ -113,11 +72,15 @@ class MainWindow(QMainWindow):
         self._face_picker = None  # the open "choose the face" dialog, if any
         self._error_box: QMessageBox | None = None
         self._features = None
-        self._contour_pending = None  # the newest contour request while one is being extracted
-        self._contour_key = None
         self._contour_source = None  # ("edited" | "original", with expression?) of the shown lines
         self._erase = None  # (erase region, selected run points)
-        self._dirty = set()
+        # The decisions (workbench.gui.controller); the timers below only wake them up.
+        self.refresh_schedule = RefreshSchedule(MESH_INTERVAL_S)
+        self.playback = PlaybackClock()
+        self.contour_requests = ContourRequests(lambda: self.jobs.running("contours") is not None)
+        self.transfer = SpeculativeTransfer(session=lambda: self.session, start=self._start_transfer,
+                                            running=lambda: self.jobs.running("transfer") is not None,
+                                            commit=self._apply_done, error=self.show_error, status=self.status)
         self._refresh_timer = QTimer(self)
         self._refresh_timer.setSingleShot(True)
         self._refresh_timer.setInterval(0)
@@ -125,9 +88,6 @@ class MainWindow(QMainWindow):
         self._mesh_timer = QTimer(self)
         self._mesh_timer.setSingleShot(True)
         self._mesh_timer.timeout.connect(self._refresh)
-        self._last_mesh = 0.0
-        self._play_origin = (0, 0.0)  # (frame, clock) when playing started
-        self._play_pos = 0  # the last frame shown while playing, counted from the start without wrapping
         self._play_timer = QTimer(self)
         self._play_timer.timeout.connect(self._play_step)
         self._contour_timer = QTimer(self)  # contours wait until the mesh stops changing for a moment
@@ -135,10 +95,6 @@ class MainWindow(QMainWindow):
         self._contour_timer.setInterval(150)
         self._contour_timer.timeout.connect(self._request_contours)
         self.teaching = None
-        self._transfer_key = None  # (EditState, Parameters) the last transfer job was made from
-        self._transfer_result = None
-        self._transfer_again = False
-        self._apply_requested = False
         self.frame_rendered = False  # whether the frame view shows the edit rendered into the frame
         self.contour_ms = float("nan")  # time of the last contour extraction
         self._build_ui()
@@ -146,163 +102,7 @@ class MainWindow(QMainWindow):
         self._update_enabled()
 
     # ---------------------------------------------------------------------------------------------------
-    # layout
-
-    def _header(self, title: str, *widgets) -> QWidget:
-        w = QWidget()
-        lay = QHBoxLayout(w)
-        lay.setContentsMargins(2, 0, 2, 0)
-        label = QLabel(f"<b>{title}</b>")
-        lay.addWidget(label)
-        lay.addStretch(1)
-        for x in widgets:
-            lay.addWidget(x)
-        return w
-
-    def _check(self, text: str, checked: bool, slot, tip: str = "") -> QCheckBox:
-        c = QCheckBox(text)
-        c.setChecked(checked)
-        c.setToolTip(tip)
-        c.toggled.connect(slot)
-        return c
-
-    def _build_ui(self) -> None:
-        central = QWidget()
-        outer = QVBoxLayout(central)
-        outer.setContentsMargins(4, 4, 4, 4)
-        self.setCentralWidget(central)
-
-        # -- the three views
-        self.frame_view = FrameView()
-        self.frame_view.strokeDrawn.connect(self._stroke_drawn)
-        self.frame_view.resized.connect(lambda: self._mark("frame"))  # the preview is made at the view's size
-        self.chk_landmarks = self._check("Landmarks", True, self._overlay_toggled, "detected landmarks (L)")
-        self.chk_wireframe = self._check("Wireframe", True, self._overlay_toggled, "fitted mesh wireframe (W)")
-        self.chk_strokes = self._check("Strokes", True, self._overlay_toggled, "strokes, coloured by group (S)")
-        self.chk_edit = self._check("Edit", True, self._overlay_toggled,
-                                    "show the edited frame, rendered on the fly (E)")
-        left = self._panel(self._header("Frame", self.chk_landmarks, self.chk_wireframe, self.chk_strokes,
-                                        self.chk_edit), self.frame_view)
-
-        self.mesh_view = MeshView()
-        self.mesh_view.cameraChanged.connect(self._schedule_contours)
-        self.cmb_mesh = QComboBox()
-        self.cmb_mesh.addItems(MESH_MODES)
-        self.cmb_mesh.setCurrentText("edited")
-        self.cmb_mesh.setToolTip("original, edited, or both with a displacement-magnitude colour map (1, 2, 3)")
-        self.cmb_mesh.currentTextChanged.connect(self._mesh_mode_changed)
-        self.chk_expr = self._check("Expression", True, self._mesh_toggled,
-                                    "the frame's expression (off: the neutral identity) (X)")
-        self.chk_mesh_lm = self._check("Landmarks", True, self._mesh_toggled, "landmark vertices as points")
-        middle = self._panel(self._header("Mesh", self.cmb_mesh, self.chk_expr, self.chk_mesh_lm), self.mesh_view)
-
-        self.contour_view = ContourView()
-        self.contour_view.eraseDrawn.connect(self._erase_drawn)
-        self.contour_view.resized.connect(self._schedule_contours)
-        self.contour_view.redrawDrawn.connect(lambda pts: self._update_enabled())
-        self.kind_checks = {}
-        for k in CONTOUR_KINDS:
-            self.kind_checks[k] = self._check(k[:4], True, self._kinds_toggled, f"{k} lines")
-        right = self._panel(self._header("Contours", *self.kind_checks.values()), self.contour_view,
-                            self._refine_bar())
-
-        self.splitter = QSplitter(Qt.Orientation.Horizontal)
-        for w in (left, middle, right):
-            self.splitter.addWidget(w)
-        self.splitter.setSizes([1, 1, 1])
-        outer.addWidget(self.splitter, 1)
-
-        # -- timeline
-        tl = QHBoxLayout()
-        self.btn_play = QPushButton("Play")
-        self.btn_play.setCheckable(True)
-        self.btn_play.setToolTip("play / pause at the video's fps (Space)")
-        self.btn_play.toggled.connect(self._play_toggled)
-        self.slider = QSlider(Qt.Orientation.Horizontal)
-        self.slider.setMinimum(0)
-        self.slider.valueChanged.connect(self.set_frame)
-        self.confidence_strip = ConfidenceStrip()
-        self.confidence_strip.frameClicked.connect(self.set_frame)
-        track = QVBoxLayout()
-        track.setSpacing(1)
-        track.addWidget(self.slider)
-        track.addWidget(self.confidence_strip)
-        self.lbl_frame = QLabel("-")
-        self.lbl_frame.setMinimumWidth(260)
-        tl.addWidget(self.btn_play)
-        tl.addLayout(track, 1)
-        tl.addWidget(self.lbl_frame)
-        outer.addLayout(tl)
-
-        # -- workflow buttons, parameters
-        bottom = QHBoxLayout()
-        flow = QGroupBox("Workflow")
-        g = QGridLayout(flow)
-        self.btn_open = self._button("Open...", self.open_dialog, "open a video or a project (Ctrl+O)")
-        self.btn_fit = self._button("Fit", self.start_fit, "fit the face model to every frame (worker thread)")
-        self.btn_frontal = self._button("Most frontal frame", self.goto_frontal, "jump to the most frontal frame (F)")
-        self.btn_clear = self._button("Clear strokes", self.clear_strokes, "remove the strokes (undoable)")
-        self.btn_apply = self._button("Apply", self.apply, "transfer the sketch to the identity (Ctrl+Return)")
-        self.btn_render = self._button("Render video...", self.render_dialog, "render the edited video (worker)")
-        self.btn_result = self._button("Open result", self.open_result, "open the rendered video")
-        self.btn_undo = self._button("Undo", self.undo, "undo (Ctrl+Z)")
-        self.btn_redo = self._button("Redo", self.redo, "redo (Ctrl+Shift+Z)")
-        for i, b in enumerate((self.btn_open, self.btn_fit, self.btn_frontal, self.btn_clear, self.btn_apply,
-                               self.btn_undo, self.btn_redo, self.btn_render, self.btn_result)):
-            g.addWidget(b, i // 5, i % 5)
-        bottom.addWidget(flow)
-        bottom.addWidget(self._params_panel(), 1)
-        outer.addLayout(bottom)
-
-        # -- status bar: message, progress of the running job, cancel
-        self.progress = QProgressBar()
-        self.progress.setMaximumWidth(260)
-        self.progress.setVisible(False)
-        self.btn_cancel = QPushButton("Cancel")
-        self.btn_cancel.setVisible(False)
-        self.btn_cancel.clicked.connect(self.cancel_jobs)
-        self.statusBar().addPermanentWidget(self.progress)
-        self.statusBar().addPermanentWidget(self.btn_cancel)
-        self.resize(1500, 820)
-
-    @staticmethod
-    def _panel(header: QWidget, view: QWidget, footer: QWidget | None = None) -> QWidget:
-        w = QFrame()
-        w.setFrameShape(QFrame.Shape.StyledPanel)
-        lay = QVBoxLayout(w)
-        lay.setContentsMargins(2, 2, 2, 2)
-        lay.addWidget(header)
-        lay.addWidget(view, 1)
-        if footer is not None:
-            lay.addWidget(footer)
-        return w
-
-    def _button(self, text, slot, tip="") -> QPushButton:
-        b = QPushButton(text)
-        b.setToolTip(tip)
-        b.clicked.connect(slot)
-        return b
-
-    def _refine_bar(self) -> QWidget:
-        w = QWidget()
-        lay = QHBoxLayout(w)
-        lay.setContentsMargins(2, 0, 2, 0)
-        lay.addWidget(QLabel("Refine:"))
-        self.tool_erase = QToolButton()
-        self.tool_erase.setText("Erase")
-        self.tool_erase.setToolTip("brush over a contour line to select it for redrawing")
-        self.tool_redraw = QToolButton()
-        self.tool_redraw.setText("Redraw")
-        self.tool_redraw.setToolTip("draw the line's new course")
-        for b in (self.tool_erase, self.tool_redraw):
-            b.setCheckable(True)
-            b.toggled.connect(self._tool_toggled)
-            lay.addWidget(b)
-        self.btn_refine = self._button("Apply refinement", self.apply_refinement,
-                                       "re-solve the identity with the redrawn line")
-        lay.addWidget(self.btn_refine)
-        lay.addStretch(1)
-        return w
+    # the parameter panel (the other widgets: window_layout.py)
 
     def _params_panel(self) -> QWidget:
         box = QGroupBox("Parameters")
@@ -348,76 +148,6 @@ class MainWindow(QMainWindow):
             grid.addWidget(w, i // 4, 2 * (i % 4) + 1)
         return box
 
-    def _build_menus(self) -> None:
-        mb = self.menuBar()
-
-        def act(menu, text, slot, shortcut=None, checkable=False, checked=False):
-            a = QAction(text, self)
-            if shortcut:
-                a.setShortcut(QKeySequence(shortcut))
-            a.setCheckable(checkable)
-            if checkable:
-                a.setChecked(checked)
-                a.toggled.connect(slot)
-            else:
-                a.triggered.connect(slot)
-            menu.addAction(a)
-            return a
-
-        f = mb.addMenu("&File")
-        act(f, "&Open video or project...", self.open_dialog, "Ctrl+O")
-        act(f, "&Save project", self.save_project, "Ctrl+S")
-        act(f, "Save project &as...", self.save_project_as, "Ctrl+Shift+S")
-        f.addSeparator()
-        act(f, "Load strokes...", self.load_strokes_dialog)
-        act(f, "Save strokes...", self.save_strokes_dialog)
-        f.addSeparator()
-        act(f, "&Render video...", self.render_dialog, "Ctrl+R")
-        act(f, "Open rendered result", self.open_result)
-        act(f, "Save screenshot...", self.screenshot_dialog)
-        f.addSeparator()
-        act(f, "&Quit", self.close, "Ctrl+Q")
-
-        e = mb.addMenu("&Edit")
-        act(e, "&Undo", self.undo, QKeySequence.StandardKey.Undo)
-        act(e, "&Redo", self.redo, "Ctrl+Shift+Z")
-        act(e, "Apply sketch", self.apply, "Ctrl+Return")
-        act(e, "Clear strokes", self.clear_strokes)
-        act(e, "Fit video", self.start_fit)
-        act(e, "Cancel running job", self.cancel_jobs, "Esc")
-
-        v = mb.addMenu("&View")
-        for key, chk in (("L", self.chk_landmarks), ("W", self.chk_wireframe), ("S", self.chk_strokes),
-                         ("E", self.chk_edit), ("X", self.chk_expr)):
-            act(v, f"Toggle {chk.text().lower()}", chk.toggle, key)
-        for i, m in enumerate(MESH_MODES):
-            act(v, f"Mesh: {m}", lambda _=False, m=m: self.cmb_mesh.setCurrentText(m), str(i + 1))
-        act(v, "Most frontal frame", self.goto_frontal, "F")
-        act(v, "Reset mesh camera", self.reset_camera, "R")
-        act(v, "Play / pause", self.btn_play.toggle, "Space")
-        act(v, "Next frame", lambda: self.step(1), "Right")
-        act(v, "Previous frame", lambda: self.step(-1), "Left")
-
-        t = mb.addMenu("&Teaching")
-        self.act_residuals = act(t, "D_t residual vectors (x4)", self._residuals_toggled, "D", checkable=True)
-        act(t, "HMM emissions and Viterbi path", lambda: self._teaching().show_hmm())
-        act(t, "Displacement heat map", lambda: self.cmb_mesh.setCurrentText("both"))
-        act(t, "Isomaps: frame, mean, hole mask", self._show_isomaps)
-        self.act_tracks = act(t, "Background control points and flow tracks", self._tracks_toggled,
-                              checkable=True)
-        act(t, "Expression coefficients over time", lambda: self._teaching().show_expressions())
-
-    def _show_isomaps(self) -> None:
-        self._ensure_mean_isomap(force=True)
-        self._teaching().show_isomaps()
-
-    def _teaching(self):
-        from workbench.gui.teaching import TeachingViews
-
-        if self.teaching is None:
-            self.teaching = TeachingViews(self)
-        return self.teaching
-
     # ---------------------------------------------------------------------------------------------------
     # opening
 
@@ -462,10 +192,10 @@ class MainWindow(QMainWindow):
         self.composer = FrameComposer(session)
         self._prefetch()
         self._features = None
-        self._contour_key = None
-        self._transfer_key = self._transfer_result = None
-        self._apply_requested = self._transfer_again = False
+        self.contour_requests.reset()
+        self.transfer.reset()
         perf = session.perf
+        self.playback.load(perf.n_frames, session.fps)
         self.mesh_view.build(perf.identity_vertices, perf.triangles)
         self._set_params_widgets(session.params)
         self._apply_view_settings(session.view)
@@ -480,22 +210,6 @@ class MainWindow(QMainWindow):
         self.contour_view.clear_refinement()
         self._mark("all")
         self.sessionChanged.emit()
-
-    def _prefetch(self) -> None:
-        """Decode the video into the frame cache in a worker (scrubbing then never waits for a seek)."""
-        from workbench.gui.frames import decode_frames
-
-        s, cache = self.session, self.composer.cache
-        if s.source.is_image:
-            return
-
-        def keep(item, cache=cache):
-            i, frame = item
-            cache.put(i, frame)
-
-        self.jobs.start(Job("prefetch", decode_frames, s.video, s.first_frame, s.first_frame + s.perf.n_frames,
-                            cache.budget, wants_progress=True), on_partial=keep,
-                        on_error=lambda msg: self.status(f"prefetch: {msg.splitlines()[0]}"))
 
     def _set_params_widgets(self, params: proj.Parameters) -> None:
         for name, w in self.param_widgets.items():
@@ -538,180 +252,13 @@ class MainWindow(QMainWindow):
                 "camera": self.mesh_view.camera_pose()}
 
     # ---------------------------------------------------------------------------------------------------
-    # fitting, rendering (worker jobs with progress and cancel)
-
-    def start_fit(self, _=False, video=None) -> None:
-        video = Path(video) if video else (self.session.video if self.session else None)
-        if video is None:
-            self.show_error("Fit", "open a video first")
-            return
-        if self.jobs.running("fit") or self.jobs.running("faces"):
-            return
-        from workbench.fitting.pipeline import find_faces
-
-        # Which face: the detection the fit makes on its first frame with a face; several are offered.
-        self.status(f"looking for faces in {video}")
-        self._start(Job("faces", find_faces, video), lambda found, v=video: self._faces_found(v, *found),
-                    "Fit failed")
-
-    def _faces_found(self, video, index: int, frame: np.ndarray, boxes: np.ndarray) -> None:
-        from workbench.gui.faces import FacePicker
-
-        if len(boxes) < 2:
-            self._start_fit_of(video, "largest")
-            return
-        picker = self._face_picker = FacePicker(frame, boxes, index, self)
-        picker.accepted.connect(lambda: self._start_fit_of(video, picker.choice))
-        picker.rejected.connect(lambda: self.status("fit cancelled: no face chosen"))
-        picker.open()  # window-modal, not blocking: the event loop (and a test) goes on
-
-    def _start_fit_of(self, video, face) -> None:
-        out = proj.fit_output_path(video)
-        which = f"face #{face} from the left" if isinstance(face, int) else f"the {face} face"
-        self.status(f"fitting {which} in {video} (the Performance goes to {out})")
-        self._start(Job("fit", fit_video, video, out, face=face, wants_progress=True),
-                    lambda path, v=video: self._fit_done(v, path), "Fit failed")
-
-    def _fit_done(self, video, perf_path) -> None:
-        from workbench.fitting.performance import load_performance
-
-        try:
-            self.set_session(proj.Session(video, load_performance(perf_path), perf_path, force=self.force))
-        except WorkbenchError as exc:
-            self.show_error("Fit", str(exc))
-            return
-        perf = self.session.perf
-        low = int((perf.valid & ~perf.trusted).sum())
-        n_faces = perf.meta.get("faces_found") or 1
-        self.status(f"fitted {video}: {int(perf.valid.sum())}/{perf.n_frames} frames"
-                    + (f", face #{perf.meta.get('face')} from the left of {n_faces}" if n_faces > 1 else "")
-                    + (f" ({low} with low landmark confidence: orange on the timeline, rendered unedited)"
-                       if low else "") + f", saved {perf_path}")
-
-    def render_dialog(self) -> None:
-        if self.session is None:
-            return
-        default = str(Path("out") / "gui" / f"{self.session.video.stem}_edited.mp4")
-        path, _ = QFileDialog.getSaveFileName(self, "Render the edited video", default, "MP4 video (*.mp4)")
-        if path:
-            self.start_render(path)
-
-    def _writable(self, title: str, output, *, project: bool = True) -> bool:
-        """The pre-flight of the command line (docs/safety.md): False, with the error shown, when ``output``
-        is one of the session's files (the project file too, unless ``project`` is False: saving a project
-        rewrites it in place, atomically) or cannot be written."""
-        from workbench.core.io import check_outputs
-
-        s = self.session
-        inputs = [] if s is None else [s.video, s.performance_path] + ([s.project_path] if project else [])
-        try:
-            check_outputs([output], inputs)
-        except WorkbenchError as exc:
-            self.show_error(title, str(exc))
-            return False
-        return True
-
-    def start_render(self, output) -> None:
-        s = self.session
-        if s is None or self.jobs.running("render") or not self._writable("Render", output):
-            return
-        self.status(f"rendering {output}")
-        self._start(Job("render", render_edit, s.video, s.perf, output, s.edit, s.params, s.model.texcoords,
-                        wants_progress=True), self._for_session(self._render_done),
-                    "Render failed")
-
-    def _render_done(self, result) -> None:
-        path, summary = result
-        self.session.rendered = path
-        self.status(f"wrote {path}: {summary.frames} frames, {summary.edited} re-rendered")
-        self._update_enabled()
-
-    def open_result(self) -> None:
-        if self.session is not None and self.session.rendered is not None:
-            QDesktopServices.openUrl(QUrl.fromLocalFile(str(Path(self.session.rendered).resolve())))
-
-    def _for_session(self, fn, *, same_state: bool = False):
-        """``fn`` wrapped to run only if the session it was started for is still the open one.
-
-        With ``same_state``, also only if its edit state has not changed meanwhile (an undo, a new
-        stroke): a transfer or refinement result is made from that state and would undo the change.
-        """
-        session = self.session
-        state = session.state if session is not None else None
-
-        def call(*args):
-            if self.session is not session:
-                return
-            if same_state and session.state is not state:
-                self.status("the sketch or edit changed while it was computed: result dropped, apply again")
-                self._update_enabled()
-                return
-            fn(*args)
-
-        return call
-
-    def _start(self, job: Job, on_done, error_title: str) -> Job:
-        self.progress.setRange(0, 0)
-        return self.jobs.start(job, on_done=on_done, on_error=lambda msg: self.show_error(error_title, msg),
-                               on_progress=self._job_progress, on_cancel=lambda: self.status(f"{job.name} cancelled"))
-
-    def _job_progress(self, done: int, total: int, text: str) -> None:
-        if total > 0:
-            self.progress.setRange(0, total)
-            self.progress.setValue(min(done, total))
-        if text:
-            self.progress.setFormat(f"{text} %p%")
-
-    def _jobs_changed(self) -> None:
-        # Only the long jobs get the progress bar and the cancel button.
-        long_jobs = [j for j in self.jobs.jobs if j.name in ("fit", "render", "mean isomap", "tracks")]
-        self.progress.setVisible(bool(long_jobs))
-        self.btn_cancel.setVisible(bool(long_jobs))
-        if long_jobs:
-            self.btn_cancel.setText(f"Cancel {long_jobs[0].name}")
-        if self._transfer_again and not self.jobs.running("transfer"):
-            self._transfer_again = False
-            self._speculate()
-        self._update_enabled()
-
-    def cancel_jobs(self) -> None:
-        for j in self.jobs.jobs:
-            if j.name in ("fit", "render", "tracks"):
-                j.cancel()
-
-    def _ensure_mean_isomap(self, force: bool = False) -> None:
-        """The on-the-fly edited frame needs the video's mean isomap: computed once, in a worker.
-
-        Without ``force`` only once there is an edit (the teaching view asks for it with ``force``).
-        """
-        s = self.session
-        if s is None or (s.edit is None and not force) or s.mean_isomap is not None \
-                or self.jobs.running("mean isomap"):
-            return
-        from workbench.render.compose import RenderSettings
-
-        size = RenderSettings().size_for(s.source.height)
-        self._start(Job("mean isomap", proj.compute_mean_isomap, s.video, self.composer.stable, s.model.texcoords,
-                        size), lambda r, s=s: self._mean_isomap_done(s, r), "Mean isomap failed")
-
-    def _mean_isomap_done(self, session, result) -> None:
-        if session is not self.session:  # made for a video closed meanwhile: start the open one's
-            QTimer.singleShot(0, self._ensure_mean_isomap)
-            return
-        if self.session is not None:
-            self.session.mean_isomap = result
-            self._mark("frame")
-            if self.teaching is not None:
-                self.teaching.refresh()
-
-    # ---------------------------------------------------------------------------------------------------
-    # frames and the timeline
+    # frames and the timeline (which frame when: controller.PlaybackClock)
 
     def set_frame(self, t: int) -> None:
         s = self.session
         if s is None:
             return
-        t = int(np.clip(t, 0, s.perf.n_frames - 1))
+        t = self.playback.clip(t)
         if self.slider.value() != t:
             self.slider.setValue(t)  # comes back here through valueChanged
             return
@@ -720,8 +267,9 @@ class MainWindow(QMainWindow):
         self._mark("frame", "mesh")
 
     def step(self, k: int) -> None:
+        """Go ``k`` frames forwards (backwards if negative), stopping at the ends."""
         if self.session is not None:
-            self.set_frame(self.session.frame + k)
+            self.set_frame(self.playback.step(self.session.frame, k))
 
     def goto_frontal(self) -> None:
         if self.session is not None:
@@ -729,12 +277,11 @@ class MainWindow(QMainWindow):
 
     def _play_toggled(self, on: bool) -> None:
         if on and self.session is not None:
-            self._play_origin = (self.session.frame, time.monotonic())
-            self._play_pos = self.session.frame
-            # ticks at twice the frame rate, so clock jitter does not skip frames
-            self._play_timer.start(max(1, int(500.0 / self.session.fps)))
+            self.playback.play(self.session.frame)
+            self._play_timer.start(self.playback.tick_ms)
             self.btn_play.setText("Pause")
         else:
+            self.playback.pause()
             self._play_timer.stop()
             self.btn_play.setText("Play")
 
@@ -742,21 +289,15 @@ class MainWindow(QMainWindow):
         self.btn_play.setChecked(False)
 
     def _play_step(self) -> None:
-        # The frame follows the clock, so playback keeps the video's speed (skipping frames on a
-        # machine too slow to show them all) instead of slowing down.
-        s = self.session
-        if s is not None:
-            t0, start = self._play_origin
-            t = t0 + int((time.monotonic() - start) * s.fps)  # frames since the start, not wrapped
-            if t > self._play_pos:
-                self._play_pos = t
-                self.set_frame(t % s.perf.n_frames)
+        t = self.playback.frame_due()
+        if t is not None:
+            self.set_frame(t)
 
     # ---------------------------------------------------------------------------------------------------
-    # refresh (coalesced)
+    # refresh (coalesced: controller.RefreshSchedule)
 
     def _mark(self, *what) -> None:
-        self._dirty.update(("frame", "mesh", "strokes") if "all" in what else what)
+        self.refresh_schedule.mark(*what)
         if not self._refresh_timer.isActive():
             self._refresh_timer.start()
 
@@ -770,21 +311,20 @@ class MainWindow(QMainWindow):
         s = self.session
         if s is None:
             return
-        dirty, self._dirty = self._dirty, set()
+        dirty = self.refresh_schedule.take()
         t = s.frame
         if "strokes" in dirty:
             self._update_strokes()
-            self._speculate()
+            self.transfer.speculate()
         if "frame" in dirty or "strokes" in dirty:
             self._update_frame_view(t)
         if "mesh" in dirty:
-            wait = self._last_mesh + MESH_INTERVAL_S - time.monotonic()
-            if wait > 0 and not force:
-                self._dirty.add("mesh")
-                self._mesh_timer.start(int(1000 * wait) + 1)
+            wait_ms = self.refresh_schedule.mesh_wait_ms(force)
+            if wait_ms is not None:
+                self._mesh_timer.start(wait_ms)
             else:
                 self._update_mesh_view(t)
-                self._last_mesh = time.monotonic()
+                self.refresh_schedule.mesh_shown()
         self.lbl_frame.setText(f"frame {t} / {s.perf.n_frames - 1}   fit: {s.frame_status(t)}")
         self._update_enabled()
 
@@ -856,61 +396,6 @@ class MainWindow(QMainWindow):
         self._schedule_contours()
 
     # ---------------------------------------------------------------------------------------------------
-    # contours
-
-    def _schedule_contours(self) -> None:
-        if self.session is not None:
-            self._contour_timer.start()
-
-    def _contour_mesh(self) -> tuple:
-        V, Ve = self.meshes()
-        use_edit = Ve is not None and self.mesh_view.mode != "original"
-        return (Ve if use_edit else V), ("edited" if use_edit else "original", self.chk_expr.isChecked())
-
-    def _request_contours(self) -> None:
-        """Extract the contour lines of the shown mesh and camera in a worker (the newest request wins)."""
-        s = self.session
-        if s is None:
-            return
-        w, h = max(self.contour_view.width(), 64), max(self.contour_view.height(), 64)
-        cam = self.mesh_view.contour_camera(w, h)
-        V, source = self._contour_mesh()
-        key = (source, s.frame if source[1] else -1, id(s.edit), w, h, tuple(np.round(cam.R, 9).ravel()),
-               tuple(np.round(cam.t, 6)), cam.f)
-        if key == self._contour_key:
-            return
-        if self.jobs.running("contours"):
-            self._contour_pending = True
-            return
-        self._contour_pending = None
-        if self._features is None:
-            from workbench.contours.surface_lines import landmark_feature_chains
-
-            self._features = landmark_feature_chains(s.model)
-        self._contour_key = key
-        job = Job("contours", contour_lines, np.array(V), s.perf.triangles, cam, self._features)
-        self.jobs.start(job, on_done=self._for_session(lambda r, src=source: self._contours_done(r, src)),
-                        on_error=self._contours_failed)
-
-    def _contours_failed(self, message: str) -> None:
-        self.status(f"contours: {message.splitlines()[0]}")
-        if self._contour_pending:
-            self._contour_pending = None
-            self._request_contours()
-
-    def _contours_done(self, result, source) -> None:
-        lines, cam, seconds = result
-        self._contour_source = source
-        self.contour_view.set_lines(lines, cam)
-        if self._erase is not None:  # the lines changed under the selection
-            self._erase = None
-            self.contour_view.clear_refinement()
-        self.contour_ms = 1000 * seconds
-        if self._contour_pending:
-            self._contour_pending = None
-            self._request_contours()
-
-    # ---------------------------------------------------------------------------------------------------
     # strokes, apply, undo
 
     def _stroke_drawn(self, points, times) -> None:
@@ -929,74 +414,18 @@ class MainWindow(QMainWindow):
             self.session.clear_strokes()
             self._mark("strokes", "frame")
 
-    # The transfer is started as soon as the mapped strokes (or the parameters) change, so that
-    # Apply usually finds its result ready: the factorisation alone takes most of a second.
+    # The transfer starts as soon as the mapped strokes (or the parameters) change, so that Apply
+    # usually finds its result ready: when to start, keep or drop it is controller.SpeculativeTransfer's.
 
-    def _transfer_is_for_now(self) -> bool:
-        s, key = self.session, self._transfer_key
-        return s is not None and key is not None and key[0] is s.state and key[1] == s.params
-
-    def _speculate(self) -> None:
-        """Start the transfer of the current mapping in the background (nothing is committed)."""
-        s = self.session
-        if s is None or s.mapping is None or not s.mapping.edited.any() or s.is_applied:
-            self._apply_requested = False
-            return
-        if self._transfer_is_for_now():
-            return
-        if self.jobs.running("transfer"):
-            self._transfer_again = True  # after the running one
-            return
-        self._start_transfer()
-
-    def _start_transfer(self) -> None:
-        s = self.session
-        inputs = s.apply_inputs()
-        key = (s.state, s.params)
-        self._transfer_key, self._transfer_result = key, None
+    def _start_transfer(self, key: tuple, inputs: dict) -> None:
         self.jobs.start(Job("transfer", proj.compute_apply, **inputs),
-                        on_done=self._for_session(lambda edit, key=key: self._transfer_done(key, edit)),
-                        on_error=self._for_session(lambda msg, key=key: self._transfer_failed(key, msg)))
-
-    def _transfer_done(self, key, edit) -> None:
-        if key is self._transfer_key:
-            self._transfer_result = edit
-        if self._apply_requested and self._transfer_is_for_now():
-            self._apply_requested = False
-            self._apply_done(edit, key[1])
-        elif self._apply_requested:
-            self._transfer_again = True  # for the current state, once this job is gone (_jobs_changed)
-
-    def _transfer_failed(self, key, message: str) -> None:
-        if key is self._transfer_key:
-            self._transfer_key = None  # Apply tries again, and shows the error then
-        if self._apply_requested:
-            self._apply_requested = False
-            self.show_error("Apply failed", message)
-        else:
-            self.status(f"transfer: {message.splitlines()[0]}")
+                        on_done=self._for_session(lambda edit: self.transfer.done(key, edit)),
+                        on_error=self._for_session(lambda msg: self.transfer.failed(key, msg)))
 
     def apply(self) -> None:
         """Commit the transfer of the mapped sketch (computed in a worker); the middle view updates."""
-        s = self.session
-        if s is None:
-            return
-        try:
-            s.apply_inputs()
-        except WorkbenchError as exc:
-            self.show_error("Apply", str(exc))
-            return
-        if s.is_applied:
-            self.status("already applied: draw, load or clear strokes, or change a parameter first")
-            return
-        if self._transfer_is_for_now() and self._transfer_result is not None:
-            self._apply_done(self._transfer_result, self._transfer_key[1])
-            return
-        self._apply_requested = True
-        self.status("transferring the sketch to the identity...")
-        if not self._transfer_is_for_now():
-            self._speculate()
-        self._update_enabled()
+        if self.transfer.apply():  # now waiting for the transfer: Apply is disabled meanwhile
+            self._update_enabled()
 
     def _apply_done(self, edit, params: proj.Parameters) -> None:
         s = self.session
@@ -1024,70 +453,6 @@ class MainWindow(QMainWindow):
             label = self.session.redo()
             self.status(f"redid {label}" if label else "nothing to redo")
             self._edit_changed()
-
-    # ---------------------------------------------------------------------------------------------------
-    # refinement (right view)
-
-    def _tool_toggled(self, on: bool) -> None:
-        sender = self.sender()
-        if on:
-            for b in (self.tool_erase, self.tool_redraw):
-                if b is not sender:
-                    b.blockSignals(True)
-                    b.setChecked(False)
-                    b.blockSignals(False)
-            # Refinement works on the neutral edited identity (the contour map's mesh, docs/contours.md).
-            if self.chk_expr.isChecked():
-                self.chk_expr.setChecked(False)
-                self.status("refinement draws on the neutral identity: expression off")
-            if self.cmb_mesh.currentText() == "original":
-                self.cmb_mesh.setCurrentText("edited")
-        tool = "erase" if self.tool_erase.isChecked() else "redraw" if self.tool_redraw.isChecked() else None
-        self.contour_view.brush_px = self.session.params.brush_px if self.session else 14.0
-        self.contour_view.set_tool(tool)
-
-    def _erase_drawn(self, points) -> None:
-        from workbench.contours.refine import select_run
-
-        erase = {"stroke": np.asarray(points, float).tolist(), "width": float(self.contour_view.brush_px)}
-        try:
-            line, a, b = select_run(self.contour_view.lines, erase)
-        except WorkbenchError as exc:
-            self._erase = None
-            self.contour_view.selected = None
-            self.status(str(exc))
-            return
-        self._erase = erase
-        self.contour_view.selected = line.points2d[a:b]
-        self.status(f"selected {b - a} points of a {line.kind} line: now redraw it")
-        self.tool_redraw.setChecked(True)
-        self._update_enabled()
-
-    def apply_refinement(self) -> None:
-        s, cv = self.session, self.contour_view
-        if s is None or self.jobs.running("refine"):
-            return
-        if s.edit is None:
-            self.show_error("Refine", "apply a sketch first: refinement changes an edit")
-            return
-        if self._erase is None or cv.redraw_stroke is None:
-            self.show_error("Refine", "erase a line (brush over it) and redraw it first")
-            return
-        if self._contour_source != ("edited", False):
-            self.show_error("Refine", "the contour view must show the neutral edited identity (wait for it)")
-            return
-        self.status("refining...")
-        self.jobs.start(Job("refine", proj.compute_refine, s.edit, cv.camera, list(cv.lines), self._erase,
-                            np.asarray(cv.redraw_stroke, float)),
-                        on_done=self._for_session(self._refine_done, same_state=True),
-                        on_error=lambda msg: self.show_error("Refinement failed", msg))
-
-    def _refine_done(self, edit) -> None:
-        self.session.commit_edit(edit, "refinement")
-        self.status(f"refined: {len(edit.meta.get('refinements', []))} refinement(s), constraint residual "
-                    f"{edit.meta.get('constraint_residual_mm', float('nan')):.3f} mm")
-        self.tool_redraw.setChecked(False)
-        self._edit_changed()
 
     # ---------------------------------------------------------------------------------------------------
     # toggles and parameters
@@ -1118,20 +483,6 @@ class MainWindow(QMainWindow):
         self.frame_view.show_residuals = on
         self.frame_view.update()
 
-    def _tracks_toggled(self, on: bool) -> None:
-        self.frame_view.show_tracks = on
-        if on and self.session is not None:
-            s = self.session
-            start, stop = max(0, s.frame - 30), s.frame + 1
-            self._start(Job("tracks", anchor_tracks, s.video, s.perf, s.first_frame, start, stop,
-                            wants_progress=True), self._for_session(self._tracks_done), "Background tracks failed")
-        self.frame_view.update()
-
-    def _tracks_done(self, tracks) -> None:
-        self.frame_view.tracks = tracks
-        self.status(f"{len(tracks)} background control points tracked over the last 30 frames")
-        self.frame_view.update()
-
     def _params_changed(self, _=None) -> None:
         if self.session is None:
             return
@@ -1149,68 +500,7 @@ class MainWindow(QMainWindow):
         self.mesh_view.plotter.render()
 
     # ---------------------------------------------------------------------------------------------------
-    # files
-
-    def save_project(self) -> Path | None:
-        if self.session is None:
-            return None
-        if self.session.project_path is None:
-            return self.save_project_as()
-        return self.save_project_to(self.session.project_path)
-
-    def save_project_as(self) -> Path | None:
-        if self.session is None:
-            return None
-        default = str(self.session.video.with_suffix(proj.PROJECT_SUFFIX).name)
-        path, _ = QFileDialog.getSaveFileName(self, "Save the project", default, "workbench project (*.wbproj)")
-        return self.save_project_to(path) if path else None
-
-    def save_project_to(self, path) -> Path | None:
-        s = self.session
-        if not self._writable("Save project", path, project=False):
-            return None
-        s.view = self.view_settings()
-        try:
-            out = s.save(path)
-        except (WorkbenchError, OSError) as exc:
-            self.show_error("Save project", str(exc))
-            return None
-        self.setWindowTitle(f"workbench - {out}")
-        self.status(f"saved {out}")
-        return out
-
-    def load_strokes_dialog(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Load a stroke file", "", "Stroke files (*.json)")
-        if path:
-            self.load_strokes(path)
-
-    def load_strokes(self, path) -> bool:
-        from workbench.sketch.strokes import load_sketch
-
-        if self.session is None:
-            return False
-        try:
-            sk = load_sketch(path)
-            self.session.set_sketch(sk, path)
-        except WorkbenchError as exc:
-            self.show_error("Load strokes", str(exc))
-            return False
-        self.set_frame(sk.frame)
-        self._mark("strokes", "frame")
-        return True
-
-    def save_strokes_dialog(self) -> None:
-        if self.session is None:
-            return
-        path, _ = QFileDialog.getSaveFileName(self, "Save the strokes", "strokes.json", "Stroke files (*.json)")
-        if path and self._writable("Save strokes", path):
-            self.session.sketch.save(path)
-            self.status(f"saved {path}")
-
-    def screenshot_dialog(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(self, "Save a screenshot", "workbench.png", "PNG (*.png)")
-        if path:
-            self.save_screenshot(path)
+    # waiting (tests, screenshots)
 
     def wait_idle(self, timeout_s: float = 120.0) -> bool:
         """Process events until no job runs and no refresh is pending (screenshots, tests)."""
@@ -1219,21 +509,10 @@ class MainWindow(QMainWindow):
         while time.monotonic() < end:
             app.processEvents()
             if not self.jobs.busy and not self._refresh_timer.isActive() and not self._contour_timer.isActive() \
-                    and not self._dirty:
+                    and not self.refresh_schedule.dirty:
                 return True
             time.sleep(0.01)
         return False
-
-    def save_screenshot(self, path) -> Path:
-        """Render every view and save a picture of the whole window."""
-        self.wait_idle()
-        self.mesh_view.plotter._render()  # noqa: SLF001 - pyvistaqt's synchronous render
-        QApplication.instance().processEvents()
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if not self.grab().save(str(path)):
-            raise WorkbenchError(f"{path}: cannot write the screenshot")
-        return path
 
     # ---------------------------------------------------------------------------------------------------
     # messages
@@ -1261,7 +540,7 @@ class MainWindow(QMainWindow):
         for b in (self.btn_frontal, self.btn_clear, self.btn_play):
             b.setEnabled(has)
         self.btn_apply.setEnabled(has and s.mapping is not None and bool(s.mapping.edited.any())
-                                  and not self._apply_requested and not s.is_applied)
+                                  and not self.transfer.apply_requested and not s.is_applied)
         self.btn_undo.setEnabled(has and bool(s.undo_stack))
         self.btn_redo.setEnabled(has and bool(s.redo_stack))
         self.btn_render.setEnabled(has and not self.jobs.running("render"))
