@@ -59,3 +59,30 @@ def other_footage(tmp_path_factory):
         w.write(cv2.resize(f, (480, 480), interpolation=cv2.INTER_AREA))
     w.release()
     return path
+
+
+# -- the third-party plugin package of docs/plugins.md, pip-installed into a folder -------------------------
+
+def _doc_files() -> dict:
+    """The files of docs/plugins.md's third-party package: fenced blocks that start with '# file: NAME'."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text()
+    return {m.group(1): m.group(2) for m in re.finditer(r"```\w*\n# file: (\S+)\n(.*?)```", text, re.S)}
+
+
+@pytest.fixture(scope="session")
+def third_party(tmp_path_factory):
+    """A folder on which the docs' ``nearest-matcher`` package is pip-installed (``--target``)."""
+    import subprocess
+    import sys
+
+    src, target = tmp_path_factory.mktemp("nearest-src"), tmp_path_factory.mktemp("site")
+    files = _doc_files()
+    assert set(files) == {"pyproject.toml", "nearest_matcher.py"}
+    for name, text in files.items():
+        (src / name).write_text(text)
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), str(src)], check=True, capture_output=True)
+    return target

@@ -490,3 +490,22 @@ def test_the_window_refuses_a_performance_of_other_footage(qtbot, d18_fit, other
     w2._error_box.close()
     w2.force = True
     assert w2.open_path(project), w2.last_error
+
+
+def test_a_pip_installed_matcher_appears_in_the_window_and_maps_the_strokes(qtbot, d18_dir, third_party,
+                                                                           monkeypatch):
+    """The matcher and method menus are the plugin registry's: docs/plugins.md's package, installed with pip
+    (into a folder on the path), is offered, and choosing it maps the strokes with it."""
+    monkeypatch.syspath_prepend(str(third_party))
+    w = make_window(qtbot, d18_dir / D18.name)
+    combo = w.param_widgets["matcher"]
+    assert [combo.itemText(i) for i in range(combo.count())] == ["hmm", "geometry", "learned", "nearest"]
+    method = w.param_widgets["method"]
+    assert [method.itemText(i) for i in range(method.count())] == ["dt", "biharmonic", "arap"]
+    w.set_frame(T0)
+    w.refresh_now()
+    draw_image_stroke(w, demo_stroke(0))
+    combo.setCurrentText("nearest")
+    w.wait_idle()
+    assert w.session.params.matcher == "nearest" and w.session.mapping.matcher == "nearest"
+    assert [g for g, _ in w.session.stroke_labels()] == ["upper_outer_lip"]

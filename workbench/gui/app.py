@@ -36,6 +36,7 @@ from qtpy.QtCore import Qt, QTimer, Signal
 from qtpy.QtWidgets import (QApplication, QComboBox, QDoubleSpinBox, QFileDialog, QGridLayout, QGroupBox, QLabel,
                             QMainWindow, QMessageBox, QWidget)
 
+from workbench import plugins
 from workbench.core.errors import WorkbenchError
 from workbench.gui import project as proj
 from workbench.gui.controller import ContourRequests, PlaybackClock, RefreshSchedule, SpeculativeTransfer
@@ -133,8 +134,10 @@ class MainWindow(WindowLayout, WindowMenus, WindowJobs, WindowFiles, WindowConto
         rows = [
             ("sigma", spin("sigma", 0.01, 1.0, 0.01, 3, "sketch: emission width, face units (docs/sketch.md)")),
             ("shape w", spin("shape_weight", 0.0, 5.0, 0.01, 3, "sketch: eq. 7 shape-prior weight")),
-            ("matcher", combo("matcher", ["hmm", "geometry", "learned"], "sketch matcher plugin")),
-            ("method", combo("method", ["dt", "biharmonic", "arap"], "transfer solver (docs/transfer.md)")),
+            ("matcher", combo("matcher", plugins.names("workbench.sketch_matchers"),
+                              "sketch-matcher plugin (docs/plugins.md)")),
+            ("method", combo("method", plugins.names("workbench.transfer_solvers"),
+                             "transfer-solver plugin (docs/transfer.md)")),
             ("w_s", spin("ws", 0.0, 100.0, 0.1, 3, "transfer: smoothness weight")),
             ("w_r", spin("wr", 0.0, 100.0, 0.05, 3, "transfer: identity weight")),
             ("w_l", spin("wl", 0.0, 100.0, 0.1, 3, "transfer: landmark weight")),

@@ -58,8 +58,6 @@ class WindowContours:
 
     def _contours_failed(self, message: str) -> None:
         self.status(f"contours: {message.splitlines()[0]}")
-        if self.contour_requests.finished():
-            self._request_contours()
 
     def _contours_done(self, result, source) -> None:
         lines, cam, seconds = result
@@ -69,8 +67,6 @@ class WindowContours:
             self._erase = None
             self.contour_view.clear_refinement()
         self.contour_ms = 1000 * seconds
-        if self.contour_requests.finished():
-            self._request_contours()
 
     # ---------------------------------------------------------------------------------------------------
     # refinement

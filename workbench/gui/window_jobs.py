@@ -164,6 +164,10 @@ class WindowJobs:
         if long_jobs:
             self.btn_cancel.setText(f"Cancel {long_jobs[0].name}")
         self.transfer.jobs_changed()  # a transfer that waited for the running one may start now
+        # Requests that came while the contour job ran are served once it is gone from the list (in its
+        # done callback it is still listed, and a request made there would only be marked pending again).
+        if self.jobs.running("contours") is None and self.contour_requests.finished():
+            self._request_contours()
         self._update_enabled()
 
     def cancel_jobs(self) -> None:
