@@ -130,8 +130,8 @@ def choose_keyframes(R: np.ndarray, frames: np.ndarray, n: int) -> np.ndarray:
         return np.asarray(frames)
     ang = head_angles(R)
     span = max(frames[-1] - frames[0], 1)
-    # 5 degrees of pose weigh as much as a tenth of the video's duration.
-    feat = np.column_stack([ang[:, 0] / 5, ang[:, 1] / 5, ang[:, 2] / 10, 10 * (frames - frames[0]) / span / 10])
+    # 5 degrees of yaw or pitch (10 of roll) weigh as much as a tenth of the video's duration.
+    feat = np.column_stack([ang[:, 0] / 5, ang[:, 1] / 5, ang[:, 2] / 10, 10 * (frames - frames[0]) / span])
     first = int(np.argmin(np.abs(ang[:, 0]) + np.abs(ang[:, 1])))
     chosen = [first]
     d = np.linalg.norm(feat - feat[first], axis=1)
