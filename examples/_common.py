@@ -77,7 +77,7 @@ def d18_performance(args, model=None):
     """
     from workbench.core.paths import demo_video
     from workbench.fitting.performance import load_performance
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     if getattr(args, "performance", None):
         return load_performance(args.performance)
@@ -90,8 +90,8 @@ def demo_identity_edit(perf, model):
 
     Returns
     -------
-    sketch_edit : workbench.sketch.edit.SketchEdit
-    identity_edit : workbench.transfer.edit.IdentityEdit
+    sketch_edit : workbench.sketch.sketch_edit.SketchEdit
+    identity_edit : workbench.transfer.identity_edit.IdentityEdit
     """
     from workbench.core.paths import demo_strokes
     import workbench as wb

@@ -15,7 +15,7 @@ import numpy as np
 
 from _common import SMALL_FRAMES, example_args, wrote
 from workbench.core.paths import demo_video
-from workbench.fitting.pipeline import fit_file, summary
+from workbench.fitting.fit_video import fit_file, summary
 from workbench.video.io import open_frames
 from workbench.viz.overlay import draw_overlay
 

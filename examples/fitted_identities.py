@@ -24,7 +24,7 @@ from workbench.core.camera import Camera
 from workbench.core.paths import shared_dir
 from workbench.evaluate.fit3d import identity_error, render_and_track, similarity_align
 from workbench.fitting.fit import EXACT_LANDMARKS, FitOptions, fit_landmarks
-from workbench.fitting.pipeline import fit_file
+from workbench.fitting.fit_video import fit_file
 from workbench.model.expressions import expression_basis
 from workbench.model.sfm import load_model
 from workbench.render.raster import rasterize

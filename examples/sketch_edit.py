@@ -20,9 +20,9 @@ import numpy as np
 from _common import d18_performance, example_args, wrote
 from workbench.core.paths import demo_strokes, demo_video
 from workbench.model.sfm import load_model
-from workbench.sketch.edit import map_strokes
+from workbench.sketch.sketch_edit import map_strokes
 from workbench.sketch.strokes import load_sketch
-from workbench.transfer.edit import edit_identity
+from workbench.transfer.identity_edit import edit_identity
 from workbench.video.io import open_frames
 from workbench.viz.overlay import draw_overlay
 from workbench.viz.sketch_view import draw_sketch

@@ -13,7 +13,7 @@ import numpy as np
 from _common import example_args, wrote
 from workbench.core.camera import rotation_angle
 from workbench.evaluate.synth import make_synthetic, write_synthetic
-from workbench.fitting.pipeline import fit_file
+from workbench.fitting.fit_video import fit_file
 from workbench.model.expressions import expression_basis
 from workbench.model.landmarks import normalised_error
 from workbench.model.sfm import load_model

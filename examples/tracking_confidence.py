@@ -19,9 +19,9 @@ import numpy as np  # noqa: E402
 from _common import SMALL_FRAMES, example_args, wrote  # noqa: E402
 from workbench.core.paths import demo_video, shared_dir  # noqa: E402
 from workbench.evaluate.bench_track import contact_sheet, fresh_track  # noqa: E402
-from workbench.fitting.landmarks import INNER, track_frames  # noqa: E402
+from workbench.fitting.tracking import INNER, track_frames  # noqa: E402
 from workbench.fitting.performance import LOW_CONFIDENCE  # noqa: E402
-from workbench.fitting.pipeline import default_detector  # noqa: E402
+from workbench.fitting.fit_video import default_detector  # noqa: E402
 from workbench.model.landmarks import normalised_error  # noqa: E402
 from workbench.model.sfm import load_model  # noqa: E402
 from workbench.video.io import open_frames  # noqa: E402

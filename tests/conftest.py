@@ -22,7 +22,7 @@ def model():
 @pytest.fixture(scope="session")
 def d18_fit(model):
     """(FitResult, LandmarkTrack) of all 216 frames of d18 with the extended basis."""
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     return fit_file(D18, model=model, basis="extended")
 

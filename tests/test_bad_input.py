@@ -89,7 +89,7 @@ def test_corrupt_model_file(tmp_path, capsys, monkeypatch, model):
 
 
 def _small_perf(tmp_path, model):
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     result, _ = fit_file(DATA / "faces" / "eos_300w" / "image_0010.png", model=model)
     path = tmp_path / "photo.perf.npz"
@@ -161,7 +161,7 @@ def _corrupt_mjpeg(path, n=20, bad=(10,)):
 
 
 def test_corrupt_frame_in_the_middle_is_reported_and_passed_through(tmp_path, model, capsys):
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.video.io import open_frames
 
     video = tmp_path / "damaged.avi"

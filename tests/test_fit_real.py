@@ -65,7 +65,7 @@ def test_d18_one_identity_and_consistent_outputs(model, d18_fit):
 
 
 def test_image_0010_against_human_ground_truth(model):
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     result, _ = fit_file(IMAGE_0010, model=model)
     perf = result.performance

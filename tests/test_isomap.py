@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from workbench.core.camera import project
-from workbench.fitting.pipeline import fit_file
+from workbench.fitting.fit_video import fit_file
 from workbench.model.sfm import load_model
 from workbench.render.isomap import extract_isomap, fill_holes, render_textured
 

@@ -10,7 +10,7 @@ import pytest
 from conftest import IMAGE_0010
 from workbench import plugins
 from workbench.core.errors import WorkbenchError
-from workbench.fitting.landmarks import LandmarkDetector
+from workbench.fitting.tracking import LandmarkDetector
 
 GROUP = "workbench.landmark_detectors"
 
@@ -108,7 +108,7 @@ def centroids(img: np.ndarray, points: np.ndarray, radius: int = 7) -> np.ndarra
 
 @pytest.fixture(scope="module")
 def tps():
-    from workbench.render.pipeline import Warper2D
+    from workbench.render.render_video import Warper2D
 
     assert plugins.available("workbench.warpers_2d")["2d-tps"].value == "workbench_plugins.warp2d_tps:factory"
     w = plugins.load("workbench.warpers_2d", "2d-tps", Warper2D)

@@ -11,7 +11,7 @@ from workbench.contours.drawing import extract_contours
 from workbench.contours.refine import refine, undo_refinement
 from workbench.core.camera import Camera
 from workbench.core.errors import WorkbenchError
-from workbench.transfer.edit import reprojection_residual
+from workbench.transfer.identity_edit import reprojection_residual
 
 
 @pytest.fixture(scope="module")

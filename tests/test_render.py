@@ -7,7 +7,7 @@ import pytest
 
 from conftest import D18
 from workbench.render.compose import RenderSettings
-from workbench.render.pipeline import render_video
+from workbench.render.render_video import render_video
 from workbench.video.io import open_frames
 
 N = 24  # frames rendered in these tests (the bench renders whole videos)
@@ -82,7 +82,7 @@ def test_edit_moves_the_image_where_it_was_drawn(tmp_path, d18, model, d18_edit)
     """
     import cv2
 
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     summary, frames = _render(tmp_path, d18, model, "edit.mp4", edit=d18_edit, background="warp",
                               frames=(40, 41))
@@ -235,10 +235,10 @@ def test_still_head_render_is_stable(tmp_path, model):
     """A still synthetic head with sensor noise: rendering the edit adds at most 1 dB of frame-to-frame change."""
     from workbench.evaluate.bench_transfer import demo_edit
     from workbench.evaluate.synth import make_synthetic
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.model.expressions import expression_basis
     from workbench.render.background import face_hull_mask
-    from workbench.transfer.edit import transfer_edit
+    from workbench.transfer.identity_edit import transfer_edit
     from workbench.video.encode import VideoEncoder
 
     syn = make_synthetic(model, expression_basis(model), n_frames=16, still_frames=16, size=(320, 320), seed=2)
@@ -269,8 +269,8 @@ def test_photo_is_rendered_to_an_image(tmp_path, model):
     from conftest import IMAGE_0010
     from workbench.core.errors import InputFileError
     from workbench.evaluate.bench_transfer import demo_edit
-    from workbench.fitting.pipeline import fit_file
-    from workbench.transfer.edit import transfer_edit
+    from workbench.fitting.fit_video import fit_file
+    from workbench.transfer.identity_edit import transfer_edit
 
     perf = fit_file(IMAGE_0010, model=model)[0].performance
     sk = demo_edit(perf, 0)

@@ -150,7 +150,7 @@ def _bad_edit(path, edit, n, perf_checksum):
 
     import numpy as np
 
-    from workbench.transfer.edit import ARRAYS
+    from workbench.transfer.identity_edit import ARRAYS
 
     arrays = {k: np.asarray(getattr(edit, k)) for k in ARRAYS}
     for k in ("identity_vertices", "edited_identity_vertices"):

@@ -13,7 +13,7 @@ from workbench.cli import main
 from workbench.core.errors import InputFileError
 from workbench.model.landmarks import load_groups
 from workbench.sketch.deform import _energy, deform_group, segment_angle_error
-from workbench.sketch.edit import map_sketch
+from workbench.sketch.sketch_edit import map_sketch
 from workbench.sketch.keypoints import face_frame, normalise, resample, stroke_distance
 from workbench.sketch.mapping import emission, transition_matrix, viterbi
 from workbench.sketch.strokes import Sketch, Stroke, load_sketch, parse_sketch
@@ -234,8 +234,8 @@ def test_shared_corners_and_unedited_groups(frame40):
 def test_stroke_benchmark_meets_the_targets(d18_fit, model):
     from workbench.core.paths import shared_dir
     from workbench.evaluate.bench_sketch import stroke_benchmark
-    from workbench.fitting.landmarks import track_frames
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.tracking import track_frames
+    from workbench.fitting.fit_video import default_detector
     from workbench.video.io import open_frames
 
     d13 = open_frames(shared_dir() / "data" / "videos" / "liveportrait_d13.mp4")
@@ -316,7 +316,7 @@ def test_builtin_demo_sketch_maps_as_documented(frame40):
 
 def test_a_sketch_edit_file_reads_back_as_a_validated_sketch_edit(tmp_path, d18_fit, frame40):
     from workbench.core.io import file_checksum
-    from workbench.sketch.edit import load_sketch_edit, map_strokes
+    from workbench.sketch.sketch_edit import load_sketch_edit, map_strokes
 
     perf = d18_fit[0].performance
     perf_path = tmp_path / "d18.perf.npz"

@@ -10,7 +10,7 @@ import pytest
 from workbench.core.camera import head_angles, project
 from workbench.evaluate import synth
 from workbench.evaluate.synth import add_synth_command, make_synthetic, write_synthetic
-from workbench.fitting.pipeline import default_detector
+from workbench.fitting.fit_video import default_detector
 from workbench.model.expressions import expression_basis
 from workbench.model.landmarks import interocular
 from workbench.model.sfm import load_model

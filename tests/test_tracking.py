@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import D18, DATA, IMAGE_0010, read_pts
-from workbench.fitting.landmarks import (INNER, confidence_terms, landmark_confidence, nonrigid_motion,
+from workbench.fitting.tracking import (INNER, confidence_terms, landmark_confidence, nonrigid_motion,
                                          reference_shape, track_frames)
 from workbench.fitting.performance import LOW_CONFIDENCE
 from workbench.model.landmarks import normalised_error
@@ -23,7 +23,7 @@ D12 = DATA / "videos" / "liveportrait_d12.mp4"
 
 @pytest.fixture(scope="module")
 def mediapipe():
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
     from workbench_plugins.mediapipe_weights import fetch
 
     fetch()  # a no-op when the verified files are there (CI fetches them in .ci/run)
@@ -32,7 +32,7 @@ def mediapipe():
 
 def test_d12_tracked_landmarks_agree_with_fresh_detection(model):
     """The hard clip: head turns, smiles, glasses. The earlier tracker was off on 38-43 % of its frames."""
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     frames = [f for _, f in open_frames(D12).frames(0, 183)]
     track = track_frames(enumerate(frames), len(frames), default_detector(), model)
@@ -51,7 +51,7 @@ def test_d12_tracked_landmarks_agree_with_fresh_detection(model):
 
 def test_confidence_flags_a_covered_face(model):
     """d18 with the lower half of the face covered by a flat patch on frames 20-22."""
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     frames = [f for _, f in open_frames(D18).frames(0, 40)]
     clean = track_frames(enumerate(frames), len(frames), default_detector(), model)
@@ -105,7 +105,7 @@ def test_nonrigid_motion_ignores_head_motion():
 
 def test_low_confidence_frames_render_unedited(tmp_path, model, d18_fit, d18_bench_edit):
     from workbench.render.compose import RenderSettings
-    from workbench.render.pipeline import render_video
+    from workbench.render.render_video import render_video
 
     perf = d18_fit[0].performance
     low = [3, 4, 9]
@@ -178,7 +178,7 @@ def test_mediapipe_meets_its_ground_truth_nme_on_300w(mediapipe):
 
 
 def test_mediapipe_tracks_d18_and_fits(model, mediapipe):
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     result, track = fit_file(D18, model=model, detector=mediapipe, frames=(0, 60))
     perf = result.performance
@@ -219,7 +219,7 @@ def test_weights_with_a_wrong_checksum_are_refused(tmp_path, mediapipe, capsys):
 
 def test_a_plugin_with_the_two_argument_protocol_still_tracks(model):
     """A detector written before ``previous`` was added: landmarks(image, box) is called without it."""
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     inner = default_detector()
 

@@ -21,7 +21,7 @@ def _gap_video(path):
 
 
 def test_frames_without_a_face_are_marked_and_the_run_goes_on(tmp_path, model):
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     video = tmp_path / "gap.avi"
     _gap_video(video)

@@ -13,9 +13,9 @@ from workbench.core.errors import WorkbenchError
 from workbench.fitting.performance import Performance
 from workbench.model.expressions import expression_basis
 from workbench.model.landmarks import load_groups
-from workbench.sketch.edit import map_sketch
+from workbench.sketch.sketch_edit import map_sketch
 from workbench.sketch.strokes import Sketch, Stroke
-from workbench.transfer.edit import reprojection_residual, transfer_edit
+from workbench.transfer.identity_edit import reprojection_residual, transfer_edit
 from workbench.transfer.solvers import Constraints, DeformationTransfer, TransferWeights, make_solver
 
 GROUPS = load_groups()
@@ -57,7 +57,7 @@ def test_real_sketch_reaches_its_targets(d18, model, real_edit):
     assert edited.sum() >= 15 and res[edited].mean() < 0.5
     # Landmarks of unedited groups stay put (< 0.5 mm); those of groups related to an edited one (the
     # inner lips of the edited outer lips, the other brow) are free to follow and are left out here.
-    from workbench.transfer.edit import related_unedited
+    from workbench.transfer.identity_edit import related_unedited
 
     # The constraint holds each landmark where it lies on the surface (its vertex moved by dlib's offset
     # onto the mesh), so that is where it must stay.
@@ -290,7 +290,7 @@ def test_edit_command_and_bad_input(tmp_path, d18, real_edit, capsys, d18_fit):
 
 
 def test_optional_expression_transfer(d18, model, real_edit):
-    from workbench.transfer.expressions import transfer_expressions
+    from workbench.transfer.expression_transfer import transfer_expressions
 
     sk, edit = real_edit
     I, Ih, F, B = edit.identity_vertices, edit.edited_identity_vertices, edit.triangles, d18.expression_basis
@@ -318,7 +318,7 @@ def test_optional_expression_transfer(d18, model, real_edit):
 def test_expression_transfer_with_free_inner_lips(d18, model, real_edit):
     """An outer-lip edit leaves the inner lips free; the expression transfer's re-lift must drop them too
     (it used to stack 66 targets onto 60 constraints and fail)."""
-    from workbench.transfer.edit import reprojection_residual, transfer_edit
+    from workbench.transfer.identity_edit import reprojection_residual, transfer_edit
 
     sk, _ = real_edit
     edited = np.zeros(68, bool)

@@ -46,7 +46,7 @@ def fit_video(path: str | os.PathLike, *, frames: tuple | None = None, detector:
     options : FitOptions, optional
     """
     from workbench.fitting.fit import FitOptions
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     result, _ = fit_file(path, model=model, frames=frames, detector=detector, face=face,
                          options=options or FitOptions())
@@ -56,7 +56,7 @@ def fit_video(path: str | os.PathLike, *, frames: tuple | None = None, detector:
 def map_strokes(perf, strokes, frame: int | None = None, *, matcher: str = "hmm", sigma: float | None = None,
                 weight: float | None = None, performance_path: str | os.PathLike | None = None):
     """Map strokes drawn on one frame to landmark groups and deform them: a
-    :class:`~workbench.sketch.edit.SketchEdit` (:func:`workbench.sketch.edit.map_strokes`).
+    :class:`~workbench.sketch.sketch_edit.SketchEdit` (:func:`workbench.sketch.sketch_edit.map_strokes`).
 
     Parameters
     ----------
@@ -72,14 +72,14 @@ def map_strokes(perf, strokes, frame: int | None = None, *, matcher: str = "hmm"
     performance_path : path-like, optional
         The Performance's file: its checksum is recorded in the edit, and errors name it.
     """
-    from workbench.sketch.edit import map_strokes as _map
+    from workbench.sketch.sketch_edit import map_strokes as _map
 
     return _map(perf, strokes, frame, matcher=matcher, sigma=sigma, weight=weight, performance_path=performance_path)
 
 
 def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer_expression: bool = False):
-    """Deform the identity by a sketch edit (paper sec. 6): an :class:`~workbench.transfer.edit.IdentityEdit`
-    (:func:`workbench.transfer.edit.edit_identity`).
+    """Deform the identity by a sketch edit (paper sec. 6): an :class:`~workbench.transfer.identity_edit.IdentityEdit`
+    (:func:`workbench.transfer.identity_edit.edit_identity`).
 
     Parameters
     ----------
@@ -93,7 +93,7 @@ def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer
     transfer_expression : bool
         Also carry the expression shapes over to the edited identity.
     """
-    from workbench.transfer.edit import edit_identity as _edit
+    from workbench.transfer.identity_edit import edit_identity as _edit
 
     model = model or load_model()
     return _edit(perf, sketch_edit, model.boundary_loop, method=method, transfer_expression=transfer_expression)
@@ -102,14 +102,14 @@ def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer
 def render_video(video: str | os.PathLike, perf, edit, output: str | os.PathLike, *, background: str = "warp",
                  model=None, force: bool = False):
     """Render the edited face into every frame of ``video`` and write ``output`` (atomically): the
-    :class:`~workbench.render.pipeline.RenderSummary`.
+    :class:`~workbench.render.render_video.RenderSummary`.
 
     ``edit`` None re-renders the fit as it is. ``background`` "warp" moves the background with the
     face's outline, "none" leaves it. The video must be the footage ``perf`` was fitted on (``force``
     makes that a warning).
     """
     from workbench.core.io import check_outputs
-    from workbench.render.pipeline import render_video as _render
+    from workbench.render.render_video import render_video as _render
     from workbench.video.io import open_frames
 
     check_outputs([output], [video])
@@ -147,7 +147,7 @@ def contour_lines(mesh, camera, **options) -> list:
 
 def refine(edit, camera, erase: dict, redraw: np.ndarray):
     """Erase part of the edited identity's contour lines seen by ``camera`` and redraw it along ``redraw``
-    (m, 2) pixels: the re-solved :class:`~workbench.transfer.edit.IdentityEdit` (paper sec. 7).
+    (m, 2) pixels: the re-solved :class:`~workbench.transfer.identity_edit.IdentityEdit` (paper sec. 7).
 
     ``erase`` is the eraser stroke, ``{"stroke": [[x, y], ...], "width": px}`` (docs/formats.md).
     """

@@ -11,7 +11,7 @@ import numpy as np
 
 
 class DlibLandmarkDetector:
-    """:class:`workbench.fitting.landmarks.LandmarkDetector` backed by dlib.
+    """:class:`workbench.fitting.tracking.LandmarkDetector` backed by dlib.
 
     Parameters
     ----------

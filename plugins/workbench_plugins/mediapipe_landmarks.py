@@ -58,7 +58,7 @@ def _affine(center, size, angle, out):
 
 
 class MediaPipeLandmarkDetector:
-    """:class:`workbench.fitting.landmarks.LandmarkDetector` backed by MediaPipe's TFLite models.
+    """:class:`workbench.fitting.tracking.LandmarkDetector` backed by MediaPipe's TFLite models.
 
     Parameters
     ----------

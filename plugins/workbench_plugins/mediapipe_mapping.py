@@ -94,7 +94,7 @@ def training_pairs(clips, detector, dlib_detector, model, *, step: int = 2, agre
     """
     import cv2
 
-    from workbench.fitting.landmarks import track_frames
+    from workbench.fitting.tracking import track_frames
     from workbench.model.landmarks import normalised_error
     from workbench.video.io import open_frames
 

@@ -42,8 +42,8 @@ def cmd_edit(args) -> int:
     from workbench.core.io import file_checksum
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
-    from workbench.sketch.edit import load_sketch_edit, map_strokes
-    from workbench.transfer.edit import edit_identity
+    from workbench.sketch.sketch_edit import load_sketch_edit, map_strokes
+    from workbench.transfer.identity_edit import edit_identity
     from workbench.transfer.solvers import TransferWeights
 
     perf = load_performance(args.performance)
@@ -85,7 +85,7 @@ def cmd_export_mesh(args) -> int:
     from workbench.core.io import check_performance, file_checksum
     from workbench.core.meshio import write_mesh
     from workbench.model.sfm import load_model
-    from workbench.transfer.edit import load_identity_edit
+    from workbench.transfer.identity_edit import load_identity_edit
 
     edit = load_identity_edit(args.edit, model=load_model())
     V = edit.edited_identity_vertices if args.which == "edited" else edit.identity_vertices
@@ -112,9 +112,9 @@ def cmd_render(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
-    from workbench.render.pipeline import render_video
+    from workbench.render.render_video import render_video
     from workbench.core.io import file_checksum
-    from workbench.transfer.edit import load_identity_edit
+    from workbench.transfer.identity_edit import load_identity_edit
     from workbench.video.io import open_frames
 
     src = open_frames(args.video)
@@ -154,7 +154,7 @@ def cmd_contours(args) -> int:
 
     model = load_model()
     if args.mesh.endswith(".npz"):
-        from workbench.transfer.edit import load_identity_edit
+        from workbench.transfer.identity_edit import load_identity_edit
 
         edit = load_identity_edit(args.mesh, model=model)
         V, F = (edit.identity_vertices if args.original else edit.edited_identity_vertices), edit.triangles
@@ -187,7 +187,7 @@ def cmd_refine(args) -> int:
     from workbench.contours.refine import refine, undo_refinement
     from workbench.core.camera import Camera
     from workbench.core.io import read_json
-    from workbench.transfer.edit import load_identity_edit
+    from workbench.transfer.identity_edit import load_identity_edit
 
     from workbench.model.sfm import load_model
 

@@ -15,7 +15,7 @@ PULLED_BACK_NME = 0.03
 
 def cmd_fit(args) -> int:
     from workbench.fitting.fit import FitOptions
-    from workbench.fitting.pipeline import fit_file, summary
+    from workbench.fitting.fit_video import fit_file, summary
     from workbench.video.io import open_frames
 
     from workbench.core.io import check_frame_range
@@ -112,7 +112,7 @@ def cmd_show(args) -> int:
     identity = basis = None
     if args.edit and Path(args.edit).suffix.lower() == ".npz":
         from workbench.core.io import file_checksum
-        from workbench.transfer.edit import load_identity_edit
+        from workbench.transfer.identity_edit import load_identity_edit
 
         from workbench.model.sfm import load_model
 
@@ -125,7 +125,7 @@ def cmd_show(args) -> int:
 
         if args.edit and identity is None:
             from workbench.core.io import file_checksum
-            from workbench.sketch.edit import load_sketch_edit
+            from workbench.sketch.sketch_edit import load_sketch_edit
             from workbench.viz.sketch_view import draw_sketch
 
             edit = load_sketch_edit(args.edit, performance_checksum=file_checksum(args.performance))

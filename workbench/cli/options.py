@@ -54,7 +54,7 @@ def plugin_option(parser, flag: str, group: str, default: str | None, help: str,
 
 def detector_option(parser) -> None:
     """``--detector NAME``: one of the installed landmark-detector plugins."""
-    from workbench.fitting.pipeline import DEFAULT_DETECTOR
+    from workbench.fitting.fit_video import DEFAULT_DETECTOR
 
     plugin_option(parser, "--detector", "workbench.landmark_detectors", None,
                   f"landmark-detector plugin (default {DEFAULT_DETECTOR}; mediapipe needs "

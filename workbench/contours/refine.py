@@ -26,7 +26,7 @@ import numpy as np
 from workbench.core.errors import WorkbenchError
 from workbench.sketch.deform import deform_group
 from workbench.sketch.keypoints import resample
-from workbench.transfer.edit import IdentityEdit
+from workbench.transfer.identity_edit import IdentityEdit
 from workbench.transfer.solvers import Constraints, TransferWeights, make_solver
 
 #: Weights of the refinement solve: smoothness and identity raised (sec. 7), landmarks as before.

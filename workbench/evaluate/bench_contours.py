@@ -13,7 +13,7 @@ def run(args) -> int:
     from workbench.core.camera import Camera
     from workbench.core.paths import demo_video
     from workbench.evaluate.bench_transfer import bench_edit
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.model.sfm import load_model
 
     model = load_model()

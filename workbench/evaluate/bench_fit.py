@@ -15,8 +15,8 @@ import numpy as np
 from workbench.core.camera import rotation_angle
 from workbench.core.paths import shared_dir
 from workbench.fitting.fit import EXACT_LANDMARKS, fit_landmarks
-from workbench.fitting.landmarks import track_frames
-from workbench.fitting.pipeline import default_detector
+from workbench.fitting.tracking import track_frames
+from workbench.fitting.fit_video import default_detector
 from workbench.model.expressions import expression_basis
 from workbench.model.landmarks import normalised_error
 from workbench.model.sfm import FaceModel
@@ -52,7 +52,7 @@ def real_accuracy(model: FaceModel, peer=None) -> dict:
         errs = [normalised_error(peer.fit(l, (src.width, src.height)).fitted_landmarks, l, model.inner_landmarks)
                 for l in track.landmarks[track.valid]]
         out["d18_nme_eos"] = float(np.mean(errs))
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     img = data / "faces" / "eos_300w" / "image_0010.png"
     from workbench.model.landmarks import read_pts
@@ -128,7 +128,7 @@ def real_clips_3d(model: FaceModel, peer=None) -> list:
     vertex for the sliding jaw points, so no jaw NME)."""
     from workbench.evaluate.fit3d import halves_agreement
     from workbench.fitting.fit import identity_plausibility
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.model.landmarks import JAW
 
     basis = expression_basis(model, "extended")
@@ -160,7 +160,7 @@ def correspondence_sweep(model: FaceModel, priors=((1.0, 20.0, False), (1.0, 1.0
     """
     from workbench.evaluate.fit3d import halves_agreement, learn_landmark_offsets, render_and_track, rendered_case
     from workbench.fitting.fit import FitOptions, identity_plausibility
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.fitting.solver import FitWeights
 
     basis = expression_basis(model, "extended")

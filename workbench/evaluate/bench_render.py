@@ -61,7 +61,7 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
 
     from workbench.render.compose import RenderSettings
     from workbench.render.background import face_hull_mask
-    from workbench.render.pipeline import render_video
+    from workbench.render.render_video import render_video
     from workbench.video.io import open_frames
 
     out = {}
@@ -146,9 +146,9 @@ def content_cases(model, fitted: Mapping | None = None) -> list:
     """
     from workbench.core.paths import demo_strokes
     from workbench.evaluate.bench_transfer import edited_video
-    from workbench.sketch.edit import map_sketch
+    from workbench.sketch.sketch_edit import map_sketch
     from workbench.sketch.strokes import load_sketch
-    from workbench.transfer.edit import transfer_edit
+    from workbench.transfer.identity_edit import transfer_edit
     from workbench.render.propagate import propagate_edit
 
     cases, demo = [], None
@@ -199,7 +199,7 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
     written as PNG and CSV. ``fitted``: as in :func:`content_cases`.
     """
     from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames, write_curves
-    from workbench.render.pipeline import render_video
+    from workbench.render.render_video import render_video
     from workbench.video.io import open_frames
 
     emb = FaceEmbedder()
@@ -240,7 +240,7 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
 def run(args) -> int:
     from workbench.core.paths import demo_video
     from workbench.evaluate.bench_transfer import bench_edit
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.model.sfm import load_model
 
     t_start = time.perf_counter()

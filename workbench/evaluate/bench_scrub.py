@@ -40,7 +40,7 @@ def make_720p(out_dir: Path, height: int = 720) -> Path:
     src_path = demo_video()
     src_perf = find_performance(src_path)
     if src_perf is None:
-        from workbench.fitting.pipeline import fit_file
+        from workbench.fitting.fit_video import fit_file
 
         perf = fit_file(src_path)[0].performance
     else:

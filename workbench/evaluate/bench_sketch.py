@@ -72,7 +72,7 @@ def stroke_benchmark(frames_landmarks: list, *, groups: LandmarkGroups | None = 
 
 def sketch_time(landmarks: np.ndarray, *, n_strokes: int = 6, repeats: int = 200, seed: int = 0) -> float:
     """Mean ms to map and deform a sketch of ``n_strokes`` clean strokes with the HMM (pixels in, pixels out)."""
-    from workbench.sketch.edit import map_sketch
+    from workbench.sketch.sketch_edit import map_sketch
     from workbench.sketch.generate import clean_stroke
     from workbench.sketch.keypoints import denormalise
     from workbench.sketch.mapping import HMMMatcher
@@ -95,8 +95,8 @@ def sketch_time(landmarks: np.ndarray, *, n_strokes: int = 6, repeats: int = 200
 
 def _real_frames(every: int) -> list:
     from workbench.core.paths import shared_dir
-    from workbench.fitting.landmarks import track_frames
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.tracking import track_frames
+    from workbench.fitting.fit_video import default_detector
     from workbench.model.sfm import load_model
     from workbench.video.io import open_frames
 

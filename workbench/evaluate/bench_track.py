@@ -35,7 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from workbench.fitting.landmarks import INNER, confidence_terms, nonrigid_motion, reference_shape, track_frames
+from workbench.fitting.tracking import INNER, confidence_terms, nonrigid_motion, reference_shape, track_frames
 from workbench.model.landmarks import interocular, normalised_error, read_pts
 
 OFF = 0.05  # inner NME over which a frame counts as off
@@ -168,7 +168,7 @@ def timed_track(frames: list, detector, model, repeats: int = 3) -> tuple:
 
 def run(args) -> int:
     from workbench.core.paths import shared_dir
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
     from workbench.model.sfm import load_model
     from workbench.plugins import available
     from workbench.video.io import open_frames

@@ -21,7 +21,7 @@ PAPER_MS = {360: 3.1, 480: 3.1, 720: 3.4, 1080: 3.5}
 
 def demo_edit(perf, t0: int = 40):
     """The bench's sketch on frame t0, mapped: bigger mouth, raised right brow, wider jaw."""
-    from workbench.sketch.edit import map_sketch
+    from workbench.sketch.sketch_edit import map_sketch
     from workbench.sketch.strokes import Sketch, Stroke
 
     L = perf.landmarks[t0]
@@ -35,7 +35,7 @@ def demo_edit(perf, t0: int = 40):
 
 def bench_edit(perf, t0: int, model) -> tuple:
     """The bench's sketch (:func:`demo_edit`) on frame t0 and its identity edit: (SketchEdit, IdentityEdit)."""
-    from workbench.transfer.edit import transfer_edit
+    from workbench.transfer.identity_edit import transfer_edit
 
     sk = demo_edit(perf, t0)
     return sk, transfer_edit(perf, t0, sk.landmarks, sk.edited_landmarks, sk.edited, model.boundary_loop)
@@ -78,7 +78,7 @@ def edited_video(name: str, model, perf=None) -> dict:
     """
     from workbench.core.camera import head_angles
     from workbench.core.paths import shared_dir
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     video = shared_dir() / "data" / "videos" / name
     if perf is None:
@@ -107,9 +107,9 @@ def smoothness(I: np.ndarray, Ih: np.ndarray, F: np.ndarray) -> tuple[float, flo
 
 def run(args) -> int:
     from workbench.core.paths import demo_video
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.model.sfm import load_model
-    from workbench.transfer.edit import reprojection_residual, transfer_edit
+    from workbench.transfer.identity_edit import reprojection_residual, transfer_edit
     from workbench.transfer.solvers import METHODS
 
     t_start = time.perf_counter()

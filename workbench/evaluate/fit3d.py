@@ -84,8 +84,8 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
     ``yaw`` degrees, pitch 10, roll 5) written as H.264 and tracked by ``detector`` (a name or a
     detector; default the shipped one)."""
     from workbench.evaluate.synth import make_synthetic, write_synthetic
-    from workbench.fitting.landmarks import track_frames
-    from workbench.fitting.pipeline import as_detector
+    from workbench.fitting.tracking import track_frames
+    from workbench.fitting.fit_video import as_detector
     from workbench.video.io import open_frames
 
     syn = make_synthetic(model, basis, n_frames=n_frames, size=size, seed=seed, texture=str(texture),

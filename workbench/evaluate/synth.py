@@ -3,7 +3,7 @@
 A random identity (drawn from the PCA prior) performs a known, smooth
 expression sequence and head motion in front of a static pinhole camera. The
 face is textured with the isomap of a real photo (fitted with
-:func:`workbench.fitting.pipeline.fit_file`), so detectors see a real face,
+:func:`workbench.fitting.fit_video.fit_file`), so detectors see a real face,
 and rendered over a mildly textured backdrop. Every quantity that made the
 video is returned: identity, expressions, poses, camera and the exact 2D
 landmarks.
@@ -178,7 +178,7 @@ def _photo_texture(path: str, model: FaceModel, size: int) -> np.ndarray:
     being measured is tuned. In these textures dlib's points on the photo sit on the SFM vertices.
     """
     from workbench.fitting.fit import EXACT_LANDMARKS
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     result, _ = fit_file(path, model=model, options=EXACT_LANDMARKS)
     perf = result.performance

@@ -2,7 +2,7 @@
 
 The numbers are those of ``workbench fit --face N`` (left to right, from 1), so that what the user
 clicks is what the command line would fit. The boxes come from
-:func:`workbench.fitting.pipeline.find_faces`, the detection the fit itself makes.
+:func:`workbench.fitting.fit_video.find_faces`, the detection the fit itself makes.
 """
 
 from __future__ import annotations

@@ -31,10 +31,10 @@ from workbench.core.io import atomic_path, file_checksum, read_format_json, read
 from workbench.fitting.performance import Performance, check_match, load_performance
 from workbench.model.landmarks import load_groups
 from workbench.sketch.deform import WEIGHT
-from workbench.sketch.edit import SketchEdit, map_strokes
+from workbench.sketch.sketch_edit import SketchEdit, map_strokes
 from workbench.sketch.mapping import SIGMA
 from workbench.sketch.strokes import Sketch, Stroke, check_sketch, parse_sketch, stroke_problem
-from workbench.transfer.edit import JAW_RELEASE_MM, IdentityEdit, edit_identity, load_identity_edit
+from workbench.transfer.identity_edit import JAW_RELEASE_MM, IdentityEdit, edit_identity, load_identity_edit
 from workbench.transfer.solvers import TransferWeights
 
 PROJECT_FORMAT = "workbench.gui_project"
@@ -421,7 +421,7 @@ def open_project(path: str | os.PathLike, *, force: bool = False) -> Session:
 def compute_apply(perf: Performance, mapping: SketchEdit, params: Parameters, boundary: np.ndarray,
                   previous: IdentityEdit | None, meta: dict) -> IdentityEdit:
     """The identity edit of a sketch mapping with the window's parameters
-    (:func:`workbench.transfer.edit.edit_identity`, as ``workbench edit`` makes it); the contour
+    (:func:`workbench.transfer.identity_edit.edit_identity`, as ``workbench edit`` makes it); the contour
     refinements of ``previous`` are kept."""
     return edit_identity(perf, mapping, boundary, method=params.method,
                          weights=TransferWeights(smooth=params.ws, identity=params.wr, landmark=params.wl),
@@ -436,11 +436,11 @@ def compute_refine(edit: IdentityEdit, camera, lines: list, erase: dict, stroke:
 
 
 def compute_mean_isomap(video, perf: Performance, texcoords: np.ndarray, size: int) -> tuple:
-    """The video's mean isomap and seen mask (:func:`workbench.render.pipeline.mean_isomap`).
+    """The video's mean isomap and seen mask (:func:`workbench.render.render_video.mean_isomap`).
 
     Opens its own frame source, so it never shares a decoder with the GUI thread.
     """
-    from workbench.render.pipeline import mean_isomap
+    from workbench.render.render_video import mean_isomap
     from workbench.video.io import open_frames
 
     return mean_isomap(open_frames(video), perf, texcoords, size)

@@ -55,7 +55,7 @@ class WindowJobs:
             return
         if self.jobs.running("fit") or self.jobs.running("faces"):
             return
-        from workbench.fitting.pipeline import find_faces
+        from workbench.fitting.fit_video import find_faces
 
         # Which face: the detection the fit makes on its first frame with a face; several are offered.
         self.status(f"looking for faces in {video}")

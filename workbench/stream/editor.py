@@ -3,7 +3,7 @@
 Per frame, with the identity fixed (the edit's I, and its I^ for the edited
 face), :class:`StreamEditor` runs
 
-1. ``landmarks``: :class:`workbench.fitting.landmarks.LandmarkTracker` (the
+1. ``landmarks``: :class:`workbench.fitting.tracking.LandmarkTracker` (the
    detector only when the track is lost);
 2. ``fit``: expression and pose, :class:`workbench.fitting.fit.FrameFitter`
    (the per-frame step of the offline fit, warm-started from the previous
@@ -60,7 +60,7 @@ class StreamSettings:
     basis : {"extended", "sfm"}
         Expression basis of the per-frame fit (as in ``workbench fit``).
     detector : str or None
-        Landmark-detector plugin (default: :data:`workbench.fitting.pipeline.DEFAULT_DETECTOR`).
+        Landmark-detector plugin (default: :data:`workbench.fitting.fit_video.DEFAULT_DETECTOR`).
     focal : float or None
         Focal length (px) of the stream's camera; None: the longer image side (the identity
         fit's prior, a 53 degree field of view).
@@ -133,12 +133,12 @@ class StreamEditor:
     def __init__(self, model, edit, size: tuple, settings: StreamSettings = StreamSettings(), *,
                  detector=None, edit_path=None):
         from workbench.fitting.fit import FrameFitter
-        from workbench.fitting.landmarks import LandmarkTracker, reference_shape
-        from workbench.fitting.pipeline import default_detector
+        from workbench.fitting.tracking import LandmarkTracker, reference_shape
+        from workbench.fitting.fit_video import default_detector
         from workbench.model.expressions import expression_basis
         from workbench.render.compose import RenderSettings
 
-        from workbench.transfer.edit import check_edit
+        from workbench.transfer.identity_edit import check_edit
 
         check_edit(edit, model, edit_path or "identity edit")
         if settings.background not in ("none", "warp"):
@@ -264,7 +264,7 @@ class StreamEditor:
 
     def _confidence(self, tr) -> float:
         """Causal landmark confidence of a :class:`TrackResult` against the last frame's (0 without a face)."""
-        from workbench.fitting.landmarks import confidence_from, nonrigid_motion, shape_residual
+        from workbench.fitting.tracking import confidence_from, nonrigid_motion, shape_residual
 
         points = tr.points
         last, self._last_points = self._last_points, points
@@ -322,7 +322,7 @@ class FrameAnalysis:
     reason : str
         Why there is no face, or why it is not trusted.
     confidence : float
-        Causal landmark confidence (:func:`workbench.fitting.landmarks.confidence_from`).
+        Causal landmark confidence (:func:`workbench.fitting.tracking.confidence_from`).
     """
 
     frame: np.ndarray
@@ -353,7 +353,7 @@ def edit_from_strokes(perf, strokes, model, *, frame: int | None = None):
     frame : int, optional
         Frame the strokes were drawn on (default: the stroke file's).
     """
-    from workbench.sketch.edit import map_strokes
-    from workbench.transfer.edit import edit_identity
+    from workbench.sketch.sketch_edit import map_strokes
+    from workbench.transfer.identity_edit import edit_identity
 
     return edit_identity(perf, map_strokes(perf, strokes, frame), model.boundary_loop, meta={"sketch": str(strokes)})

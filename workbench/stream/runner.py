@@ -406,7 +406,7 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
     """
     from workbench.model.sfm import load_model
     from workbench.stream.sources import open_stream
-    from workbench.transfer.edit import load_identity_edit
+    from workbench.transfer.identity_edit import load_identity_edit
     from workbench.video.encode import VideoEncoder
 
     model = model or load_model()

@@ -37,7 +37,7 @@ def draw_sketch(frame: np.ndarray, edit) -> np.ndarray:
     ----------
     frame : (h, w, 3) uint8
     edit : SketchEdit
-        From :func:`workbench.sketch.edit.map_strokes` or :func:`~workbench.sketch.edit.load_sketch_edit`.
+        From :func:`workbench.sketch.sketch_edit.map_strokes` or :func:`~workbench.sketch.sketch_edit.load_sketch_edit`.
 
     Returns
     -------

@@ -1,0 +1,179 @@
+"""Fit a video or image file end to end: decode, track landmarks, fit, Performance."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core.errors import InputFileError
+from workbench.fitting.correspondences import DEFAULT_DETECTOR
+from workbench.fitting.fit import FitOptions, FitResult, fit_landmarks
+from workbench.fitting.tracking import (LandmarkDetector, LandmarkTrack, LandmarkTracker, reference_shape,
+                                         track_frames)
+from workbench.model.expressions import expression_basis
+from workbench.model.sfm import FaceModel, load_model
+from workbench.core.io import check_frame_range
+from workbench.video.io import open_frames
+
+
+
+
+def default_detector(name: str | None = None, **options) -> LandmarkDetector:
+    """The landmark-detector plugin ``name`` (entry-point group ``workbench.landmark_detectors``).
+
+    Default :data:`DEFAULT_DETECTOR`; ``options`` go to the plugin's factory.
+    """
+    from workbench.plugins import load
+
+    return load("workbench.landmark_detectors", name or DEFAULT_DETECTOR, LandmarkDetector, **options)
+
+
+def as_detector(detector: LandmarkDetector | str | None) -> LandmarkDetector:
+    """``detector`` itself, or the plugin it names (None: :data:`DEFAULT_DETECTOR`)."""
+    return default_detector(detector) if detector is None or isinstance(detector, str) else detector
+
+
+def fit_file(
+    path: str | os.PathLike,
+    *,
+    model: FaceModel | None = None,
+    basis: str = "extended",
+    detector: LandmarkDetector | None = None,
+    options: FitOptions = FitOptions(),
+    frames: tuple | None = None,
+    face="largest",
+    on_frame=None,
+    on_fit=None,
+) -> tuple[FitResult, LandmarkTrack]:
+    """Fit the model to every frame of a video or image file.
+
+    Parameters
+    ----------
+    path : path-like
+        Video (anything FFmpeg via OpenCV decodes) or image.
+    model : FaceModel, optional
+        Defaults to :func:`workbench.model.load_model`.
+    basis : {"extended", "sfm"}
+        Expression basis.
+    detector : LandmarkDetector or str, optional
+        A detector, or the name of a detector plugin; default :data:`DEFAULT_DETECTOR`.
+    options : FitOptions
+    frames : (start, stop), optional
+        Fit only this range of frames.
+    face : {"largest", "center"} or int
+        Which face to fit where there are several: the largest, the one nearest the centre, or the
+        k-th from the left (from 1), chosen on the first frame with a face and followed.
+    on_frame, on_fit : callable, optional
+        Progress callbacks (one call per tracked frame; per fitted frame count).
+
+    Raises
+    ------
+    InputFileError
+        The file cannot be decoded, or no frame has a face. A file cut short (undecodable from some frame
+        to its end) is fitted up to the cut, and ``meta["cut_short"]`` says where it is.
+    """
+    path = Path(path)
+    model = model or load_model()
+    src = open_frames(path)
+    start, stop = check_frame_range(path, frames, src.frame_count)
+    detector = as_detector(detector)
+    track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
+                         model, progress=on_frame, face=face)
+    bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
+    cut_short = None
+    if bad and bad == list(range(bad[0], stop - start)):
+        # Undecodable from some frame to the end: the file is cut short (an interrupted download or
+        # copy), not damaged in one place. The frames before the cut are fitted, at their true indices,
+        # and the Performance ends there, so that a render does not pad the video with repeated frames.
+        if bad[0] == 0:
+            raise InputFileError(path, f"truncated or corrupt video: frames {start}-{stop - 1} cannot be "
+                                       f"decoded (the file declares {src.frame_count} frames)")
+        cut_short = dict(undecodable_from=start + bad[0], declared_stop=stop)
+        track, stop = track.head(bad[0]), start + bad[0]
+    if not track.valid.any():
+        raise InputFileError(path, f"no face found in any of its {stop - start} frames")
+    from workbench.video.io import footage_fingerprint
+
+    meta = dict(video=str(path.resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
+                footage=footage_fingerprint(src, start, stop),
+                reasons={str(k): v for k, v in track.reasons.items()}, detector=detector.name,
+                detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image,
+                faces_found=track.faces_found, face=track.face_rank, face_choice=str(face), cut_short=cut_short)
+    result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
+                           (src.width, src.height), options=options, meta=meta, progress=on_fit,
+                           confidence=track.confidence, detector=detector.name)
+    result.timings["tracking"] = track.seconds
+    return result, track
+
+
+def find_faces(path: str | os.PathLike, *, detector=None, frames: tuple | None = None, model=None
+               ) -> tuple[int, np.ndarray, np.ndarray]:
+    """The first frame with a face, and the faces on it, as :func:`fit_file` chooses among them.
+
+    Parameters
+    ----------
+    path : path-like
+        Video or image.
+    detector : LandmarkDetector or str, optional
+    frames : (start, stop), optional
+        Look only in this range.
+
+    Returns
+    -------
+    index : int
+        The frame's index in the file.
+    frame : (h, w, 3) uint8
+        The frame (BGR).
+    boxes : (n, 4) float
+        ``[x0, y0, x1, y1]`` in pixels, left to right: ``fit_file(..., face=k)`` follows ``boxes[k - 1]``.
+
+    Raises
+    ------
+    InputFileError
+        No frame in the range has a face.
+    """
+    path = Path(path)
+    model = model or load_model()
+    src = open_frames(path)
+    start, stop = check_frame_range(path, frames, src.frame_count)
+    detector = as_detector(detector)
+    tracker = LandmarkTracker(detector, reference_shape(model))
+    for i, frame in src.frames_tolerant(start, stop):
+        if frame is not None:
+            boxes = tracker.faces(frame)
+            if len(boxes):
+                return i, frame, boxes
+    raise InputFileError(path, f"no face found in any of its {stop - start} frames")
+
+
+def summary(perf, timings: dict) -> dict:
+    """Numbers ``workbench fit`` prints: frames, invalid frames, reprojection error, times."""
+    from workbench.model.landmarks import normalised_error
+
+    inner = np.arange(17, 68)
+    inner = inner[np.all(np.isfinite(perf.fitted_landmarks[perf.valid][:, inner, 0]), axis=0)] \
+        if perf.valid.any() else inner
+    px = np.linalg.norm(perf.residual[:, inner], axis=-1)
+    nme = normalised_error(perf.fitted_landmarks, perf.landmarks, inner)
+    n_valid = int(perf.valid.sum())
+    conf = perf.confidence[perf.valid]
+    return {
+        "frames": int(perf.n_frames),
+        "fitted": n_valid,
+        "without_face": int(perf.n_frames - n_valid),
+        "reprojection_px": float(np.nanmean(px)) if n_valid else float("nan"),
+        "reprojection_nme": float(np.nanmean(nme)) if n_valid else float("nan"),
+        "focal_px": float(perf.focal),
+        "trusted": int(perf.trusted.sum()),
+        "confidence_percentiles": {str(q): float(np.percentile(conf, q)) if conf.size else float("nan")
+                                   for q in (5, 25, 50)},
+        "confidence_threshold": perf.confidence_threshold,
+        "identity_norm": float(np.linalg.norm(perf.identity)),
+        "identity_bound": 1.5 * float(np.sqrt(len(perf.identity))),
+        "identity_max_sigma": float(perf.meta.get("identity_max_sigma", float("nan"))),
+        "tracking_ms_per_frame": 1000 * timings.get("tracking", 0.0) / max(perf.n_frames, 1),
+        "fit_ms_per_frame": timings.get("per_frame_ms", float("nan")),
+        "identity_s": timings.get("identity", float("nan")),
+    }

@@ -1,0 +1,656 @@
+"""68-point landmark tracking through a detector plugin.
+
+The detector finds face boxes (slow: HOG over the whole frame); the shape
+predictor places 68 points inside a box (fast). In a video the tracker starts
+each frame's predictor from a box derived from the previous frame's
+landmarks and runs the detector, on a downscaled frame, only when tracking is
+lost: at the first frame, after a frame without a face, or when the tracked
+shape stops looking like a face (:func:`shape_residual`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.model.landmarks import interocular, normalised_error
+from workbench.protocols import LandmarkDetector  # noqa: F401  (its home before workbench.protocols)
+
+
+#: Brows, eyes, nose, mouth: the parts whose image contrast :class:`LandmarkTracker` watches.
+PARTS = (np.arange(17, 27), np.arange(36, 48), np.arange(27, 36), np.arange(48, 68))
+#: Points that an expression hardly moves (eye corners, nose bridge and base): they place the box.
+RIGID = np.array([36, 39, 42, 45, 27, 28, 29, 30, 31, 33, 35])
+INNER = np.arange(17, 68)
+
+
+def shape_residual(points: np.ndarray, reference: np.ndarray) -> float:
+    """Similarity-Procrustes residual of ``points`` to ``reference`` over the inner 51 points.
+
+    Parameters
+    ----------
+    points, reference : (68, 2) float
+
+    Returns
+    -------
+    float
+        RMS distance after the best similarity alignment, divided by the
+        reference's outer-eye-corner distance.
+    """
+    a = points[17:] - points[17:].mean(0)
+    b = reference[17:] - reference[17:].mean(0)
+    # Complex-number least squares: b ~ s * a (rotation + scale).
+    za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
+    s = np.vdot(za, zb) / max(np.vdot(za, za).real, 1e-12)
+    res = np.abs(s * za - zb)
+    return float(np.sqrt(np.mean(res**2)) / interocular(reference))
+
+
+def inner_nme(a: np.ndarray, b: np.ndarray) -> float:
+    """:func:`normalised_error` of two (68, 2) shapes over the inner points 17-67 (``b`` the reference)."""
+    return float(normalised_error(a, b, INNER))
+
+
+def _face_frame(p: np.ndarray) -> tuple[complex, complex]:
+    """Similarity frame of a shape from its rigid points: origin and (scale x rotation) as complex numbers."""
+    z = p[RIGID, 0] + 1j * p[RIGID, 1]
+    eyes = (z[2] + z[3] - z[0] - z[1]) / 2  # right eye's corners to the left eye's
+    return z.mean(), eyes
+
+
+@dataclass
+class TrackResult:
+    """Landmarks of a frame.
+
+    Attributes
+    ----------
+    points : (68, 2) float or None
+    detected : bool
+        The detector ran on the whole frame (start, or the track was lost).
+    reason : str
+        Why ``points`` is None.
+    checked : bool
+        A fresh detection on a crop checked this frame.
+    agreement : float
+        Inner NME between the tracked shape and the shape the predictor
+        gives from the fresh box; NaN where no check ran, or where the fresh
+        box matched the tracked one (within ``same_box``: the predictor would
+        give the same shape, so it is not run again).
+    reanchored : bool
+        The check disagreed and the fresh shape replaced the tracked one.
+    support : float
+        Image support: the smallest ratio of a part's contrast (brows, eyes,
+        nose, mouth) to its value when the track was last confirmed.
+    """
+
+    points: np.ndarray | None
+    detected: bool
+    reason: str = ""
+    checked: bool = False
+    agreement: float = float("nan")
+    reanchored: bool = False
+    support: float = float("nan")
+
+
+class LandmarkTracker:
+    """Frame-to-frame landmark tracker that re-anchors on a fresh detection whenever the two disagree.
+
+    Each frame's box comes from the previous frame's *rigid* points (eye
+    corners, nose) through the similarity learnt at the last detection, so a
+    mouth that opens or a jaw point that slips cannot move the next box: the
+    error of one frame does not feed the next. Every ``verify_every`` frames
+    (and on the frame after a large jump) the detector runs on a small crop
+    around the face and the predictor runs again from its box; when that
+    fresh shape differs from the tracked one by more than ``reanchor_nme``
+    the fresh one wins and the box relation is learnt anew.
+
+    Parameters
+    ----------
+    detector : LandmarkDetector
+    reference : (68, 2) float
+        A plausible face shape (any scale) for the lost-track test.
+    detect_size : int
+        Frames are downscaled so that their longer side is at most this many
+        pixels before the detector runs on the whole frame.
+    max_residual : float
+        :func:`shape_residual` above which the track is considered lost.
+    verify_every : int
+        Frames between checks against a fresh detection on a crop.
+    reanchor_nme : float
+        Inner NME between tracked and fresh shapes above which the tracker
+        re-anchors; after a re-anchor the next frame is checked too.
+    jump_nme : float
+        Inner NME between consecutive tracked shapes that calls for a check.
+    same_box : float
+        A fresh box within this fraction of the box size (every side) of
+        the tracked box confirms the track without a second predictor run
+        (dlib's HOG boxes jitter by about 6 % between frames of a still face).
+    crop_size : int
+        The check's crop (1.5x the box) is scaled so that its longer side is this many pixels.
+    min_contrast : float
+        The track is lost when the grey-level standard deviation inside the
+        landmarks' box falls below this fraction of its value at the last
+        detection (a covered lens, a blank or faded frame).
+    face : {"largest", "center"} or int
+        Which face to follow when a frame has several (:meth:`_choose`).
+    """
+
+    def __init__(self, detector: LandmarkDetector, reference: np.ndarray, *, detect_size: int = 640,
+                 max_residual: float = 0.25, verify_every: int = 6, reanchor_nme: float = 0.03,
+                 jump_nme: float = 0.05, same_box: float = 0.08, crop_size: int = 140,
+                 min_contrast: float = 0.4, face="largest"):
+        self.detector = detector
+        self.reference = np.asarray(reference, dtype=np.float64)
+        self.detect_size = detect_size
+        self.max_residual = max_residual
+        self.verify_every = verify_every
+        self.reanchor_nme = reanchor_nme
+        self.crop_size = crop_size
+        self.jump_nme = jump_nme
+        self.same_box = same_box
+        self._alert = False
+        self.min_contrast = min_contrast
+        self._contrast = 0.0
+        self._parts_ref = None
+        self._since_check = 0
+        self.previous: np.ndarray | None = None
+        self._relation: tuple | None = None  # box centre and half-size in the face frame
+        self.n_detections = 0
+        self.n_reanchors = 0
+        self.face = face
+        #: Faces in the first frame with one, and the chosen one's place from the left (1-based).
+        self.faces_found: int | None = None
+        self.face_rank: int | None = None
+        self._last_centre: np.ndarray | None = None
+        # Plugins written for the two-argument protocol (image, box) keep working.
+        try:
+            self._takes_previous = len(inspect.signature(detector.landmarks).parameters) >= 3
+        except (TypeError, ValueError):
+            self._takes_previous = False
+
+    def _landmarks(self, image: np.ndarray, box: np.ndarray) -> np.ndarray:
+        """The detector's landmarks in ``box``, given the last frame's when the plugin takes them."""
+        if self._takes_previous:
+            return self.detector.landmarks(image, box, self.previous)
+        return self.detector.landmarks(image, box)
+
+    def reset(self) -> None:
+        """Forget the track (a cut, an undecodable frame): the next frame starts from a detection."""
+        self.previous = None
+
+    def _learn(self, box: np.ndarray, p: np.ndarray) -> None:
+        self._last_centre = p[RIGID].mean(0)
+        o, a = _face_frame(p)
+        c = complex((box[0] + box[2]) / 2, (box[1] + box[3]) / 2)
+        self._relation = ((c - o) / a, (box[2] - box[0]) / 2 / abs(a), (box[3] - box[1]) / 2 / abs(a))
+
+    def _box_from_previous(self) -> np.ndarray:
+        o, a = _face_frame(self.previous)
+        zc, hw, hh = self._relation
+        c = o + a * zc
+        return np.array([c.real - hw * abs(a), c.imag - hh * abs(a), c.real + hw * abs(a), c.imag + hh * abs(a)])
+
+    def faces(self, image: np.ndarray) -> np.ndarray:
+        """Every face the detector finds on the whole frame: ``(n, 4)`` boxes ``[x0, y0, x1, y1]`` in
+        frame pixels, left to right (so ``face=k`` follows ``boxes[k - 1]``); ``(0, 4)`` for none.
+
+        The frame is downscaled to ``detect_size`` first; only when that finds nothing is the
+        full-size frame tried (a small face in a large frame).
+        """
+        import cv2
+
+        h, w = image.shape[:2]
+        scale = min(1.0, self.detect_size / max(h, w))
+        small = cv2.resize(image, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA) \
+            if scale < 1.0 else image
+        boxes = self.detector.detect(small)
+        self.n_detections += 1
+        if len(boxes) == 0 and scale < 1.0:
+            boxes = self.detector.detect(image)
+            scale = 1.0
+        boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4) / scale
+        return boxes[np.argsort((boxes[:, 0] + boxes[:, 2]) / 2, kind="stable")]
+
+    def _detect(self, image: np.ndarray) -> np.ndarray | None:
+        boxes = self.faces(image)
+        return self._choose(boxes, image.shape) if len(boxes) else None
+
+    def _choose(self, boxes: np.ndarray, shape: tuple) -> np.ndarray:
+        """The face to track among ``boxes`` (n, 4), left to right (:meth:`faces`).
+
+        Once a face has been tracked, the box nearest its last position (the same person, after a
+        cut or a lost track). Before that, by :attr:`face`: ``"largest"``, ``"center"`` (nearest the
+        frame's centre) or ``k`` (the k-th face from the left, counting from 1).
+        """
+        centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        if self._last_centre is not None:
+            k = int(np.argmin(np.linalg.norm(centres - self._last_centre, axis=1)))
+        elif self.face == "largest":
+            k = int(np.argmax((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])))
+        elif self.face == "center":
+            k = int(np.argmin(np.linalg.norm(centres - np.array([shape[1], shape[0]]) / 2, axis=1)))
+        else:
+            n = int(self.face)
+            if not 1 <= n <= len(boxes):
+                from workbench.core.errors import WorkbenchError
+
+                raise WorkbenchError(f"--face {n}: {len(boxes)} faces were found in the first frame with a face "
+                                     f"(count from 1, left to right)")
+            k = n - 1
+        if self.faces_found is None:
+            self.faces_found = len(boxes)
+            self.face_rank = k + 1
+        return boxes[k]
+
+    def _detect_in_crop(self, image: np.ndarray, box: np.ndarray) -> np.ndarray | None:
+        """The detector on a crop of 1.5x ``box``, scaled to ``crop_size``: the box nearest ``box``, or None."""
+        import cv2
+
+        size = 0.75 * max(box[2] - box[0], box[3] - box[1])
+        cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+        h, w = image.shape[:2]
+        x0, y0 = int(max(cx - size, 0)), int(max(cy - size, 0))
+        x1, y1 = int(min(cx + size, w)), int(min(cy + size, h))
+        if min(x1 - x0, y1 - y0) < 8:
+            return None
+        # Decimate by an integer step first (cheap), then resize the small crop with area averaging.
+        step = max(1, int(max(x1 - x0, y1 - y0) / self.crop_size))
+        crop = np.ascontiguousarray(image[y0:y1:step, x0:x1:step])
+        scale = min(1.0, self.crop_size / max(crop.shape[:2]))
+        if scale < 1.0:
+            crop = cv2.resize(crop, (round(crop.shape[1] * scale), round(crop.shape[0] * scale)),
+                              interpolation=cv2.INTER_AREA)
+        scale /= step
+        self.n_detections += 1
+        boxes = np.asarray(self.detector.detect(crop), dtype=np.float64)
+        if len(boxes) == 0:
+            return None
+        boxes = boxes / scale + np.array([x0, y0, x0, y0])
+        centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        return boxes[np.argmin(np.linalg.norm(centres - [cx, cy], axis=1))]
+
+    @staticmethod
+    def _contrasts(image: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Grey-level standard deviation in the landmarks' box and around each of :data:`PARTS`, (5,).
+
+        One grey copy of the face at about 48 px across serves all five (the parts' boxes grow by 0.15
+        eye distances): a few hundred pixels, whatever the frame's size.
+        """
+        import cv2
+
+        h, w = image.shape[:2]
+        m = 0.15 * float(interocular(p))
+        lo = np.clip(np.floor(p.min(0) - m).astype(int), 0, [w - 1, h - 1])
+        hi = np.clip(np.ceil(p.max(0) + m).astype(int) + 1, lo + 1, [w, h])
+        step = max(1, int((hi[0] - lo[0]) // 48))
+        patch = np.ascontiguousarray(image[lo[1]:hi[1]:step, lo[0]:hi[0]:step])
+        if patch.ndim == 3:
+            patch = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
+        q = (p - lo) / step
+        out = np.zeros(1 + len(PARTS))
+        for k, (a, b) in enumerate([(q.min(0), q.max(0))] + [(q[g].min(0) - m / step, q[g].max(0) + m / step)
+                                                             for g in PARTS]):
+            (x0, y0), (x1, y1) = np.floor(np.maximum(a, 0)).astype(int), np.ceil(b).astype(int) + 1
+            region = patch[y0:y1, x0:x1]
+            out[k] = float(cv2.meanStdDev(region)[1][0, 0]) if region.size else 0.0
+        return out
+
+    def _support(self, contrasts: np.ndarray, *, anchor: bool) -> float:
+        """The smallest ratio of a part's contrast to its reference (1 = as textured as when last confirmed).
+
+        A hand or an object over the mouth leaves a shape the predictor still draws there, but the
+        pixels under it go flat. ``anchor``: this shape was just confirmed, so it updates the reference.
+        """
+        c = contrasts[1:]
+        if self._parts_ref is None:
+            self._parts_ref = c
+        elif anchor:
+            self._parts_ref = 0.5 * (self._parts_ref + c)
+        return float(np.min(c / np.maximum(self._parts_ref, 1e-6)))
+
+    def _plausible(self, p: np.ndarray, image: np.ndarray, *, tracked: bool) -> np.ndarray | None:
+        """:meth:`_contrasts` of a shape that looks like a face where it is, else None."""
+        h, w = image.shape[:2]
+        if not np.all(np.isfinite(p)):
+            return None
+        inside = (p[:, 0] > -0.1 * w) & (p[:, 0] < 1.1 * w) & (p[:, 1] > -0.1 * h) & (p[:, 1] < 1.1 * h)
+        if inside.mean() <= 0.8 or shape_residual(p, self.reference) >= self.max_residual:
+            return None
+        c = self._contrasts(image, p)
+        return None if tracked and c[0] < self.min_contrast * self._contrast else c
+
+    def update(self, image: np.ndarray) -> TrackResult:
+        """Landmarks of the next frame (``(h, w, 3)`` BGR or ``(h, w)`` grey uint8)."""
+        if self.previous is not None:
+            box = self._box_from_previous()
+            p = self._landmarks(image, box)
+            self._since_check += 1
+            contrasts = self._plausible(p, image, tracked=True)
+            if contrasts is not None:
+                # Check again at once after a disagreement or a large jump: drift comes in runs.
+                due = self._alert or self._since_check >= self.verify_every \
+                    or inner_nme(p, self.previous) > self.jump_nme
+                if not due:
+                    self.previous = p
+                    return TrackResult(p, detected=False, support=self._support(contrasts, anchor=False))
+                checked = self._check(image, box, p, contrasts)
+                if checked is not None:
+                    return checked
+        return self._start(image)
+
+    def _check(self, image: np.ndarray, box: np.ndarray, p: np.ndarray, contrasts: np.ndarray
+               ) -> TrackResult | None:
+        """Compare the tracked shape ``p`` with a fresh detection on a crop; None when no face is there."""
+        self._since_check = 0
+        fresh_box = self._detect_in_crop(image, box)
+        if fresh_box is None:
+            return None
+        # A fresh box that matches the tracked one gives the same shape: skip the second predictor run.
+        offset = np.abs(fresh_box - box).max() / max(box[2] - box[0], box[3] - box[1])
+        if offset < self.same_box:
+            self._alert = False
+            self.previous = p
+            return TrackResult(p, detected=False, checked=True, support=self._support(contrasts, anchor=True))
+        q = self._landmarks(image, fresh_box)
+        fresh_contrasts = self._plausible(q, image, tracked=True)
+        if fresh_contrasts is None:
+            return None
+        agreement = inner_nme(p, q)
+        self._learn(fresh_box, q)
+        reanchor = agreement > self.reanchor_nme
+        self._alert = reanchor
+        if reanchor:
+            self.n_reanchors += 1
+            p, contrasts = q, fresh_contrasts
+        self.previous = p
+        return TrackResult(p, detected=False, checked=True, agreement=agreement, reanchored=reanchor,
+                           support=self._support(contrasts, anchor=True))
+
+    def _start(self, image: np.ndarray) -> TrackResult:
+        """Detect on the whole frame and start a new track."""
+        self._since_check = 0
+        box = self._detect(image)
+        if box is None:
+            self.previous = None
+            return TrackResult(None, False, "no face detected")
+        p = self.detector.landmarks(image, box)
+        contrasts = self._plausible(p, image, tracked=False)
+        if contrasts is None:
+            self.previous = None
+            return TrackResult(None, True, "detected face has an implausible landmark shape")
+        self._learn(box, p)
+        self.previous = p
+        self._contrast = contrasts[0]
+        self._parts_ref = None
+        return TrackResult(p, detected=True, checked=True, agreement=0.0, support=self._support(contrasts, anchor=True))
+
+
+def reference_shape(model) -> np.ndarray:
+    """(68, 2) frontal projection of the model's mean-face landmarks (jaw from the contour chains).
+
+    Used as the face-likeness reference of :class:`LandmarkTracker`.
+    """
+    from workbench.core.camera import R_FRONTAL, project
+
+    L = model.landmark_to_vertex.copy()
+    # A plausible outline for the sliding jaw points: every other contour-chain vertex.
+    L[0:8] = model.contour_right[1::2][:8]
+    L[9:17] = model.contour_left[1::2][:8][::-1]
+    L[60], L[64] = L[48], L[54]
+    X = model.mean[L] @ R_FRONTAL.T + np.array([0.0, 0.0, 600.0])
+    return project(X, 600.0, np.zeros(2))
+
+
+@dataclass
+class LandmarkTrack:
+    """Landmarks of every frame of a source.
+
+    Attributes
+    ----------
+    landmarks : (T, 68, 2) float
+        NaN where invalid.
+    valid : (T,) bool
+    reasons : dict
+        Frame index -> why it is invalid.
+    n_detections : int
+        Times the face detector ran (whole frames and crops).
+    seconds : float
+        Wall time of tracking (decoding excluded).
+    checked : (T,) bool
+        Frames a fresh detection checked.
+    agreement : (T,) float
+        What each check measured (:class:`TrackResult`), else NaN.
+    reanchored : (T,) bool
+        Frames where the tracker took the fresh shape.
+    confidence : (T,) float
+        :func:`landmark_confidence` in [0, 1]; 0 where invalid.
+    detector_name : str
+    support : (T,) float
+        Image support of each frame (:class:`TrackResult`); NaN where invalid.
+    faces_found, face_rank : int or None
+        Faces in the first frame with one, and the followed face's place from the left (1-based).
+    """
+
+    landmarks: np.ndarray
+    valid: np.ndarray
+    reasons: dict
+    n_detections: int
+    seconds: float
+    checked: np.ndarray | None = None
+    agreement: np.ndarray | None = None
+    reanchored: np.ndarray | None = None
+    confidence: np.ndarray | None = None
+    detector_name: str = ""
+    support: np.ndarray | None = None
+    faces_found: int | None = None
+    face_rank: int | None = None
+
+    @property
+    def n_reanchors(self) -> int:
+        return int(self.reanchored.sum()) if self.reanchored is not None else 0
+
+    def head(self, n: int) -> "LandmarkTrack":
+        """The track of the first ``n`` frames (a video cut short keeps the frames it has)."""
+        cut = {f: (None if getattr(self, f) is None else getattr(self, f)[:n])
+               for f in ("landmarks", "valid", "checked", "agreement", "reanchored", "confidence", "support")}
+        return dataclasses.replace(self, reasons={k: v for k, v in self.reasons.items() if k < n}, **cut)
+
+
+def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None,
+                 tracker: LandmarkTracker | None = None, face="largest") -> LandmarkTrack:
+    """Track landmarks through an iterable of ``(index, BGR frame)``.
+
+    Parameters
+    ----------
+    frames : iterable of (int, (h, w, 3) uint8)
+    n_frames : int
+        Number of frames the iterable yields.
+    detector : LandmarkDetector
+    model : FaceModel
+        For the reference face shape.
+    progress : callable, optional
+        Called once per frame.
+    tracker : LandmarkTracker, optional
+        A configured tracker (default: :class:`LandmarkTracker` with its defaults and ``face``).
+    face : {"largest", "center"} or int
+        Which face to follow where there are several (:class:`LandmarkTracker`).
+    """
+    import time
+
+    tracker = tracker or LandmarkTracker(detector, reference_shape(model), face=face)
+    L = np.full((n_frames, 68, 2), np.nan)
+    valid = np.zeros(n_frames, bool)
+    agreement = np.full(n_frames, np.nan)
+    checked = np.zeros(n_frames, bool)
+    reanchored = np.zeros(n_frames, bool)
+    support = np.full(n_frames, np.nan)
+    reasons = {}
+    spent = 0.0
+    for i, frame in frames:
+        if frame is None:  # an undecodable frame (see FrameSource.frames_tolerant)
+            reasons[int(i)] = "frame could not be decoded"
+            tracker.reset()
+            if progress is not None:
+                progress()
+            continue
+        t0 = time.perf_counter()
+        res = tracker.update(frame)
+        spent += time.perf_counter() - t0
+        if res.points is None:
+            reasons[int(i)] = res.reason
+        else:
+            L[i], valid[i] = res.points, True
+            agreement[i], checked[i], reanchored[i] = res.agreement, res.checked, res.reanchored
+            support[i] = res.support
+        if progress is not None:
+            progress()
+    conf = landmark_confidence(L, valid, tracker.reference, support)
+    return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, checked, agreement, reanchored, conf,
+                         getattr(detector, "name", type(detector).__name__), support, tracker.faces_found,
+                         tracker.face_rank)
+
+
+#: Scales of the three confidence terms (inner NME units; see docs/fitting.md, "Confidence").
+CONFIDENCE_SCALES = {"motion": 0.015, "shape": 0.15, "cover": 0.4}
+#: Image support (smallest part-contrast ratio) from which a part counts as covered, fully at 0.
+SUPPORT_FLOOR = 0.5
+#: The motion scale for :func:`nonrigid_motion` with ``causal=True`` (streams).
+CAUSAL_MOTION_SCALE = 0.02
+
+
+def nonrigid_motion(landmarks: np.ndarray, *, causal: bool = False) -> np.ndarray:
+    """Non-rigid jitter of each frame's inner points against its neighbours in time, (T,) eye distances.
+
+    The neighbours ``t - 1`` and ``t + 1`` are each aligned onto frame ``t``
+    by the best similarity (head motion, however fast, is removed) and
+    averaged; the result is the inner points' mean distance from that
+    average over the outer-eye-corner distance. A landmark that jumps off
+    the face and back, or a shape that slides, shows here; a head that
+    turns or moves does not. 0 at the ends and beside an invalid frame (no
+    evidence either way).
+
+    Parameters
+    ----------
+    landmarks : (T, 68, 2) float
+        NaN where invalid.
+    causal : bool
+        Compare with frame ``t - 1`` only (a stream has no next frame yet);
+        about 1.3x larger on the same track (:data:`CAUSAL_MOTION_SCALE`).
+    """
+    z = landmarks[:, INNER, 0] + 1j * landmarks[:, INNER, 1]
+    T = len(z)
+    out = np.zeros(T)
+    if T < 2 or (T < 3 and not causal):
+        return out
+    c = z - z.mean(1, keepdims=True)
+
+    def onto(nb, cur):  # similarity-align each neighbour onto the current frame (complex least squares)
+        with np.errstate(invalid="ignore"):  # NaN frames (invalid) stay NaN and end as 0 below
+            s = np.sum(np.conj(nb) * cur, 1) / np.maximum(np.sum(np.abs(nb) ** 2, 1), 1e-12)
+        return s[:, None] * nb
+
+    if causal:
+        cur = c[1:]
+        r = np.abs(onto(c[:-1], cur) - cur).mean(1) / interocular(landmarks[1:])
+        out[1:] = np.where(np.isfinite(r), r, 0.0)
+    else:
+        cur = c[1:-1]
+        r = np.abs((onto(c[:-2], cur) + onto(c[2:], cur)) / 2 - cur).mean(1) / interocular(landmarks[1:-1])
+        out[1:-1] = np.where(np.isfinite(r), r, 0.0)
+    return out
+
+
+def cover_term(support):
+    """How covered the worst part looks: 0 for image support >= :data:`SUPPORT_FLOOR`, 1 at 0 (NaN: 0)."""
+    return np.clip(1.0 - np.nan_to_num(support, nan=1.0) / SUPPORT_FLOOR, 0.0, 1.0)
+
+
+def confidence_from(motion, shape, support=None, *, causal: bool = False):
+    """``exp(-((motion / m0)^2 + (shape / s0)^2 + (cover / c0)^2) / 2)`` (scales :data:`CONFIDENCE_SCALES`).
+
+    ``cover`` is :func:`cover_term` of ``support`` (none: 0). ``causal`` takes the motion scale of
+    :func:`nonrigid_motion` with ``causal=True``. NaN terms count as 0.
+    """
+    m0 = CAUSAL_MOTION_SCALE if causal else CONFIDENCE_SCALES["motion"]
+    z = (np.nan_to_num(motion, nan=0.0) / m0) ** 2 + (np.nan_to_num(shape, nan=0.0) / CONFIDENCE_SCALES["shape"]) ** 2
+    if support is not None:
+        z = z + (cover_term(support) / CONFIDENCE_SCALES["cover"]) ** 2
+    return np.exp(-0.5 * z)
+
+
+def confidence_terms(landmarks: np.ndarray, valid: np.ndarray, checked: np.ndarray, agreement: np.ndarray,
+                     reanchored: np.ndarray, reference: np.ndarray, support: np.ndarray | None = None) -> dict:
+    """The per-frame signals behind :func:`landmark_confidence`.
+
+    Parameters
+    ----------
+    landmarks : (T, 68, 2) float
+    valid : (T,) bool
+    checked : (T,) bool
+        Frames a fresh detection checked.
+    agreement : (T,) float
+        What the checks measured (NaN where none ran, or where the boxes
+        matched: that counts as agreement 0).
+    reanchored : (T,) bool
+        Checks that replaced the tracked shape by the fresh one.
+    reference : (68, 2) float
+        The face-likeness reference (:func:`reference_shape`).
+    support : (T,) float, optional
+        The tracker's image support (:class:`TrackResult`).
+
+    Returns
+    -------
+    dict of (T,) float
+        ``agreement``: what the next check found, scaled by how far the
+        frame is from the check before (a drift is caught at the next
+        check and grew since the last one). ``motion``:
+        :func:`nonrigid_motion`. ``shape``: :func:`shape_residual`.
+        ``cover``: :func:`cover_term` of ``support`` (0 without it).
+        NaN where invalid.
+    """
+    T = len(valid)
+    ag = np.nan_to_num(agreement, nan=0.0)
+    checks = np.flatnonzero(checked & valid)
+    spread = np.zeros(T)
+    if checks.size:
+        # A check measures how far the track had drifted since the check before it; the frames between
+        # share that doubt, growing linearly (drift accumulates). A check that re-anchored outputs the
+        # fresh shape itself, so it (and any frame before the first check) carries none.
+        t = np.arange(T)
+        nxt = np.searchsorted(checks, t, side="left")
+        inside = (nxt < checks.size) & (nxt > 0)
+        nxt_c, prv_c = checks[np.minimum(nxt, checks.size - 1)], checks[np.maximum(nxt - 1, 0)]
+        ramp = np.where(nxt_c > prv_c, (t - prv_c) / np.maximum(nxt_c - prv_c, 1), 0.0)
+        spread = np.where(inside & (t != nxt_c), ag[nxt_c] * ramp, 0.0)
+        spread[checks] = np.where(reanchored[checks], 0.0, ag[checks])
+    motion = nonrigid_motion(landmarks)
+    shape = _shape_residuals(landmarks, valid, reference)
+    nan = ~valid
+    cover = cover_term(support) if support is not None else np.zeros(T)
+    spread[nan], motion[nan], cover[nan] = np.nan, np.nan, np.nan
+    return {"agreement": spread, "motion": motion, "shape": shape, "cover": cover}
+
+
+def _shape_residuals(landmarks: np.ndarray, valid: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """(T,) :func:`shape_residual` of each valid frame, NaN elsewhere."""
+    return np.array([shape_residual(p, reference) if v else np.nan for p, v in zip(landmarks, valid)])
+
+
+def landmark_confidence(landmarks: np.ndarray, valid: np.ndarray, reference: np.ndarray,
+                        support: np.ndarray | None = None) -> np.ndarray:
+    """How much each frame's landmarks can be trusted, (T,) in [0, 1]; 0 where invalid.
+
+    :func:`confidence_from` of the motion, shape and cover terms of
+    :func:`confidence_terms`. The motion and shape terms predict the error
+    against a fresh per-frame detection on the shared clips (on d12: ROC AUC
+    0.80 and 0.60 for frames off by more than 0.05); the checks' agreement
+    does not (0.29: a check that disagrees has already replaced the drifted
+    shape), so it is left out. The cover term catches what neither sees: a
+    part hidden behind a hand, where the predictor still draws a plausible
+    shape. ``workbench bench track`` measures each term.
+    """
+    motion = nonrigid_motion(landmarks)
+    return np.where(valid, confidence_from(motion, _shape_residuals(landmarks, valid, reference), support), 0.0)
