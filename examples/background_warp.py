@@ -21,7 +21,7 @@ from _common import SKETCH_FRAME, d18_performance, example_args, wrote
 from workbench.core.paths import demo_video
 from workbench.evaluate.bench_transfer import bench_edit
 from workbench.model.sfm import load_model
-from workbench.render.render_video import render_video
+from workbench.render.video_render import render_video
 from workbench.video.io import open_frames
 
 args = example_args("background_warp", __doc__)

@@ -21,7 +21,7 @@ from _common import SKETCH_FRAME, d18_performance, demo_identity_edit, example_a
 from workbench.core.paths import demo_video
 from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames
 from workbench.model.sfm import load_model
-from workbench.render.render_video import render_video
+from workbench.render.video_render import render_video
 from workbench.video.io import open_frames
 
 SCALE = 2.0  # the control's factor on the landmark displacements

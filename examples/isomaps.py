@@ -16,7 +16,7 @@ from workbench.core.paths import demo_video
 from workbench.model.sfm import load_model
 from workbench.render.compose import refine_isomap
 from workbench.render.isomap import extract_isomap
-from workbench.render.render_video import mean_isomap
+from workbench.render.video_render import mean_isomap
 from workbench.video.io import open_frames
 
 args = example_args("isomaps", __doc__)

@@ -92,7 +92,7 @@ def test_every_package_has_a_layer_and_the_rule_can_fail():
 
 def test_the_rule_reports_imports_against_the_flow(tmp_path):
     files = {"workbench/fitting/fit.py": "def f():\n    from workbench.evaluate.synth import x\n",
-             "workbench/render/render_video.py": "from workbench_plugins.warp2d import propagate_edit\n",
+             "workbench/render/video_render.py": "from workbench_plugins.warp2d import propagate_edit\n",
              "workbench/transfer/identity_edit.py": "import numpy\nfrom workbench.sketch.sketch_edit import SketchEdit\n",
              "plugins/workbench_plugins/matchers.py": "from workbench.evaluate.synth import _head_rotation\n"}
     for name, text in files.items():
@@ -102,4 +102,4 @@ def test_the_rule_reports_imports_against_the_flow(tmp_path):
     assert sorted(f.split(" (")[0] for f in found) == [
         "plugins/workbench_plugins/matchers.py:1 imports workbench.evaluate.synth",
         "workbench/fitting/fit.py:2 imports workbench.evaluate.synth",
-        "workbench/render/render_video.py:1 imports workbench_plugins.warp2d"], found
+        "workbench/render/video_render.py:1 imports workbench_plugins.warp2d"], found

@@ -108,7 +108,7 @@ def centroids(img: np.ndarray, points: np.ndarray, radius: int = 7) -> np.ndarra
 
 @pytest.fixture(scope="module")
 def tps():
-    from workbench.render.render_video import Warper2D
+    from workbench.render.video_render import Warper2D
 
     assert plugins.available("workbench.warpers_2d")["2d-tps"].value == "workbench_plugins.warp2d_tps:factory"
     w = plugins.load("workbench.warpers_2d", "2d-tps", Warper2D)

@@ -7,7 +7,7 @@ import pytest
 
 from conftest import D18
 from workbench.render.compose import RenderSettings
-from workbench.render.render_video import render_video
+from workbench.render.video_render import render_video
 from workbench.video.io import open_frames
 
 N = 24  # frames rendered in these tests (the bench renders whole videos)

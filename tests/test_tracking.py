@@ -105,7 +105,7 @@ def test_nonrigid_motion_ignores_head_motion():
 
 def test_low_confidence_frames_render_unedited(tmp_path, model, d18_fit, d18_bench_edit):
     from workbench.render.compose import RenderSettings
-    from workbench.render.render_video import render_video
+    from workbench.render.video_render import render_video
 
     perf = d18_fit[0].performance
     low = [3, 4, 9]

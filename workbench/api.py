@@ -102,14 +102,14 @@ def edit_identity(perf, sketch_edit, *, method: str = "dt", model=None, transfer
 def render_video(video: str | os.PathLike, perf, edit, output: str | os.PathLike, *, background: str = "warp",
                  model=None, force: bool = False):
     """Render the edited face into every frame of ``video`` and write ``output`` (atomically): the
-    :class:`~workbench.render.render_video.RenderSummary`.
+    :class:`~workbench.render.video_render.RenderSummary`.
 
     ``edit`` None re-renders the fit as it is. ``background`` "warp" moves the background with the
     face's outline, "none" leaves it. The video must be the footage ``perf`` was fitted on (``force``
     makes that a warning).
     """
     from workbench.core.io import check_outputs
-    from workbench.render.render_video import render_video as _render
+    from workbench.render.video_render import render_video as _render
     from workbench.video.io import open_frames
 
     check_outputs([output], [video])

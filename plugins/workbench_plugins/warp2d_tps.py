@@ -25,7 +25,7 @@ from workbench_plugins.warp2d import MLSWarp2D
 
 
 class TPSWarp2D:
-    """Thin-plate-spline face warp, a :class:`workbench.render.render_video.Warper2D`.
+    """Thin-plate-spline face warp, a :class:`workbench.render.video_render.Warper2D`.
 
     Parameters
     ----------

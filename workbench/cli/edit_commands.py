@@ -112,7 +112,7 @@ def cmd_render(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
-    from workbench.render.render_video import render_video
+    from workbench.render.video_render import render_video
     from workbench.core.io import file_checksum
     from workbench.transfer.identity_edit import load_identity_edit
     from workbench.video.io import open_frames

@@ -61,7 +61,7 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
 
     from workbench.render.compose import RenderSettings
     from workbench.render.background import face_hull_mask
-    from workbench.render.render_video import render_video
+    from workbench.render.video_render import render_video
     from workbench.video.io import open_frames
 
     out = {}
@@ -199,7 +199,7 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
     written as PNG and CSV. ``fitted``: as in :func:`content_cases`.
     """
     from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames, write_curves
-    from workbench.render.render_video import render_video
+    from workbench.render.video_render import render_video
     from workbench.video.io import open_frames
 
     emb = FaceEmbedder()

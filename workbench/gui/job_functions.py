@@ -29,7 +29,7 @@ def fit_video(video, output, *, progress, face="largest") -> Path:
 def render_edit(video, perf, output, edit, params, texcoords, *, progress):
     """Render the edited video (as ``workbench render``); returns the output path and the summary."""
     from workbench.render.compose import RenderSettings
-    from workbench.render.render_video import render_video
+    from workbench.render.video_render import render_video
     from workbench.video.io import open_frames
 
     progress(0, perf.n_frames, "rendering")

@@ -436,11 +436,11 @@ def compute_refine(edit: IdentityEdit, camera, lines: list, erase: dict, stroke:
 
 
 def compute_mean_isomap(video, perf: Performance, texcoords: np.ndarray, size: int) -> tuple:
-    """The video's mean isomap and seen mask (:func:`workbench.render.render_video.mean_isomap`).
+    """The video's mean isomap and seen mask (:func:`workbench.render.video_render.mean_isomap`).
 
     Opens its own frame source, so it never shares a decoder with the GUI thread.
     """
-    from workbench.render.render_video import mean_isomap
+    from workbench.render.video_render import mean_isomap
     from workbench.video.io import open_frames
 
     return mean_isomap(open_frames(video), perf, texcoords, size)
