@@ -213,30 +213,41 @@ def test_old_pipeline_path_gives_the_new_modules_objects():
     assert sorted(old.__all__) == sorted(n for names in homes.values() for n in names)
 
 
+class StubEditor:
+    """A stream editor without model or fit: it finds no face in any frame; with ``fail_at``, its fit stage
+    raises on that frame (counted from 1)."""
+
+    def __init__(self, fail_at: int | None = None, queue_size: int = 4):
+        from workbench.stream.editor import StreamSettings
+
+        self.settings = StreamSettings(report_every=0, queue_size=queue_size)
+        self.fail_at, self.n, self.closed = fail_at, 0, False
+
+    def analyse(self, frame):
+        self.n += 1
+        if self.n == self.fail_at:
+            raise RuntimeError(f"the fit failed on frame {self.n}")
+        return frame
+
+    def compose(self, frame):
+        from workbench.stream.editor import FrameResult
+
+        return FrameResult(frame, False, {"landmarks": 1.0}, "no face")
+
+    def process(self, frame):
+        return self.compose(self.analyse(frame))
+
+    def close(self):
+        self.closed = True
+
+
 @pytest.mark.parametrize("overlap", [True, False])
 def test_run_stream_builds_and_runs_a_stream_runner(monkeypatch, overlap):
     """run_stream (new and old path) is StreamRunner(...).run(): one runner per call, its summary returned."""
     from workbench.stream import runner
-    from workbench.stream.editor import FrameResult, StreamSettings
     from workbench.stream.pipeline import run_stream
     from workbench.stream.report import final_report
     from workbench.stream.sources import ArrayStream
-
-    class NoFace:  # an editor that finds no face in any frame: no model, no fit
-        settings = StreamSettings(report_every=0)
-        closed = False
-
-        def analyse(self, frame):
-            return frame
-
-        def compose(self, frame):
-            return FrameResult(frame, False, {"landmarks": 1.0}, "no face")
-
-        def process(self, frame):
-            return self.compose(self.analyse(frame))
-
-        def close(self):
-            self.closed = True
 
     runs = []
     real_run = runner.StreamRunner.run
@@ -248,7 +259,7 @@ def test_run_stream_builds_and_runs_a_stream_runner(monkeypatch, overlap):
     monkeypatch.setattr(runner.StreamRunner, "run", run)
     assert run_stream is runner.run_stream
     frames = [np.full((4, 6, 3), i, np.uint8) for i in range(7)]
-    ed, lines, seen = NoFace(), [], []
+    ed, lines, seen = StubEditor(), [], []
     s = run_stream(ArrayStream(frames, live=False), ed, None, report=lines.append, warmup=2, overlap=overlap,
                    on_frame=lambda i, r: seen.append((i, int(r.image[0, 0, 0]))))
     assert len(runs) == 1 and isinstance(runs[0], runner.StreamRunner) and runs[0].summary is s
@@ -265,30 +276,8 @@ def test_an_editor_error_ends_the_stream_with_that_error(overlap):
     (the fit thread and the shutdown both drained the input queue, and one of them lost the end marker)."""
     import threading
 
-    from workbench.stream.editor import FrameResult, StreamSettings
     from workbench.stream.runner import run_stream
     from workbench.stream.sources import ArrayStream
-
-    class FailsOnFrame3:
-        settings = StreamSettings(report_every=0, queue_size=2)
-
-        def __init__(self):
-            self.n = 0
-
-        def analyse(self, frame):
-            self.n += 1
-            if self.n == 3:
-                raise RuntimeError("the fit failed on frame 3")
-            return frame
-
-        def compose(self, frame):
-            return FrameResult(frame, False, {"landmarks": 1.0}, "no face")
-
-        def process(self, frame):
-            return self.compose(self.analyse(frame))
-
-        def close(self):
-            pass
 
     frames = [np.full((4, 6, 3), i, np.uint8) for i in range(40)]
     for _ in range(12):
@@ -296,7 +285,7 @@ def test_an_editor_error_ends_the_stream_with_that_error(overlap):
 
         def go():
             try:
-                run_stream(ArrayStream(frames, live=False), FailsOnFrame3(), None, report=lambda line: None,
+                run_stream(ArrayStream(frames, live=False), StubEditor(fail_at=3, queue_size=2), None, report=lambda line: None,
                            warmup=0, overlap=overlap)
             except RuntimeError as exc:
                 outcome.append(str(exc))
