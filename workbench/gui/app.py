@@ -111,25 +111,25 @@ class MainWindow(WindowLayout, WindowMenus, WindowJobs, WindowFiles, WindowConto
         d = proj.Parameters()
         self.param_widgets = {}
 
+        def register(name, widget, changed, tip):
+            widget.setToolTip(tip)
+            changed.connect(self._params_changed)
+            self.param_widgets[name] = widget
+            return widget
+
         def spin(name, lo, hi, step, decimals, tip):
             s = QDoubleSpinBox()
             s.setRange(lo, hi)
             s.setSingleStep(step)
             s.setDecimals(decimals)
             s.setValue(getattr(d, name))
-            s.setToolTip(tip)
-            s.valueChanged.connect(self._params_changed)
-            self.param_widgets[name] = s
-            return s
+            return register(name, s, s.valueChanged, tip)
 
         def combo(name, items, tip):
             c = QComboBox()
             c.addItems(items)
             c.setCurrentText(getattr(d, name))
-            c.setToolTip(tip)
-            c.currentTextChanged.connect(self._params_changed)
-            self.param_widgets[name] = c
-            return c
+            return register(name, c, c.currentTextChanged, tip)
 
         rows = [
             ("sigma", spin("sigma", 0.01, 1.0, 0.01, 3, "sketch: emission width, face units (docs/sketch.md)")),

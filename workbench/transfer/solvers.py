@@ -261,7 +261,50 @@ def _handles(constraints: Constraints, F: np.ndarray, fixed: np.ndarray) -> tupl
     return b[order], order, len(handles)
 
 
-class Biharmonic:
+class _HandleSolver:
+    """What the libigl solvers share: hard handles at the constraints' nearest vertices and the fixed ones
+    (:func:`_handles`), each constraint handle moved by its point's displacement."""
+
+    name = ""
+
+    def __init__(self, weights: TransferWeights = TransferWeights()):
+        self.weights = weights
+        self.timings = Timings()
+
+    def prepare(self, V, F, constraints: Constraints, fixed) -> None:
+        """Handles of mesh ``V`` (N, 3) mm, ``F`` (M, 3), then the method's own precomputation (:meth:`_factorise`)."""
+        t0 = time.perf_counter()
+        self.V = np.asarray(V, dtype=np.float64)
+        self._b, self._order, self._m = _handles(constraints, F, fixed)
+        self._rest = constraints.points(self.V, F)
+        self._setup()
+        self.timings.assemble = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        self._factorise(np.asarray(F, dtype=np.int64))
+        self.timings.factorise = time.perf_counter() - t1
+
+    def solve(self, targets: np.ndarray) -> np.ndarray:
+        """Deformed vertices (N, 3) mm for constraint targets (m, 3) mm."""
+        t0 = time.perf_counter()
+        disp = np.zeros((len(self._b), 3))
+        k = self._order < self._m
+        disp[k] = targets[self._order[k]] - self._rest[self._order[k]]
+        out = self._deform(disp)
+        self.timings.solve = time.perf_counter() - t0
+        return out
+
+    def _setup(self) -> None:
+        """Per-method set-up, counted as assembly."""
+
+    def _factorise(self, F: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _deform(self, disp: np.ndarray) -> np.ndarray:
+        """The mesh with the handles moved by ``disp`` (k, 3) mm (fixed handles: zero)."""
+        raise NotImplementedError
+
+
+class Biharmonic(_HandleSolver):
     """libigl biharmonic deformation: constraint and fixed vertices as handles (``igl.harmonic``, k = 2).
 
     :meth:`prepare` computes the biharmonic coordinates (one column per
@@ -270,67 +313,39 @@ class Biharmonic:
 
     name = "biharmonic"
 
-    def __init__(self, weights: TransferWeights = TransferWeights()):
-        self.weights = weights
-        self.timings = Timings()
-
-    def prepare(self, V, F, constraints: Constraints, fixed) -> None:
+    def _factorise(self, F: np.ndarray) -> None:
         import igl
 
-        t0 = time.perf_counter()
-        self.V = np.asarray(V, dtype=np.float64)
-        self._b, self._order, self._m = _handles(constraints, F, fixed)
-        self._rest = constraints.points(self.V, F)
-        self.timings.assemble = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        W = igl.harmonic(self.V, np.asarray(F, dtype=np.int64), self._b, np.eye(len(self._b)), 2)
-        self.timings.factorise = time.perf_counter() - t1
-        self._W = W
+        self._W = igl.harmonic(self.V, F, self._b, np.eye(len(self._b)), 2)
 
-    def solve(self, targets: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        disp = np.zeros((len(self._b), 3))
-        k = self._order < self._m
-        disp[k] = targets[self._order[k]] - self._rest[self._order[k]]
-        out = self.V + self._W @ disp
-        self.timings.solve = time.perf_counter() - t0
-        return out
+    def _deform(self, disp: np.ndarray) -> np.ndarray:
+        return self.V + self._W @ disp
 
 
-class Arap:
+class Arap(_HandleSolver):
     """libigl as-rigid-as-possible deformation (``igl.arap_precomputation`` / ``igl.arap_solve``)."""
 
     name = "arap"
 
     def __init__(self, weights: TransferWeights = TransferWeights(), iterations: int = 10):
-        self.weights = weights
+        super().__init__(weights)
         self.iterations = iterations
-        self.timings = Timings()
 
-    def prepare(self, V, F, constraints: Constraints, fixed) -> None:
+    def _setup(self) -> None:
         import igl
 
-        t0 = time.perf_counter()
-        self.V = np.asarray(V, dtype=np.float64)
-        self._b, self._order, self._m = _handles(constraints, F, fixed)
-        self._rest = constraints.points(self.V, F)
         self.data = igl.ARAPData()
         self.data.max_iter = self.iterations
-        self.timings.assemble = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        igl.arap_precomputation(self.V, np.asarray(F, dtype=np.int64), 3, self._b.astype(np.int32), self.data)
-        self.timings.factorise = time.perf_counter() - t1
 
-    def solve(self, targets: np.ndarray) -> np.ndarray:
+    def _factorise(self, F: np.ndarray) -> None:
         import igl
 
-        t0 = time.perf_counter()
-        bc = self.V[self._b].copy()
-        k = self._order < self._m
-        bc[k] += targets[self._order[k]] - self._rest[self._order[k]]
-        out = igl.arap_solve(bc, self.data, self.V.copy())
-        self.timings.solve = time.perf_counter() - t0
-        return out
+        igl.arap_precomputation(self.V, F, 3, self._b.astype(np.int32), self.data)
+
+    def _deform(self, disp: np.ndarray) -> np.ndarray:
+        import igl
+
+        return igl.arap_solve(self.V[self._b] + disp, self.data, self.V.copy())
 
 
 def make_solver(method: str, weights: TransferWeights = TransferWeights()):
