@@ -1,13 +1,14 @@
 """``workbench sketch``, ``edit``, ``export-mesh``, ``render``, ``contours`` and ``refine``: the editing chain."""
 
 from __future__ import annotations
+
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from workbench.cli.options import _progress, _view, plugin_option
 from workbench.core.errors import WorkbenchError
-from workbench.cli.options import _progress
 
 
 def cmd_sketch(args) -> int:
@@ -212,3 +213,76 @@ def cmd_refine(args) -> int:
     print(f"wrote {args.output}: {n} refinement(s), {len(out.targets)} constraints, largest change {moved:.2f} mm, "
           f"constraint residual {out.meta['constraint_residual_mm']:.3f} mm")
     return 0
+
+
+def add_commands(sub) -> None:
+    """Register ``sketch``, ``edit``, ``render``, ``contours``, ``refine`` and ``export-mesh`` on the ``workbench`` sub-parser ``sub``."""
+    k = sub.add_parser("sketch", help="map strokes drawn on a frame to landmark groups and deform them")
+    k.add_argument("performance", help="Performance file (.npz)")
+    k.add_argument("--strokes", required=True, help="stroke file (.json, docs/formats.md)")
+    k.add_argument("--frame", type=int, help="frame the strokes were drawn on (default: the stroke file's)")
+    k.add_argument("-o", "--output", required=True, help="edit file to write (.json)")
+    plugin_option(k, "--matcher", "workbench.sketch_matchers", "hmm",
+                  "sketch-matcher plugin: hmm (the paper's HMM, default), geometry, learned, or a third party's")
+    k.add_argument("--sigma", type=float, help="emission width in outer-eye-corner distances (default 0.1)")
+    k.add_argument("--weight", type=float, help="weight of the shape prior of eq. 7 (default 0.05)")
+    k.set_defaults(func=cmd_sketch, io=(("performance", "strokes"), ("output",)))
+
+    e = sub.add_parser("edit", help="transfer a sketch's landmark edit to the identity mesh (deformation transfer)")
+    e.add_argument("performance", help="Performance file (.npz)")
+    e.add_argument("--sketch", help="sketch-edit file from `workbench sketch` (.json)")
+    e.add_argument("--strokes", help="stroke file (.json): runs the sketch step first")
+    e.add_argument("--frame", type=int, help="with --strokes: the frame they were drawn on")
+    e.add_argument("-o", "--output", required=True, help="identity-edit file to write (.npz)")
+    plugin_option(e, "--method", "workbench.transfer_solvers", "dt",
+                  "transfer-solver plugin: dt, the paper's deformation transfer (default); biharmonic, arap: libigl")
+    e.add_argument("--ws", type=float, default=1.0, help="smoothness weight w_s (default 1)")
+    e.add_argument("--wr", type=float, default=0.1, help="identity weight w_r (default 0.1)")
+    e.add_argument("--wl", type=float, default=1.0, help="landmark weight w_l (default 1)")
+    e.add_argument("--jaw-release", type=float, default=25.0,
+                   help="mm around an edited jaw point within which the mask boundary may move (default 25)")
+    e.add_argument("--transfer-expressions", action="store_true",
+                   help="also carry the expression shapes over to the edited identity (off by default)")
+    e.set_defaults(func=cmd_edit, io=(("performance", "sketch", "strokes"), ("output",)))
+
+    r = sub.add_parser("render", help="render the edited face into every frame and write the edited video")
+    r.add_argument("video", help="the video the Performance was fitted on")
+    r.add_argument("performance", help="Performance file (.npz)")
+    r.add_argument("edit", nargs="?", help="identity-edit file (.npz); without it the fit is re-rendered as is")
+    r.add_argument("-o", "--output", required=True, help=".mp4 (H.264) or a folder (PNG sequence)")
+    r.add_argument("--mode", default="direct", choices=("direct", "isomap"))
+    r.add_argument("--background", default="warp", choices=("warp", "none"))
+    plugin_option(r, "--method", "workbench.warpers_2d", "3d", extra=("3d",),
+                  help="3d (ours, default) or a 2D-warper plugin: 2d-mls (the paper's 2D baseline), 2d-tps")
+    r.add_argument("--lossless", action="store_true", help="bit-exact output (large files)")
+    r.add_argument("--force", action="store_true",
+                   help="render even if VIDEO is not the footage the Performance was fitted on (a warning)")
+    r.set_defaults(func=cmd_render, io=(("video", "performance", "edit"), ("output",)))
+
+    c = sub.add_parser("contours", help="line drawing of a mesh from a viewpoint: PNG, SVG and JSON contour maps")
+    c.add_argument("mesh", help="identity-edit file (.npz; the edited identity) or a mesh (.obj)")
+    c.add_argument("--view", type=_view, default=_view(""), help="yaw=DEG,pitch=DEG[,ortho] (default frontal)")
+    c.add_argument("-o", "--output", required=True, help="PNG contour map")
+    c.add_argument("--svg", help="also write an SVG")
+    c.add_argument("--json", help="also write the JSON contour map (docs/formats.md)")
+    c.add_argument("--size", type=int, default=800, help="image side in pixels (default 800)")
+    c.add_argument("--original", action="store_true", help="with an edit file: the original identity")
+    c.set_defaults(func=cmd_contours, io=(("mesh",), ("output", "svg", "json")))
+
+    f2 = sub.add_parser("refine", help="erase a contour line in a view, redraw it, re-solve the identity")
+    f2.add_argument("edit", help="identity-edit file (.npz)")
+    f2.add_argument("--view", type=_view, default=_view(""), help="yaw=DEG,pitch=DEG[,ortho]")
+    f2.add_argument("--erase", help='JSON: {"polygon": [[x, y], ...]} or {"stroke": [[x, y], ...], "width": px}')
+    f2.add_argument("--redraw", help='JSON: {"points": [[x, y], ...]} in the view\'s pixels')
+    f2.add_argument("--size", type=int, default=800, help="the view's image side (as in `workbench contours`)")
+    f2.add_argument("--undo", action="store_true", help="remove the last refinement instead")
+    f2.add_argument("-o", "--output", required=True, help="refined identity-edit file (.npz)")
+    f2.set_defaults(func=cmd_refine, io=(("edit", "erase", "redraw"), ("output",)))
+
+    x = sub.add_parser("export-mesh", help="write the original or edited identity (or one frame's mesh)")
+    x.add_argument("edit", help="identity-edit file (.npz)")
+    x.add_argument("-o", "--output", required=True, help=".obj or .ply")
+    x.add_argument("--which", default="edited", choices=("edited", "original"))
+    x.add_argument("--frame", type=int, help="the mesh of this frame (I + E_t, model space)")
+    x.add_argument("--performance", help="Performance file for --frame (default: the one the edit names)")
+    x.set_defaults(func=cmd_export_mesh, io=(("edit", "performance"), ("output",)))

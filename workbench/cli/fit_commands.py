@@ -1,12 +1,14 @@
 """``workbench fit`` and ``workbench show``: fit a video, and draw the fit on it."""
 
 from __future__ import annotations
+
 from pathlib import Path
 
 import numpy as np
 
+from workbench.cli.options import _face, _progress, detector_option
 from workbench.core.errors import WorkbenchError
-from workbench.cli.options import _progress
+from workbench.core.io import frame_range
 
 
 #: Inner-landmark NME above which ``workbench fit`` says that the identity prior held the face back.
@@ -150,3 +152,29 @@ def cmd_show(args) -> int:
     bar.close()
     print(f"wrote {out} ({stop - start} frames)")
     return 0
+
+
+def add_commands(sub) -> None:
+    """Register ``fit`` and ``show`` on the ``workbench`` sub-parser ``sub``."""
+    f = sub.add_parser("fit", help="fit the face model to every frame of a video (or one image)")
+    f.add_argument("input", help="video or image file")
+    f.add_argument("-o", "--output", required=True, help="Performance file to write (.npz)")
+    f.add_argument("--basis", default="extended", choices=("extended", "sfm"), help="expression basis")
+    f.add_argument("--focal", type=float, help="known focal length in pixels (default: estimated)")
+    f.add_argument("--frames", type=frame_range, help="frame range A:B (frames A to B-1), A: or :B")
+    detector_option(f)
+    f.add_argument("--face", type=_face, default="largest",
+                   help="with several faces: largest (default), center, or N (the N-th from the left, from 1)")
+    f.set_defaults(func=cmd_fit, io=(("input",), ("output",)))
+
+    s = sub.add_parser("show", help="draw landmarks and the fitted mesh on the video (PNG or MP4)")
+    s.add_argument("performance", help="Performance file (.npz)")
+    s.add_argument("-o", "--output", required=True, help=".png for one frame, .mp4/.avi for a range")
+    s.add_argument("--video", help="video file (default: the one named in the Performance file)")
+    s.add_argument("--frame", type=int, help="one frame (PNG output)")
+    s.add_argument("--frames", type=frame_range, help="frame range A:B, A: or :B (video output)")
+    s.add_argument("--force", action="store_true",
+                   help="draw even if the video is not the footage the Performance was fitted on (a warning)")
+    s.add_argument("--edit", help="a sketch-edit file (.json): draw the strokes and the landmark edit; "
+                                  "an identity-edit file (.npz): draw the edited mesh")
+    s.set_defaults(func=cmd_show, io=(("performance", "video", "edit"), ("output",)))
