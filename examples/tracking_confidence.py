@@ -19,7 +19,8 @@ import numpy as np  # noqa: E402
 from _common import SMALL_FRAMES, example_args, wrote  # noqa: E402
 from workbench.core.paths import demo_video, shared_dir  # noqa: E402
 from workbench.evaluate.bench_track import contact_sheet, fresh_track  # noqa: E402
-from workbench.fitting.tracking import INNER, track_frames  # noqa: E402
+from workbench.fitting.confidence import INNER  # noqa: E402
+from workbench.fitting.tracking import track_frames  # noqa: E402
 from workbench.fitting.performance import LOW_CONFIDENCE  # noqa: E402
 from workbench.fitting.fit_video import default_detector  # noqa: E402
 from workbench.model.landmarks import normalised_error  # noqa: E402

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from conftest import D18, DATA, IMAGE_0010, read_pts
-from workbench.fitting.tracking import (INNER, confidence_terms, landmark_confidence, nonrigid_motion,
-                                         reference_shape, track_frames)
+from workbench.fitting.confidence import INNER, confidence_terms, landmark_confidence, nonrigid_motion
+from workbench.fitting.tracking import reference_shape, track_frames
 from workbench.fitting.performance import LOW_CONFIDENCE
 from workbench.model.landmarks import normalised_error
 from workbench.video.io import open_frames

@@ -35,7 +35,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from workbench.fitting.tracking import INNER, confidence_terms, nonrigid_motion, reference_shape, track_frames
+from workbench.fitting.confidence import INNER, confidence_terms, nonrigid_motion
+from workbench.fitting.tracking import reference_shape, track_frames
 from workbench.model.landmarks import interocular, normalised_error, read_pts
 
 OFF = 0.05  # inner NME over which a frame counts as off

@@ -283,7 +283,7 @@ def fit_landmarks(
     progress : callable, optional
         Called with the number of frames done in step 4.
     confidence : (T,) float, optional
-        Landmark confidence per frame (:func:`workbench.fitting.tracking.landmark_confidence`).
+        Landmark confidence per frame (:func:`workbench.fitting.confidence.landmark_confidence`).
         Keyframes for the identity are chosen among trusted frames only
         (confidence >= the Performance's threshold) when there are enough
         of them; it is stored in the Performance. Default: 1 on every valid frame.

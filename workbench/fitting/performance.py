@@ -67,7 +67,7 @@ class Performance:
         Vertex of each landmark in each frame; -1 where none.
     confidence : (T,) float
         How much each frame's landmarks can be trusted, in [0, 1]
-        (:func:`workbench.fitting.tracking.landmark_confidence`); 0 where
+        (:func:`workbench.fitting.confidence.landmark_confidence`); 0 where
         invalid. Defaults to 1 on every valid frame (version-1 files).
     first_frame : int
         The video frame that row 0 describes (a fit of ``--frames A:B`` starts at A).

@@ -264,7 +264,7 @@ class StreamEditor:
 
     def _confidence(self, tr) -> float:
         """Causal landmark confidence of a :class:`TrackResult` against the last frame's (0 without a face)."""
-        from workbench.fitting.tracking import confidence_from, nonrigid_motion, shape_residual
+        from workbench.fitting.confidence import confidence_from, nonrigid_motion, shape_residual
 
         points = tr.points
         last, self._last_points = self._last_points, points
@@ -322,7 +322,7 @@ class FrameAnalysis:
     reason : str
         Why there is no face, or why it is not trusted.
     confidence : float
-        Causal landmark confidence (:func:`workbench.fitting.tracking.confidence_from`).
+        Causal landmark confidence (:func:`workbench.fitting.confidence.confidence_from`).
     """
 
     frame: np.ndarray
