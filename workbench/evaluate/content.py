@@ -234,6 +234,8 @@ def _text(img, s, org, scale=0.5, color=(0, 0, 0), thickness=1, anchor="l"):
     cv2.putText(img, s, (int(x), int(org[1] + th // 2)), _FONT, scale, color, thickness, cv2.LINE_AA)
 
 
+# Stays whole (about 95 lines): one matplotlib figure, panel by panel; split up, each piece would take the
+# same axes, colours and data back as arguments.
 def plot_curves(curves: Mapping[str, np.ndarray], *, size=(960, 540), title="Content distance",
                 ylabel="L2 distance to frame 0", threshold: float | None = SAME_PERSON_THRESHOLD) -> np.ndarray:
     """Draw the curves as a BGR ``(h, w, 3)`` uint8 image with OpenCV: axes, ticks, grid, legend.

@@ -320,6 +320,8 @@ def _texture(model: FaceModel, texture) -> tuple[np.ndarray, str]:
     return iso, source
 
 
+# Stays whole (about 110 lines): one generator whose steps share the random stream in a fixed order; split
+# up, a piece drawn in another order would change every seed's video.
 def make_synthetic(
     model: FaceModel,
     basis: ExpressionBasis,

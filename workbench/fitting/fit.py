@@ -253,6 +253,9 @@ class FitResult:
     timings: dict
 
 
+# Stays whole (about 125 lines): the paper's sec. 4 in order (initial poses, keyframes, identity, then each
+# frame from its predecessor), sharing the per-frame state; its parts are functions already (choose_keyframes,
+# FrameFitter, levenberg_marquardt) and what is left is their sequence.
 def fit_landmarks(
     model: FaceModel,
     basis: ExpressionBasis,

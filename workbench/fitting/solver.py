@@ -192,6 +192,9 @@ class FrameState:
         return FrameState(self.R.copy(), self.t.copy(), self.e.copy(), self.lm_index.copy(), self.lm_normal.copy())
 
 
+# Stays whole (about 195 lines): one Levenberg-Marquardt loop over residual and Jacobian blocks that share
+# the same per-iteration arrays (projections, landmark vertices, priors); numba-free and hot, so it avoids
+# passing a dozen arrays between helpers on every iteration.
 def levenberg_marquardt(
     lmodel: LandmarkModel,
     landmarks: list,

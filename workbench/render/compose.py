@@ -177,6 +177,8 @@ class FaceRenderer:
         self.settings = settings
         self.tex_px = texture_pixels(self.texcoords, self.mean.shape[0])
 
+    # Stays whole (about 90 lines): one frame's compositing, whose two rasterisations run on two threads at
+    # once and whose maps feed each other; split up, the overlap between the threads would be lost.
     def render(self, frame: np.ndarray, X: np.ndarray, X_hat: np.ndarray, f: float, c: np.ndarray,
                anchors: np.ndarray | None = None) -> FrameRender:
         """Re-render one frame, and warp the background around the edited face when ``anchors`` are given.

@@ -106,6 +106,8 @@ def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size
     return fill_holes(mean, seen, erode=1, smooth=2.0), seen
 
 
+# Stays whole (about 105 lines): the second pass over the video, decode -> render -> encode in one loop
+# with its per-frame reasons and summary; the per-frame work itself is FaceRenderer and VideoAnchors.
 def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, edit=None,
                  settings: RenderSettings = RenderSettings(), background: str = "warp", method: str = "3d",
                  lossless: bool = False, frames: tuple | None = None, progress=None,

@@ -209,6 +209,8 @@ def released_boundary(V: np.ndarray, boundary: np.ndarray, jaw_vertices: np.ndar
     return boundary[d <= radius]
 
 
+# Stays whole (about 90 lines): sec. 6 in order (lift, constraint set, released boundary, solve, optional
+# expression rounds, record); each step is a function of its own and the rounds re-use the solver.
 def transfer_edit(perf: Performance, t0: int, landmarks: np.ndarray, edited_landmarks: np.ndarray,
                   edited: np.ndarray, boundary: np.ndarray, *, method: str = "dt",
                   weights: TransferWeights = TransferWeights(), jaw_release_mm: float = JAW_RELEASE_MM,
