@@ -121,23 +121,6 @@ def _data_docstring(app, what, name, obj, options, lines):
             return
 
 
-#: Docstring fixes not yet made in the modules being split (workbench/contours/extract.py,
-#: workbench/stream/pipeline.py, workbench/gui/app.py), applied here while the old text is still there:
-#: {qualified name: (old text, new text)}. Remove an entry once the module's docstring is fixed.
-PENDING_DOCSTRING_FIXES = {
-    # ". " inside the inline literal ends autosummary's one-sentence summary in the middle of it.
-    "workbench.contours.extract.occluding_contours": ("``n . v``", "``dot(n, v)``"),
-}
-
-
-def _pending_fixes(app, what, name, obj, options, lines):
-    """Apply :data:`PENDING_DOCSTRING_FIXES` to the docstring of the object they name."""
-    key = f"{getattr(obj, '__module__', '')}.{getattr(obj, '__qualname__', '')}"
-    if key in PENDING_DOCSTRING_FIXES:
-        old, new = PENDING_DOCSTRING_FIXES[key]
-        lines[:] = [line.replace(old, new) for line in lines]
-
-
 def _remove_gallery_out(app, exception):
     """Remove the examples' temporary output folder after the build (unless ``$WORKBENCH_GALLERY_OUT`` named it)."""
     import shutil
@@ -150,5 +133,4 @@ def _remove_gallery_out(app, exception):
 
 def setup(app):
     app.connect("autodoc-process-docstring", _data_docstring, priority=400)
-    app.connect("autodoc-process-docstring", _pending_fixes, priority=400)
     app.connect("build-finished", _remove_gallery_out)

@@ -89,8 +89,8 @@ def demo_identity_edit(perf, model):
 
     Returns
     -------
-    sketch_edit : workbench.sketch.edit.SketchEdit
-    identity_edit : workbench.transfer.edit.IdentityEdit
+    sketch_edit : workbench.sketch.sketch_edit.SketchEdit
+    identity_edit : workbench.transfer.identity_edit.IdentityEdit
     """
     from workbench.core.paths import demo_strokes
     import workbench as wb

@@ -23,7 +23,8 @@ import cv2
 import numpy as np
 
 from _common import SMALL_FRAMES, example_args, wrote
-from workbench.contours import Camera, extract_contours, render_image
+from workbench.contours import extract_contours, render_image
+from workbench.core.camera import Camera
 from workbench.core.paths import shared_dir
 from workbench.evaluate import identity_error, render_and_track, similarity_align
 from workbench.fitting import EXACT_LANDMARKS, FitOptions, fit_file, fit_landmarks

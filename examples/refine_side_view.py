@@ -21,7 +21,8 @@ import cv2
 import numpy as np
 
 from _common import d18_performance, demo_identity_edit, example_args, wrote
-from workbench.contours import Camera, extract_contours, refine, render_image
+from workbench.contours import extract_contours, refine, render_image
+from workbench.core.camera import Camera
 from workbench.model import load_model
 
 args = example_args("refine_side_view", __doc__)

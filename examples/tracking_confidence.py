@@ -25,7 +25,7 @@ from _common import SMALL_FRAMES, example_args, wrote  # noqa: E402
 from workbench.core.paths import demo_video, shared_dir  # noqa: E402
 from workbench.evaluate.bench_track import contact_sheet, fresh_track  # noqa: E402
 from workbench.fitting import LOW_CONFIDENCE, default_detector, track_frames  # noqa: E402
-from workbench.fitting.landmarks import INNER  # noqa: E402
+from workbench.fitting.confidence import INNER  # noqa: E402
 from workbench.model import load_model  # noqa: E402
 from workbench.model.landmarks import normalised_error  # noqa: E402
 from workbench.video import open_frames  # noqa: E402

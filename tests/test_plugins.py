@@ -10,7 +10,7 @@ import pytest
 from conftest import IMAGE_0010
 from workbench import plugins
 from workbench.core.errors import WorkbenchError
-from workbench.fitting.landmarks import LandmarkDetector
+from workbench.fitting.tracking import LandmarkDetector
 
 GROUP = "workbench.landmark_detectors"
 
@@ -108,7 +108,7 @@ def centroids(img: np.ndarray, points: np.ndarray, radius: int = 7) -> np.ndarra
 
 @pytest.fixture(scope="module")
 def tps():
-    from workbench.render.pipeline import Warper2D
+    from workbench.render.video_render import Warper2D
 
     assert plugins.available("workbench.warpers_2d")["2d-tps"].value == "workbench_plugins.warp2d_tps:factory"
     w = plugins.load("workbench.warpers_2d", "2d-tps", Warper2D)
@@ -174,3 +174,66 @@ def test_tps_identity_warp_leaves_the_frame_unchanged(tps):
     L[60] = np.nan  # a landmark without a position is left out, not an error
     assert np.array_equal(tps.warp(frame, L, L.copy()), frame)
     assert np.array_equal(tps.warp(frame, np.full((68, 2), np.nan), L), frame)
+
+
+# -- a third-party plugin package, installed with pip (the one docs/plugins.md shows) -----------------
+
+def test_a_pip_installed_matcher_is_seen_by_the_cli_and_used_on_real_strokes(third_party, d18_fit, tmp_path):
+    import json
+    import os
+    import subprocess
+
+    from workbench.core.paths import demo_strokes
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(third_party), os.environ.get("PYTHONPATH", "")]))
+    info = subprocess.run(["workbench", "models", "info"], env=env, capture_output=True, text=True, check=True)
+    assert "nearest (nearest_matcher:factory)" in info.stdout
+    perf = tmp_path / "d18.perf.npz"
+    d18_fit[0].performance.save(perf)
+    outs = {}
+    for matcher in ("nearest", "hmm"):
+        out = tmp_path / f"{matcher}.json"
+        r = subprocess.run(["workbench", "sketch", str(perf), "--strokes", str(demo_strokes()), "--matcher", matcher,
+                            "-o", str(out)], env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        outs[matcher] = json.loads(out.read_text())
+    assert outs["nearest"]["matcher"] == "nearest"
+    # The nearest-landmark rule agrees with the paper's HMM on the four strokes drawn over their groups; it
+    # takes the upper-lid stroke for the brow above it and keeps the stroke the HMM rejects (the HMM's
+    # emissions and transitions are what tell those apart, docs/sketch.md).
+    groups = {m: [s["group"] for s in d["mapping"]] for m, d in outs.items()}
+    assert groups["nearest"][:4] == groups["hmm"][:4] == ["upper_outer_lip", "lower_outer_lip", "right_eyebrow",
+                                                           "left_lower_eyelid"], groups
+    assert groups["hmm"][4:] == ["left_upper_eyelid", None] and groups["nearest"][4:] == ["left_eyebrow", "jaw"]
+    assert len(outs["nearest"]["edited"]) > len(outs["hmm"]["edited"])  # its extra jaw match moved the jaw too
+    # Without the package on the path the name is refused, listing the installed matchers.
+    r = subprocess.run(["workbench", "sketch", str(perf), "--strokes", str(demo_strokes()), "--matcher", "nearest",
+                        "-o", str(tmp_path / "x.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "invalid choice: 'nearest'" in r.stderr and "'hmm'" in r.stderr
+
+
+class _OldWarper:
+    """A 2D warper written before ``anchors=``: refused at load, naming what it lacks."""
+
+    name = "old"
+
+    def warp(self, frame, src_landmarks, dst_landmarks):
+        return frame
+
+
+def test_a_plugin_with_a_wrong_signature_is_refused_at_load(monkeypatch):
+    fake = EntryPoint(name="old", value=f"{__name__}:_OldWarper", group="workbench.warpers_2d")
+    monkeypatch.setattr(plugins, "available", lambda group: {"old": fake})
+    with pytest.raises(WorkbenchError, match=r"plugin 'old' of workbench.warpers_2d \(.*_OldWarper\) does not "
+                                             r"implement Warper2D: warp\(\) needs the keyword anchors="):
+        plugins.load("workbench.warpers_2d", "old")
+    # Every installed first-party plugin passes the same check.
+    monkeypatch.undo()
+    from workbench.model.landmarks import load_groups
+
+    args = {"workbench.sketch_matchers": {"groups": load_groups(), "sigma": 0.1}}
+    for group in ("workbench.sketch_matchers", "workbench.warpers_2d", "workbench.transfer_solvers",
+                  "workbench.face_models"):
+        for name in plugins.names(group):
+            obj = plugins.load(group, name, **args.get(group, {}))
+            assert plugins.problems(obj, plugins.KINDS[group].protocol) == []

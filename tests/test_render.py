@@ -7,7 +7,7 @@ import pytest
 
 from conftest import D18
 from workbench.render.compose import RenderSettings
-from workbench.render.pipeline import render_video
+from workbench.render.video_render import render_video
 from workbench.video.io import open_frames
 
 N = 24  # frames rendered in these tests (the bench renders whole videos)
@@ -42,9 +42,8 @@ def _face_masks(d18, frames, grow: int = 0):
     import cv2
 
     from workbench.render.background import face_hull_mask
-    from workbench.render.pipeline import stabilised
 
-    p = stabilised(d18, RenderSettings().stabilise_sigma)
+    p = d18.smoothed(RenderSettings().stabilise_sigma)
     k = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
     return [cv2.dilate(face_hull_mask(p.project(p.camera_vertices(t)), (480, 480)).astype(np.uint8), k)
             .astype(bool) for t in frames]
@@ -83,7 +82,7 @@ def test_edit_moves_the_image_where_it_was_drawn(tmp_path, d18, model, d18_edit)
     """
     import cv2
 
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     summary, frames = _render(tmp_path, d18, model, "edit.mp4", edit=d18_edit, background="warp",
                               frames=(40, 41))
@@ -215,11 +214,10 @@ def test_background_moves_with_the_outline_and_the_open_mouth(tmp_path, d18, mod
     warp across the face's outline and across the open mouth's (the mesh has a hole there, through which
     the frame's mouth interior shows). Before the background took its handles from these outlines the
     flow jumped by 0.83 px (mean; 3.05 px 95th percentile) across the outline and 4.4 px across the mouth."""
-    from workbench.render.pipeline import stabilised
     from workbench.render.raster import rasterize
 
     _, frames = _render(tmp_path, d18, model, "seam.mp4", edit=d18_edit, background="warp", frames=(140, 141))
-    p = stabilised(d18, RenderSettings().stabilise_sigma)
+    p = d18.smoothed(RenderSettings().stabilise_sigma)
     Xh = p.camera_vertices(140, d18_edit.edited_identity_vertices)
     r = rasterize(p.project(Xh), Xh[:, 2], p.triangles, 480, 480, bbox="mesh", cull_backfaces=True)
     mask = np.zeros((480, 480), bool)
@@ -237,10 +235,10 @@ def test_still_head_render_is_stable(tmp_path, model):
     """A still synthetic head with sensor noise: rendering the edit adds at most 1 dB of frame-to-frame change."""
     from workbench.evaluate.bench_transfer import demo_edit
     from workbench.evaluate.synth import make_synthetic
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.model.expressions import expression_basis
     from workbench.render.background import face_hull_mask
-    from workbench.transfer.edit import transfer_edit
+    from workbench.transfer.identity_edit import transfer_edit
     from workbench.video.encode import VideoEncoder
 
     syn = make_synthetic(model, expression_basis(model), n_frames=16, still_frames=16, size=(320, 320), seed=2)
@@ -271,8 +269,8 @@ def test_photo_is_rendered_to_an_image(tmp_path, model):
     from conftest import IMAGE_0010
     from workbench.core.errors import InputFileError
     from workbench.evaluate.bench_transfer import demo_edit
-    from workbench.fitting.pipeline import fit_file
-    from workbench.transfer.edit import transfer_edit
+    from workbench.fitting.fit_video import fit_file
+    from workbench.transfer.identity_edit import transfer_edit
 
     perf = fit_file(IMAGE_0010, model=model)[0].performance
     sk = demo_edit(perf, 0)

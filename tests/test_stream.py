@@ -17,7 +17,7 @@ D13 = DATA / "videos" / "liveportrait_d13.mp4"
 def d18_edit(model, d18_fit, tmp_path_factory):
     """The demo strokes on d18 frame 40, mapped and transferred (what `workbench edit --strokes` does); saved."""
     from workbench.core.paths import demo_strokes
-    from workbench.stream.pipeline import edit_from_strokes
+    from workbench.stream.editor import edit_from_strokes
 
     edit = edit_from_strokes(d18_fit[0].performance, demo_strokes(), model)
     path = tmp_path_factory.mktemp("stream") / "d18.identity_edit.npz"
@@ -39,7 +39,8 @@ def _frames(path, n):
 
 def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
     """Every frame comes out, the edit shows in the face and nowhere else, a no-edit stream reproduces the input."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
     from workbench.video.io import open_frames
@@ -86,7 +87,8 @@ def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
 
 
 def test_live_source_faster_than_pipeline_drops_and_counts(model, d18_edit):
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import ArrayStream
 
     edit, _ = d18_edit
@@ -115,7 +117,9 @@ def test_live_source_faster_than_pipeline_drops_and_counts(model, d18_edit):
 
 def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):
     """Resident memory after N frames and after 2N frames of a looped real source, encoded to H.264."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings, rss_mb, run_stream
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.process_stats import rss_mb
+    from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
 
@@ -141,7 +145,8 @@ def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):
 def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
     from workbench.cli import main
     from workbench.core.errors import InputFileError
-    from workbench.stream.pipeline import StreamEditor, stream_edit
+    from workbench.stream.editor import StreamEditor
+    from workbench.stream.runner import stream_edit
     from workbench.stream.sources import CameraStream
     from workbench.video.io import open_frames
 
@@ -166,7 +171,7 @@ def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
 
 def test_a_covered_face_passes_through_the_stream_unedited(model, d18_edit):
     """d18 with the lower half of the face covered on frames 20-22: those frames come out as they went in."""
-    from workbench.stream.pipeline import StreamEditor, StreamSettings
+    from workbench.stream.editor import StreamEditor, StreamSettings
 
     edit, _ = d18_edit
     frames = _frames(D18, 30)
@@ -188,3 +193,105 @@ def test_a_covered_face_passes_through_the_stream_unedited(model, d18_edit):
             assert np.array_equal(res.image, frames[t])
         elif t < 19 or t > 24:
             assert res.face and a.confidence >= 0.3, (t, a.confidence)
+
+
+def test_old_pipeline_path_gives_the_new_modules_objects():
+    """workbench.stream.pipeline (kept for compatibility) re-exports the objects of the modules it was split into."""
+    import importlib
+
+    import workbench.stream.pipeline as old
+
+    homes = {"editor": ("STEPS", "FrameAnalysis", "FrameResult", "StreamEditor", "StreamSettings", "edit_from_strokes"),
+             "runner": ("_END", "run_stream", "stream_edit"),
+             "process_stats": ("_cpu_seconds", "_proc_status_mb", "_Reservoir", "peak_rss_mb", "rss_mb"),
+             "report": ("StreamSummary", "_line", "final_report"),
+             "sinks": ("_Preview", "_Tee")}
+    for module, names in homes.items():
+        new = importlib.import_module(f"workbench.stream.{module}")
+        for name in names:
+            assert getattr(old, name) is getattr(new, name), (module, name)
+    assert sorted(old.__all__) == sorted(n for names in homes.values() for n in names)
+
+
+class StubEditor:
+    """A stream editor without model or fit: it finds no face in any frame; with ``fail_at``, its fit stage
+    raises on that frame (counted from 1)."""
+
+    def __init__(self, fail_at: int | None = None, queue_size: int = 4):
+        from workbench.stream.editor import StreamSettings
+
+        self.settings = StreamSettings(report_every=0, queue_size=queue_size)
+        self.fail_at, self.n, self.closed = fail_at, 0, False
+
+    def analyse(self, frame):
+        self.n += 1
+        if self.n == self.fail_at:
+            raise RuntimeError(f"the fit failed on frame {self.n}")
+        return frame
+
+    def compose(self, frame):
+        from workbench.stream.editor import FrameResult
+
+        return FrameResult(frame, False, {"landmarks": 1.0}, "no face")
+
+    def process(self, frame):
+        return self.compose(self.analyse(frame))
+
+    def close(self):
+        self.closed = True
+
+
+@pytest.mark.parametrize("overlap", [True, False])
+def test_run_stream_builds_and_runs_a_stream_runner(monkeypatch, overlap):
+    """run_stream (new and old path) is StreamRunner(...).run(): one runner per call, its summary returned."""
+    from workbench.stream import runner
+    from workbench.stream.pipeline import run_stream
+    from workbench.stream.report import final_report
+    from workbench.stream.sources import ArrayStream
+
+    runs = []
+    real_run = runner.StreamRunner.run
+
+    def run(self):
+        runs.append(self)
+        return real_run(self)
+
+    monkeypatch.setattr(runner.StreamRunner, "run", run)
+    assert run_stream is runner.run_stream
+    frames = [np.full((4, 6, 3), i, np.uint8) for i in range(7)]
+    ed, lines, seen = StubEditor(), [], []
+    s = run_stream(ArrayStream(frames, live=False), ed, None, report=lines.append, warmup=2, overlap=overlap,
+                   on_frame=lambda i, r: seen.append((i, int(r.image[0, 0, 0]))))
+    assert len(runs) == 1 and isinstance(runs[0], runner.StreamRunner) and runs[0].summary is s
+    assert runs[0].editor is ed and runs[0].overlap is overlap and ed.closed
+    assert (s.frames_in, s.frames_out, s.dropped, s.edited, s.passed_through) == (7, 7, 0, 0, 7)
+    assert seen == [(i, i) for i in range(7)]
+    assert s.ms["landmarks"] == s.ms["pipeline"] == 1.0
+    assert lines == [final_report(s)]
+
+
+@pytest.mark.parametrize("overlap", [True, False])
+def test_an_editor_error_ends_the_stream_with_that_error(overlap):
+    """A failing fit stage raises its error from run_stream, every time: it once hung in about 3 runs of 4
+    (the fit thread and the shutdown both drained the input queue, and one of them lost the end marker)."""
+    import threading
+
+    from workbench.stream.runner import run_stream
+    from workbench.stream.sources import ArrayStream
+
+    frames = [np.full((4, 6, 3), i, np.uint8) for i in range(40)]
+    for _ in range(12):
+        outcome = []
+
+        def go():
+            try:
+                run_stream(ArrayStream(frames, live=False), StubEditor(fail_at=3, queue_size=2), None, report=lambda line: None,
+                           warmup=0, overlap=overlap)
+            except RuntimeError as exc:
+                outcome.append(str(exc))
+
+        t = threading.Thread(target=go, daemon=True)
+        t.start()
+        t.join(timeout=20)
+        assert not t.is_alive(), "run_stream hung after an editor error"
+        assert outcome == ["the fit failed on frame 3"]

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from conftest import D18, DATA, IMAGE_0010, read_pts
-from workbench.fitting.landmarks import (INNER, confidence_terms, landmark_confidence, nonrigid_motion,
-                                         reference_shape, track_frames)
+from workbench.fitting.confidence import INNER, confidence_terms, landmark_confidence, nonrigid_motion
+from workbench.fitting.tracking import reference_shape, track_frames
 from workbench.fitting.performance import LOW_CONFIDENCE
 from workbench.model.landmarks import normalised_error
 from workbench.video.io import open_frames
@@ -23,7 +23,7 @@ D12 = DATA / "videos" / "liveportrait_d12.mp4"
 
 @pytest.fixture(scope="module")
 def mediapipe():
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
     from workbench_plugins.mediapipe_weights import fetch
 
     fetch()  # a no-op when the verified files are there (CI fetches them in .ci/run)
@@ -32,7 +32,7 @@ def mediapipe():
 
 def test_d12_tracked_landmarks_agree_with_fresh_detection(model):
     """The hard clip: head turns, smiles, glasses. The earlier tracker was off on 38-43 % of its frames."""
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     frames = [f for _, f in open_frames(D12).frames(0, 183)]
     track = track_frames(enumerate(frames), len(frames), default_detector(), model)
@@ -51,7 +51,7 @@ def test_d12_tracked_landmarks_agree_with_fresh_detection(model):
 
 def test_confidence_flags_a_covered_face(model):
     """d18 with the lower half of the face covered by a flat patch on frames 20-22."""
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     frames = [f for _, f in open_frames(D18).frames(0, 40)]
     clean = track_frames(enumerate(frames), len(frames), default_detector(), model)
@@ -105,7 +105,7 @@ def test_nonrigid_motion_ignores_head_motion():
 
 def test_low_confidence_frames_render_unedited(tmp_path, model, d18_fit, d18_bench_edit):
     from workbench.render.compose import RenderSettings
-    from workbench.render.pipeline import render_video
+    from workbench.render.video_render import render_video
 
     perf = d18_fit[0].performance
     low = [3, 4, 9]
@@ -178,7 +178,7 @@ def test_mediapipe_meets_its_ground_truth_nme_on_300w(mediapipe):
 
 
 def test_mediapipe_tracks_d18_and_fits(model, mediapipe):
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
 
     result, track = fit_file(D18, model=model, detector=mediapipe, frames=(0, 60))
     perf = result.performance
@@ -219,7 +219,7 @@ def test_weights_with_a_wrong_checksum_are_refused(tmp_path, mediapipe, capsys):
 
 def test_a_plugin_with_the_two_argument_protocol_still_tracks(model):
     """A detector written before ``previous`` was added: landmarks(image, box) is called without it."""
-    from workbench.fitting.pipeline import default_detector
+    from workbench.fitting.fit_video import default_detector
 
     inner = default_detector()
 
@@ -237,3 +237,51 @@ def test_a_plugin_with_the_two_argument_protocol_still_tracks(model):
     ref = track_frames(enumerate(frames), len(frames), inner, model)
     assert track.valid.all()
     np.testing.assert_allclose(track.landmarks, ref.landmarks)
+
+
+def test_performance_fields_that_change_behaviour_are_typed_and_survive_a_file(tmp_path, d18_fit):
+    import dataclasses
+
+    from workbench.fitting.performance import load_performance
+
+    perf = d18_fit[0].performance
+    assert perf.first_frame == 0 and perf.confidence_threshold == 0.3 and perf.landmark_offsets.shape == (68, 3)
+    assert not {"first_frame", "confidence_threshold", "landmark_offsets"} & set(perf.meta)
+    cut = dataclasses.replace(perf, first_frame=40, confidence_threshold=0.5)
+    path = tmp_path / "p.perf.npz"
+    cut.save(path)
+    back = load_performance(path)
+    assert (back.first_frame, back.confidence_threshold) == (40, 0.5)
+    np.testing.assert_array_equal(back.landmark_offsets, perf.landmark_offsets)
+    assert back.trusted.sum() == (perf.valid & (perf.confidence >= 0.5)).sum()
+    # Older code that passes them as meta entries still builds the same Performance.
+    old = dataclasses.replace(perf, first_frame=None, confidence_threshold=None, landmark_offsets=None,
+                              meta=dict(perf.meta, first_frame=7, landmark_offsets=perf.landmark_offsets.tolist()))
+    assert old.first_frame == 7 and "first_frame" not in old.meta
+    np.testing.assert_array_equal(old.landmark_offsets, perf.landmark_offsets)
+
+
+def test_a_scaled_performance_projects_its_meshes_onto_its_scaled_landmarks(d18_fit):
+    perf = d18_fit[0].performance
+    t = 100
+    for k, size, offset in ((0.5, None, (0.0, 0.0)), (1.5, (1280, 720), (100.0, 0.0))):
+        p = perf.scaled(k, image_size=size, offset=offset)
+        assert tuple(p.image_size) == (size or (240, 240))
+        # The same meshes, seen by the scaled camera, land on the scaled fitted landmarks.
+        np.testing.assert_allclose(p.landmark_points(t), p.fitted_landmarks[t], atol=1e-9, equal_nan=True)
+        np.testing.assert_allclose(p.fitted_landmarks[t], (perf.fitted_landmarks[t] + 0.5) * k - 0.5 + offset,
+                                   atol=1e-9)
+        np.testing.assert_allclose(p.residual, p.landmarks - p.fitted_landmarks, atol=1e-9, equal_nan=True)
+    assert perf.scaled(1.0).focal == perf.focal
+
+
+def test_a_smoothed_performance_keeps_the_motion_and_removes_jitter(d18_fit):
+    perf = d18_fit[0].performance
+    s = perf.smoothed(1.5)
+    assert s is not perf and perf.smoothed(0) is perf
+    # Frame-to-frame translation jumps (jitter) shrink; the mean pose over the clip does not move.
+    jump = lambda p: np.median(np.linalg.norm(np.diff(p.translation[p.trusted], axis=0), axis=1))
+    assert jump(s) < 0.8 * jump(perf)
+    np.testing.assert_allclose(s.translation[s.trusted].mean(0), perf.translation[perf.trusted].mean(0), atol=0.2)
+    R = s.rotation[s.trusted]
+    np.testing.assert_allclose(np.einsum("tij,tkj->tik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-9)

@@ -37,16 +37,12 @@ def scale_points(points: np.ndarray, height: int, size: tuple) -> np.ndarray:
     return (np.asarray(points) + 0.5) * s - 0.5 + np.array([pad, 0.0])
 
 
-def scaled_performance(perf, height: int):
+def widescreen_performance(perf, height: int):
     """The Performance of d18 scaled to ``height`` and padded to 16:9 (see :func:`scaled_frame`)."""
-    size = tuple(int(v) for v in perf.image_size)
-    p = copy.copy(perf)
-    p.focal = perf.focal * height / size[1]
-    p.principal_point = scale_points(perf.principal_point, height, size)
-    p.image_size = np.array([int(round(height * 16 / 9)), height])
-    p.landmarks = scale_points(perf.landmarks, height, size)
-    p.fitted_landmarks = scale_points(perf.fitted_landmarks, height, size)
-    return p
+    w, h = (int(v) for v in perf.image_size)
+    s = height / h
+    width = int(round(height * 16 / 9))
+    return perf.scaled(s, image_size=(width, height), offset=((width - int(round(w * s))) // 2, 0.0))
 
 
 def scaled_frame(frame: np.ndarray, height: int) -> np.ndarray:
@@ -65,7 +61,7 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
 
     from workbench.render.compose import RenderSettings
     from workbench.render.background import face_hull_mask
-    from workbench.render.pipeline import render_video
+    from workbench.render.video_render import render_video
     from workbench.video.io import open_frames
 
     out = {}
@@ -91,13 +87,13 @@ def speed(perf, edit, video, model, *, heights=(360, 480, 720, 1080), n_frames: 
     from workbench.render.background import VideoAnchors
     from workbench.render.compose import FaceRenderer, RenderSettings
     from workbench.video.io import open_frames
-    from workbench_plugins.warp2d import propagate_edit
+    from workbench.render.propagate import propagate_edit
 
     frames = [f for _, f in open_frames(video).frames(0, n_frames)]
     warper = load("workbench.warpers_2d", "2d-mls")
     rows = []
     for h in heights:
-        p = scaled_performance(perf, h)
+        p = widescreen_performance(perf, h)
         fr = [scaled_frame(f, h) for f in frames]
         settings = RenderSettings()
         mean = np.full((settings.size_for(h), settings.size_for(h), 3), 128, np.float32)
@@ -150,10 +146,10 @@ def content_cases(model, fitted: Mapping | None = None) -> list:
     """
     from workbench.core.paths import demo_strokes
     from workbench.evaluate.bench_transfer import edited_video
-    from workbench.sketch.edit import map_sketch
+    from workbench.sketch.sketch_edit import map_sketch
     from workbench.sketch.strokes import load_sketch
-    from workbench.transfer.edit import transfer_edit
-    from workbench_plugins.warp2d import propagate_edit
+    from workbench.transfer.identity_edit import transfer_edit
+    from workbench.render.propagate import propagate_edit
 
     cases, demo = [], None
     for name in ("liveportrait_d18.mp4", "liveportrait_d13.mp4"):
@@ -183,10 +179,10 @@ def turn_from_first(rotation: np.ndarray) -> np.ndarray:
     rotation : (T, 3, 3) float
         Per-frame rotations (a Performance's ``rotation``).
     """
+    from workbench.core.camera import rotation_angle
+
     R = np.asarray(rotation, np.float64)
-    rel = np.einsum("tij,kj->tik", R, R[0])  # R_t R_0^T
-    cos = (np.trace(rel, axis1=1, axis2=2) - 1) / 2
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return rotation_angle(R, R[0])
 
 
 def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
@@ -203,7 +199,7 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
     written as PNG and CSV. ``fitted``: as in :func:`content_cases`.
     """
     from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames, write_curves
-    from workbench.render.pipeline import render_video
+    from workbench.render.video_render import render_video
     from workbench.video.io import open_frames
 
     emb = FaceEmbedder()
@@ -244,7 +240,7 @@ def content_distances(model, out_dir: Path, *, max_frames: int | None = None,
 def run(args) -> int:
     from workbench.core.paths import demo_video
     from workbench.evaluate.bench_transfer import bench_edit
-    from workbench.fitting.pipeline import fit_file
+    from workbench.fitting.fit_video import fit_file
     from workbench.model.sfm import load_model
 
     t_start = time.perf_counter()

@@ -22,18 +22,12 @@ from workbench.fitting.fit import (
     fit_landmarks,
     identity_plausibility,
 )
-from workbench.fitting.landmarks import (
-    LandmarkDetector,
-    LandmarkTrack,
-    LandmarkTracker,
-    TrackResult,
-    landmark_confidence,
-    reference_shape,
-    track_frames,
-)
+from workbench.fitting.confidence import landmark_confidence
+from workbench.fitting.fit_video import as_detector, default_detector, find_faces, fit_file, summary
 from workbench.fitting.performance import LOW_CONFIDENCE, Performance, check_match, load_performance
-from workbench.fitting.pipeline import as_detector, default_detector, find_faces, fit_file, summary
 from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, levenberg_marquardt
+from workbench.fitting.tracking import LandmarkTrack, LandmarkTracker, TrackResult, reference_shape, track_frames
+from workbench.protocols import LandmarkDetector
 
 __all__ = [
     "EXACT_LANDMARKS", "FitOptions", "FitResult", "FitWeights", "FrameFit", "FrameFitter", "FrameState",

@@ -144,8 +144,8 @@ def choose_keyframes(R: np.ndarray, frames: np.ndarray, n: int) -> np.ndarray:
         return np.asarray(frames)
     ang = head_angles(R)
     span = max(frames[-1] - frames[0], 1)
-    # 5 degrees of pose weigh as much as a tenth of the video's duration.
-    feat = np.column_stack([ang[:, 0] / 5, ang[:, 1] / 5, ang[:, 2] / 10, 10 * (frames - frames[0]) / span / 10])
+    # 5 degrees of yaw or pitch (10 of roll) weigh as much as a tenth of the video's duration.
+    feat = np.column_stack([ang[:, 0] / 5, ang[:, 1] / 5, ang[:, 2] / 10, 10 * (frames - frames[0]) / span])
     first = int(np.argmin(np.abs(ang[:, 0]) + np.abs(ang[:, 1])))
     chosen = [first]
     d = np.linalg.norm(feat - feat[first], axis=1)
@@ -267,6 +267,9 @@ class FitResult:
     timings: dict
 
 
+# Stays whole (about 125 lines): the paper's sec. 4 in order (initial poses, keyframes, identity, then each
+# frame from its predecessor), sharing the per-frame state; its parts are functions already (choose_keyframes,
+# FrameFitter, levenberg_marquardt) and what is left is their sequence.
 def fit_landmarks(
     model: FaceModel,
     basis: ExpressionBasis,
@@ -297,7 +300,7 @@ def fit_landmarks(
     progress : callable, optional
         Called with the number of frames done in step 4.
     confidence : (T,) float, optional
-        Landmark confidence per frame (:func:`workbench.fitting.landmarks.landmark_confidence`).
+        Landmark confidence per frame (:func:`workbench.fitting.confidence.landmark_confidence`).
         Keyframes for the identity are chosen among trusted frames only
         (confidence >= the Performance's threshold) when there are enough
         of them; it is stored in the Performance. Default: 1 on every valid frame.
@@ -383,8 +386,6 @@ def fit_landmarks(
         weights=W.__dict__, identity_cost=float(key_cost),
         identity_max_sigma=identity_plausibility(model, u)["max_vertex_sigma"],
     )
-    if offsets is not None:
-        info["landmark_offsets"] = np.round(offsets, 4).tolist()
     info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}" if isinstance(options.landmark_offsets, str)
                                      else "given" if offsets is not None else "none")
     perf = Performance(
@@ -392,5 +393,6 @@ def fit_landmarks(
         translation=tr, focal=focal, principal_point=c, image_size=np.array([w, h]),
         residual=lms - fitted, identity_vertices=I, expression_basis=np.asarray(basis.shapes),
         triangles=model.triangles, landmark_vertices=lm_vertices, meta=info, confidence=conf,
+        landmark_offsets=None if offsets is None else np.asarray(offsets, dtype=np.float64),
     )
     return FitResult(perf, timings)
