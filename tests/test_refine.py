@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from workbench.contours.drawing import extract_contours
-from workbench.contours.refine import refine, undo_refinement
+from workbench.contours.refinement import refine, undo_refinement
 from workbench.core.camera import Camera
 from workbench.core.errors import WorkbenchError
 from workbench.transfer.identity_edit import reprojection_residual

@@ -151,6 +151,6 @@ def refine(edit, camera, erase: dict, redraw: np.ndarray):
 
     ``erase`` is the eraser stroke, ``{"stroke": [[x, y], ...], "width": px}`` (docs/formats.md).
     """
-    from workbench.contours.refine import refine as _refine
+    from workbench.contours.refinement import refine as _refine
 
     return _refine(edit, camera, contour_lines(edit, camera), erase, np.asarray(redraw, dtype=np.float64))

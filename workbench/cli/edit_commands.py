@@ -185,7 +185,7 @@ def cmd_contours(args) -> int:
 
 def cmd_refine(args) -> int:
     from workbench.contours.drawing import extract_contours
-    from workbench.contours.refine import refine, undo_refinement
+    from workbench.contours.refinement import refine, undo_refinement
     from workbench.core.camera import Camera
     from workbench.core.io import read_json
     from workbench.transfer.identity_edit import load_identity_edit

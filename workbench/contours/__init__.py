@@ -26,7 +26,7 @@ from workbench.contours.contourmap import (
 )
 from workbench.contours.drawing import extract_contours, remove_short
 from workbench.contours.polyline import KINDS, Polyline
-from workbench.contours.refine import REFINE_WEIGHTS, erased_mask, refine, select_run, undo_refinement
+from workbench.contours.refinement import REFINE_WEIGHTS, erased_mask, refine, select_run, undo_refinement
 from workbench.contours.scene import Scene
 from workbench.contours.silhouette import silhouettes
 from workbench.contours.surface_lines import (

@@ -9,7 +9,7 @@ import numpy as np
 
 def run(args) -> int:
     from workbench.contours.drawing import extract_contours
-    from workbench.contours.refine import refine
+    from workbench.contours.refinement import refine
     from workbench.core.camera import Camera
     from workbench.core.paths import demo_video
     from workbench.evaluate.bench_transfer import bench_edit

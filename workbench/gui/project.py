@@ -429,8 +429,8 @@ def compute_apply(perf: Performance, mapping: SketchEdit, params: Parameters, bo
 
 
 def compute_refine(edit: IdentityEdit, camera, lines: list, erase: dict, stroke: np.ndarray) -> IdentityEdit:
-    """One contour refinement (:func:`workbench.contours.refine.refine`)."""
-    from workbench.contours.refine import refine
+    """One contour refinement (:func:`workbench.contours.refinement.refine`)."""
+    from workbench.contours.refinement import refine
 
     return refine(edit, camera, lines, erase, stroke)
 

@@ -7,7 +7,7 @@ extraction at a time (:class:`~workbench.gui.controller.ContourRequests`
 merges the requests made meanwhile).
 
 Refinement: brushing over a line (Erase) selects its longest erased run
-(:func:`workbench.contours.refine.select_run`); the redrawn course (Redraw)
+(:func:`workbench.contours.refinement.select_run`); the redrawn course (Redraw)
 then re-solves the identity in a worker
 (:func:`workbench.gui.project.compute_refine`).
 """
@@ -111,7 +111,7 @@ class WindowContours:
         self.contour_view.set_tool(tool)
 
     def _erase_drawn(self, points) -> None:
-        from workbench.contours.refine import select_run
+        from workbench.contours.refinement import select_run
 
         erase = {"stroke": np.asarray(points, float).tolist(), "width": float(self.contour_view.brush_px)}
         try:
