@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.core.camera import project, project_jacobian, rodrigues, rotation_vector, skew
+from workbench.core.camera import project, project_jacobian, rodrigues, rotation_vector, skew, transform
 from workbench.model.expressions import ExpressionBasis
 from workbench.model.landmarks import JAW_LEFT, JAW_RIGHT
 from workbench.model.sfm import FaceModel
@@ -159,7 +159,7 @@ class LandmarkModel:
 
         idx = self.fixed_index.copy()
         normal = np.zeros((68, 2))
-        uv = project(P @ R.T + t, f, c)
+        uv = project(transform(P, R, t), f, c)
         hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel()
         hp = uv[hull]
         tangent = np.roll(hp, -1, axis=0) - np.roll(hp, 1, axis=0)

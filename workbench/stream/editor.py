@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from workbench.core.camera import project
+from workbench.core.camera import project, transform
 from workbench.core.errors import InputFileError
 from workbench.fitting.performance import LOW_CONFIDENCE
 
@@ -188,7 +188,7 @@ class StreamEditor:
         V = self.I + (e @ self._B).reshape(N, 3)
         Vh = self.I_hat + (e @ self._B_hat).reshape(N, 3)
         R, t = fit.rotation, fit.translation
-        return V @ R.T + t, Vh @ R.T + t
+        return transform(V, R, t), transform(Vh, R, t)
 
     def _project(self, X: np.ndarray) -> np.ndarray:
         """Pixel coordinates (N, 2) of camera-space points ``X`` (N, 3) (mm) with the stream's camera."""
