@@ -13,7 +13,7 @@ import argparse
 import sys
 
 from workbench.cli.fit_commands import PULLED_BACK_NME, confidence_report
-from workbench.cli.model_commands import side_by_side
+from workbench.video.side_by_side import side_by_side
 from workbench.cli.options import detector_option, plugin_option
 from workbench.core.errors import WorkbenchError
 

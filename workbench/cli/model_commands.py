@@ -1,11 +1,9 @@
 """``workbench models`` and ``workbench demo``: the face model, detector weights and the demo on the shared data."""
 
 from __future__ import annotations
+
 import json
 from pathlib import Path
-
-import numpy as np
-
 
 
 def cmd_models_fetch(args) -> int:
@@ -54,6 +52,7 @@ def cmd_models_info(args) -> int:
 def cmd_demo(args) -> int:
     """Fit the shared demo video, draw the fit, map the built-in sketch, transfer it to the identity."""
     from workbench.cli import main
+    from workbench.video.side_by_side import side_by_side
     from workbench.core.paths import demo_strokes, demo_video
 
     out = Path(args.output)
@@ -85,26 +84,6 @@ def cmd_demo(args) -> int:
             side_by_side(video, edited, out / "d18_side_by_side.mp4", out / "d18_compare.png", frames=(40, 140))
             print(f"wrote {out / 'd18_side_by_side.mp4'} and {out / 'd18_compare.png'}")
     return rc
-
-
-def side_by_side(original, edited, video_out, png_out, *, frames: tuple = (0,)) -> None:
-    """Original | edited, as a video and as a still of the given frames (one row each)."""
-    import cv2
-
-    from workbench.core.io import atomic_path
-    from workbench.video.encode import VideoEncoder
-    from workbench.video.io import open_frames
-
-    a, b = open_frames(original), open_frames(edited)
-    rows = []
-    with VideoEncoder(video_out, a.fps, (a.width * 2, a.height)) as enc:
-        for (i, fa), (_, fb) in zip(a.frames(), b.frames()):
-            pair = np.hstack([fa, fb])
-            enc.write(pair)
-            if i in frames:
-                rows.append(pair)
-    with atomic_path(png_out) as tmp:
-        cv2.imwrite(str(tmp), np.vstack(rows))
 
 
 def add_commands(sub) -> None:
