@@ -1,0 +1,229 @@
+"""Running a batch on Dask distributed: the cluster, the futures, the report.
+
+Nothing here schedules, queues or retries by itself: Dask does. Each job is one future
+(:func:`~workbench.batch.tasks.run_job`) with ``retries=``; a worker that dies mid-task has its task
+moved to another worker by the scheduler (up to ``distributed.scheduler.allowed-failures`` deaths,
+then :class:`distributed.KilledWorker`); results come back as they complete (``as_completed``).
+
+Without a client or an address the batch starts a ``LocalCluster`` sized to the machine: one
+single-threaded worker process per core, because the kernels inside a job use threads of their own,
+limited to one per worker (:func:`~workbench.batch.tasks.limit_threads`, a worker plugin, so it holds
+on any cluster). ``scheduler="tcp://host:port"`` (or ``$DASK_SCHEDULER_ADDRESS``) runs on an existing
+cluster whose workers see the same files.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+try:
+    from distributed import Client, KilledWorker, LocalCluster, WorkerPlugin, as_completed
+except ImportError as exc:  # pragma: no cover - the extra is missing
+    raise ImportError("workbench batch needs Dask distributed: pip install 'workbench-faceedit[batch]'") from exc
+
+from workbench.batch.tasks import is_done, run_job
+
+__all__ = ["BatchReport", "run", "local_cluster", "SCHEDULER_ENV"]
+
+#: The environment variable naming a running scheduler (Dask's own).
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
+REPORT_FIELDS = ("name", "kind", "status", "reason", "frames", "seconds", "worker", "retries", "output")
+
+
+@dataclass
+class BatchReport:
+    """What a batch did, one row per job.
+
+    Attributes
+    ----------
+    rows : list of dict
+        Per job: ``name``, ``kind``, ``status`` ("done", "skipped", "failed" or "cancelled"), ``reason``,
+        ``frames``, ``seconds`` (on its worker), ``worker``, ``retries`` (worker deaths and retried
+        errors) and ``output``.
+    seconds : float
+        Wall time of the whole batch.
+    workers : int
+        Workers the cluster had when the batch started.
+    """
+
+    rows: list = field(default_factory=list)
+    seconds: float = 0.0
+    workers: int = 0
+
+    def count(self, status: str) -> int:
+        return sum(r["status"] == status for r in self.rows)
+
+    @property
+    def ok(self) -> bool:
+        """No job failed or was cancelled."""
+        return all(r["status"] in ("done", "skipped") for r in self.rows)
+
+    def summary(self) -> str:
+        frames = sum(int(r["frames"] or 0) for r in self.rows if r["status"] == "done")
+        return (f"{len(self.rows)} jobs: {self.count('done')} done, {self.count('skipped')} skipped, "
+                f"{self.count('failed')} failed" + (f", {self.count('cancelled')} cancelled"
+                                                    if self.count("cancelled") else "")
+                + f"; {frames} frames in {self.seconds:.1f} s on {self.workers} workers")
+
+    def write(self, outdir: str | os.PathLike) -> tuple:
+        """``batch_report.json`` and ``batch_report.csv`` in ``outdir`` (atomically); their paths."""
+        from workbench.core.io import atomic_path
+
+        outdir = Path(outdir)
+        js, cs = outdir / "batch_report.json", outdir / "batch_report.csv"
+        with atomic_path(js) as tmp:
+            tmp.write_text(json.dumps({"seconds": self.seconds, "workers": self.workers, "jobs": self.rows},
+                                      indent=1))
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=REPORT_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(self.rows)
+        with atomic_path(cs) as tmp:
+            tmp.write_text(buf.getvalue())
+        return js, cs
+
+
+def local_cluster(n_workers: int | None = None, memory_limit: str | float | int = "auto"):
+    """A ``LocalCluster`` of ``n_workers`` (default one per core) single-threaded worker processes."""
+    n = n_workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=memory_limit,
+                        dashboard_address=":0" if _has_bokeh() else None)
+
+
+def _has_bokeh() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
+class _OneThread(WorkerPlugin):
+    """Worker plugin: each worker's kernels run one thread (see :func:`~workbench.batch.tasks.limit_threads`)."""
+
+    name = "workbench-one-thread"
+
+    def setup(self, worker):
+        from workbench.batch.tasks import limit_threads
+
+        limit_threads(1)
+
+
+def _task_retries(dask_scheduler, keys, allowed):
+    """(Scheduler side) per key: worker deaths while it ran, plus errors retried."""
+    out = {}
+    for k in keys:
+        ts = dask_scheduler.tasks.get(k)
+        out[k] = 0 if ts is None else int(ts.suspicious) + max(0, allowed - int(ts.retries or 0))
+    return out
+
+
+def _failure(exc: BaseException) -> str:
+    if isinstance(exc, KilledWorker):
+        return ("its worker died every time it ran it (over the worker memory limit, or killed): "
+                f"{exc}")
+    return f"{type(exc).__name__}: {exc}"
+
+
+def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | None = None,
+        n_workers: int | None = None, memory_limit: str | float | int = "auto", retries: int = 1,
+        progress: bool = True, report=print) -> BatchReport:
+    """Run ``jobs`` on Dask and write their outputs and the report into ``outdir``.
+
+    Parameters
+    ----------
+    jobs : list of Job
+    outdir : path-like
+        Outputs, their records and ``batch_report.json`` / ``.csv``. Created if missing.
+    client : distributed.Client, optional
+        Run on this client's cluster.
+    scheduler : str, optional
+        Else the address of a running scheduler (default ``$DASK_SCHEDULER_ADDRESS``); else a
+        :func:`local_cluster` of ``n_workers`` with ``memory_limit`` each, closed at the end.
+    retries : int
+        How often Dask retries a task that raised (a bad input does not raise: it fails its job).
+    progress : bool
+        A progress bar over jobs (and frames done) on stderr.
+    report : callable
+        Where the lines about the cluster go (default ``print``).
+
+    Returns
+    -------
+    BatchReport
+        Also written to ``outdir``. Jobs whose outputs are up to date are ``skipped``.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        After cancelling the futures (outputs are atomic: nothing partial has a final name) and
+        writing the report, with the unfinished jobs ``cancelled``.
+    """
+    t_start = time.perf_counter()
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    cluster = None
+    address = scheduler or os.environ.get(SCHEDULER_ENV)
+    if client is None:
+        if address:
+            client = Client(address)
+        else:
+            cluster = local_cluster(n_workers, memory_limit)
+            client = Client(cluster)
+    own_client = cluster is not None or address
+    try:
+        client.register_plugin(_OneThread(), name=_OneThread.name)
+        n_workers = len(client.scheduler_info().get("workers", {}))
+        if _has_bokeh() and client.dashboard_link:
+            report(f"dask dashboard: {client.dashboard_link}")
+        rows, todo = {}, []
+        for job in jobs:
+            base = {"name": job.name, "kind": job.kind, "output": str(job.output(outdir)), "retries": 0,
+                    "worker": "", "frames": 0, "seconds": 0.0, "reason": ""}
+            if is_done(job, outdir):
+                rows[job.name] = dict(base, status="skipped", reason="up to date")
+            else:
+                rows[job.name] = dict(base, status="cancelled", reason="not finished")
+                todo.append(job)
+        futures = {client.submit(run_job, job, str(outdir), key=f"workbench-{job.kind}-{job.name}-{time.time_ns()}",
+                                 retries=retries, pure=False): job for job in todo}
+        bar = _bar(len(jobs), progress)
+        bar.update(len(jobs) - len(todo))
+        frames = 0
+        try:
+            for fut in as_completed(list(futures)):
+                job = futures[fut]
+                row = rows[job.name]
+                if fut.status == "finished":
+                    row.update({k: v for k, v in fut.result().items() if k in REPORT_FIELDS})
+                else:
+                    row.update(status="failed", reason=_failure(fut.exception()))
+                row["retries"] = client.run_on_scheduler(_task_retries, keys=[fut.key], allowed=retries)[fut.key]
+                frames += int(row["frames"] or 0)
+                bar.set_postfix_str(f"{frames} frames", refresh=False)
+                bar.update(1)
+                fut.release()
+        except KeyboardInterrupt:
+            client.cancel(list(futures))
+            raise
+        finally:
+            bar.close()
+            result = BatchReport([rows[j.name] for j in jobs], time.perf_counter() - t_start, n_workers)
+            result.write(outdir)
+    finally:
+        if own_client:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return result
+
+
+def _bar(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="jobs", unit="job", file=sys.stderr, dynamic_ncols=True,
+                disable=not enabled)

@@ -1,0 +1,152 @@
+"""The work of one job, as a worker runs it, and the record that makes a rerun skip it.
+
+Each task is a plain function of a :class:`~workbench.batch.manifest.Job` and the output folder, so
+that Dask can send it to any worker. It writes its outputs atomically (the stage functions' own
+temporary-name-then-rename) and then, also atomically, a record beside the main output:
+``{name}.<kind>.record.json`` with the checksums of its inputs, its settings and the software version.
+A rerun whose record matches skips the job; a changed input or setting redoes it.
+
+A bad input (corrupt, unreadable, faceless video; a broken edit file) is the job's own failure: the
+task returns ``status="failed"`` with the reason instead of raising, so Dask does not retry what
+cannot succeed. An unexpected exception does raise, and Dask's ``retries=`` tries it again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from workbench import __version__
+from workbench.batch.manifest import Job
+from workbench.core.errors import WorkbenchError
+
+__all__ = ["RECORD_FORMAT", "record_path", "is_done", "run_job", "limit_threads"]
+
+RECORD_FORMAT = "workbench.batch_record"
+RECORD_VERSION = 1
+
+
+def record_path(job: Job, outdir: str | os.PathLike) -> Path:
+    """Where the record of ``job`` lives in ``outdir``."""
+    return Path(outdir) / f"{job.name}.{job.kind}.record.json"
+
+
+def _fingerprint(job: Job) -> dict:
+    """What the outputs of ``job`` depend on: its inputs' checksums, its settings, the software."""
+    from workbench.core.io import file_checksum
+
+    return {"format": RECORD_FORMAT, "version": RECORD_VERSION, "software": __version__, "kind": job.kind,
+            "inputs": {role: {"path": p, "checksum": file_checksum(p)} for role, p in sorted(job.inputs.items())},
+            "settings": job.settings}
+
+
+def is_done(job: Job, outdir: str | os.PathLike) -> bool:
+    """Whether ``job``'s output exists with a record of the same inputs and settings (a rerun skips it).
+
+    An input that cannot be read is not done: the job then runs, and fails with the reason.
+    """
+    rec, out = record_path(job, outdir), job.output(outdir)
+    if not (rec.exists() and out.exists()):
+        return False
+    try:
+        old = json.loads(rec.read_text())
+        now = _fingerprint(job)
+    except (OSError, ValueError):
+        return False
+    keep = ("format", "version", "software", "kind", "inputs", "settings")
+    return {k: old.get(k) for k in keep} == now
+
+
+def _write_record(job: Job, outdir, info: dict) -> None:
+    from workbench.core.io import atomic_path
+
+    doc = dict(_fingerprint(job), result=info)
+    with atomic_path(record_path(job, outdir)) as tmp:
+        tmp.write_text(json.dumps(doc, indent=1))
+
+
+def limit_threads(n: int = 1) -> None:
+    """One thread per worker process for the kernels inside (numba, OpenCV; BLAS and OpenMP through
+    the environment Dask's nanny sets, ``distributed.nanny.pre-spawn-environ``): a worker per core
+    then uses each core once."""
+    import cv2
+    import numba
+
+    cv2.setNumThreads(n)
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+
+
+def _fit(job: Job, outdir: Path) -> dict:
+    from workbench.fitting.fit_video import fit_file
+
+    frames = tuple(job.settings["frames"]) if job.settings.get("frames") else None
+    result, track = fit_file(job.inputs["video"], frames=frames, detector=job.settings.get("detector"))
+    perf = result.performance
+    perf.save(job.output(outdir))
+    return {"frames": int(perf.n_frames), "fitted": int(perf.valid.sum())}
+
+
+def _edit(job: Job, outdir: Path) -> dict:
+    from workbench.core.io import file_checksum
+    from workbench.fitting.fit_video import fit_file
+    from workbench.fitting.performance import load_performance
+    from workbench.model.sfm import load_model
+    from workbench.render.compose import RenderSettings
+    from workbench.render.video_render import render_video
+    from workbench.sketch.sketch_edit import map_strokes
+    from workbench.transfer.identity_edit import edit_identity, load_identity_edit
+    from workbench.video.io import open_frames
+
+    model = load_model()
+    video = job.inputs["video"]
+    if "performance" in job.inputs:
+        perf_path = Path(job.inputs["performance"])
+        perf = load_performance(perf_path, model_checksum=model.checksum)
+    else:  # fit first, and keep the fit: a rerun of another edit of this video can use it
+        perf_path = outdir / f"{job.name}.perf.npz"
+        perf = fit_file(video, model=model)[0].performance
+        perf.save(perf_path)
+    if "strokes" in job.inputs:
+        sketch = map_strokes(perf, job.inputs["strokes"], job.settings.get("frame"), performance_path=perf_path)
+        edit = edit_identity(perf, sketch, model.boundary_loop,
+                             meta={"performance_checksum": file_checksum(perf_path), "sketch": job.inputs["strokes"]})
+        edit.save(outdir / f"{job.name}.identity.npz")
+    else:
+        edit = load_identity_edit(job.inputs["edit"], performance_checksum=file_checksum(perf_path), model=model)
+    out = job.output(outdir)
+    summary = render_video(open_frames(video), perf, out, texcoords=model.texcoords, edit=edit,
+                           settings=RenderSettings(mode=job.settings["mode"]), background=job.settings["background"])
+    if job.settings.get("side_by_side"):
+        from workbench.video.side_by_side import side_by_side
+
+        side_by_side(video, out, outdir / f"{job.name}.side_by_side.mp4", None)
+    return {"frames": int(summary.frames), "edited": int(summary.edited)}
+
+
+def run_job(job: Job, outdir: str | os.PathLike) -> dict:
+    """Do ``job`` (on a worker): its outputs and record in ``outdir``; what happened.
+
+    Returns
+    -------
+    dict
+        ``status`` ("done" or "failed"), ``reason`` ("" when done), ``frames``, ``seconds``,
+        ``worker`` (the worker's address, or the process id outside Dask) and the kind's own counts.
+    """
+    outdir = Path(outdir)
+    t0 = time.perf_counter()
+    try:
+        from distributed import get_worker
+
+        worker = get_worker().address
+    except (ImportError, ValueError):
+        worker = f"pid {os.getpid()}"
+    try:
+        info = {"fit": _fit, "edit": _edit}[job.kind](job, outdir)
+    except WorkbenchError as exc:  # the input's own fault: no retry can help
+        return {"status": "failed", "reason": str(exc), "frames": 0, "seconds": time.perf_counter() - t0,
+                "worker": worker}
+    info.update(status="done", reason="", seconds=time.perf_counter() - t0, worker=worker)
+    _write_record(job, outdir, info)
+    return info
