@@ -1,0 +1,140 @@
+"""Batches on a real Dask LocalCluster with 2 worker processes (docs/batch.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from conftest import DATA  # noqa: E402
+from workbench.batch import Job, fit_jobs, load_manifest, run  # noqa: E402
+from workbench.fitting.performance import load_performance  # noqa: E402
+
+D18, D13 = DATA / "videos" / "liveportrait_d18.mp4", DATA / "videos" / "liveportrait_d13.mp4"
+
+
+@pytest.fixture(scope="module")
+def client():
+    from workbench.batch import local_cluster
+
+    with local_cluster(2, memory_limit="3GiB") as cluster, distributed.Client(cluster) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    """A manifest of three clips: d18 and d13 (30 frames each) and a corrupt file."""
+    d = tmp_path_factory.mktemp("clips")
+    (d / "broken.mp4").write_bytes(D18.read_bytes()[:50_000])  # the header and a little more: undecodable
+    (d / "jobs.csv").write_text(f"video,name,frames\n{D18},d18,0:30\n{D13},d13,0:30\nbroken.mp4,,\n")
+    return d
+
+
+@pytest.fixture(scope="module")
+def first_run(client, clips, tmp_path_factory):
+    out = tmp_path_factory.mktemp("batch_out")
+    return out, run(load_manifest(clips / "jobs.csv", "fit"), out, client, progress=False)
+
+
+def test_a_corrupt_clip_fails_its_own_job_and_the_others_complete(first_run):
+    out, report = first_run
+    status = {r["name"]: (r["status"], r["frames"]) for r in report.rows}
+    assert status == {"d18": ("done", 30), "d13": ("done", 30), "broken": ("failed", 0)}
+    broken = next(r for r in report.rows if r["name"] == "broken")
+    assert "broken.mp4" in broken["reason"] and not (out / "broken.perf.npz").exists()
+    assert not report.ok and report.workers == 2
+    for name in ("d18", "d13"):
+        perf = load_performance(out / f"{name}.perf.npz")
+        assert perf.n_frames == 30 and perf.valid.all()
+    # The report, as JSON and CSV, names each job's status, reason, frames, seconds, worker and retries.
+    doc = json.loads((out / "batch_report.json").read_text())
+    assert [j["status"] for j in doc["jobs"]] == ["done", "done", "failed"]
+    assert all(j["worker"].startswith("tcp://127.0.0.1:") for j in doc["jobs"])
+    header = (out / "batch_report.csv").read_text().splitlines()[0]
+    assert header == "name,kind,status,reason,frames,seconds,worker,retries,output"
+    assert not list(out.glob(".*.part*"))  # nothing left half-written
+
+
+def test_a_rerun_skips_finished_work_and_redoes_what_changed(client, clips, first_run, tmp_path):
+    out, _ = first_run
+    jobs = load_manifest(clips / "jobs.csv", "fit")
+    again = run(jobs, out, client, progress=False)
+    assert [r["status"] for r in again.rows] == ["skipped", "skipped", "failed"]
+    before = (out / "d18.perf.npz").stat().st_mtime_ns
+    # Another frame range for d18: its output is redone; d13's stays.
+    changed = [Job(j.kind, j.name, j.inputs, {"frames": [0, 20]}) if j.name == "d18" else j for j in jobs[:2]]
+    third = run(changed, out, client, progress=False)
+    assert [r["status"] for r in third.rows] == ["done", "skipped"]
+    assert load_performance(out / "d18.perf.npz").n_frames == 20
+    assert (out / "d18.perf.npz").stat().st_mtime_ns != before
+
+
+def test_the_command_line_exits_non_zero_when_a_job_failed(clips, tmp_path):
+    import subprocess
+
+    r = subprocess.run(["workbench", "batch", "fit", str(clips / "broken.mp4"), "-o", str(tmp_path), "--workers", "1"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1, r.stderr
+    assert "broken: failed:" in r.stdout and "1 jobs: 0 done, 0 skipped, 1 failed" in r.stdout
+
+
+def test_a_killed_worker_has_its_task_retried_and_the_output_is_unchanged(client, first_run, tmp_path):
+    """One worker process of the cluster is killed (SIGKILL, by its pid) while it fits d13; the scheduler
+    moves the task to the other worker, the batch completes, and the Performance equals the undisturbed one."""
+    out0, _ = first_run
+    job = fit_jobs([D13], frames=(0, 30))[0]
+    result = {}
+    t = threading.Thread(target=lambda: result.update(report=run([job], tmp_path, client, progress=False)))
+    t.start()
+    victim, deadline = None, time.time() + 60
+    while victim is None and time.time() < deadline:
+        busy = [w for w, tasks in client.processing().items() if tasks]
+        if busy:
+            victim = busy[0]
+        time.sleep(0.05)
+    assert victim is not None, "the task never started"
+    time.sleep(1.0)  # well inside the fit (several seconds)
+    pid = client.run(os.getpid, workers=[victim])[victim]
+    os.kill(pid, signal.SIGKILL)
+    t.join(timeout=240)
+    assert not t.is_alive()
+    row = result["report"].rows[0]
+    assert row["status"] == "done" and row["retries"] >= 1 and row["worker"] != victim, row
+    a, b = load_performance(out0 / "d13.perf.npz"), load_performance(tmp_path / "liveportrait_d13.perf.npz")
+    np.testing.assert_array_equal(a.landmarks, b.landmarks)
+    np.testing.assert_allclose(a.fitted_landmarks, b.fitted_landmarks, atol=1e-9, equal_nan=True)
+    np.testing.assert_allclose(a.identity, b.identity, atol=1e-12)
+
+
+def test_two_terminal_dask_scheduler_and_worker_on_loopback(tmp_path):
+    """docs/batch.md's cluster example as written: `dask scheduler`, `dask worker`, then `--scheduler`."""
+    import socket
+    import subprocess
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--dashboard-address", ":0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        procs.append(subprocess.Popen(["dask", "worker", address, "--nworkers", "2", "--nthreads", "1"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with distributed.Client(address, timeout=60) as c:
+            c.wait_for_workers(2, timeout=120)
+        r = subprocess.run(["workbench", "batch", "fit", str(D18), "-o", str(tmp_path), "--frames", "0:10",
+                            "--scheduler", address], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        assert "1 jobs: 1 done, 0 skipped, 0 failed; 10 frames" in r.stdout and "on 2 workers" in r.stdout
+        assert load_performance(tmp_path / "liveportrait_d18.perf.npz").n_frames == 10
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+            p.wait(timeout=30)
