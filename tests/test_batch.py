@@ -138,3 +138,27 @@ def test_two_terminal_dask_scheduler_and_worker_on_loopback(tmp_path):
         for p in procs[::-1]:
             p.terminate()
             p.wait(timeout=30)
+
+
+def test_an_edit_job_fits_sketches_transfers_and_renders_the_whole_video(client, tmp_path):
+    """A manifest row with a stroke file: the job fits d18, maps the demo strokes on frame 40, transfers
+    them and renders every frame (and the side-by-side video); a rerun skips it."""
+    from workbench.core.paths import demo_strokes
+    from workbench.video.io import open_frames
+
+    manifest = tmp_path / "edits.json"
+    manifest.write_text(json.dumps([{"video": str(D18), "name": "d18", "strokes": str(demo_strokes()),
+                                     "frame": 40, "background": "none", "side_by_side": True}]))
+    out = tmp_path / "out"
+    report = run(load_manifest(manifest, "edit"), out, client, progress=False)
+    row = report.rows[0]
+    assert row["status"] == "done", row
+    src, edited = open_frames(D18), open_frames(out / "d18.edited.mp4")
+    assert (edited.frame_count, edited.width, edited.height) == (src.frame_count, src.width, src.height)
+    assert row["frames"] == src.frame_count and open_frames(out / "d18.side_by_side.mp4").width == 2 * src.width
+    assert (out / "d18.perf.npz").exists() and (out / "d18.identity.npz").exists()
+    # The mouth region changed at frame 40, the far corner did not (the edit is the face's).
+    a, b = src.read(40).astype(int), edited.read(40).astype(int)
+    assert np.abs(a[300:360, 190:290] - b[300:360, 190:290]).mean() > 3.0
+    assert np.abs(a[:40, :40] - b[:40, :40]).mean() < 2.0
+    assert run(load_manifest(manifest, "edit"), out, client, progress=False).rows[0]["status"] == "skipped"
