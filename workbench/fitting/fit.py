@@ -267,9 +267,156 @@ class FitResult:
     timings: dict
 
 
-# Stays whole (about 125 lines): the paper's sec. 4 in order (initial poses, keyframes, identity, then each
-# frame from its predecessor), sharing the per-frame state; its parts are functions already (choose_keyframes,
-# FrameFitter, levenberg_marquardt) and what is left is their sequence.
+@dataclass
+class IdentityFit:
+    """Steps 1-3 of the fit (paper sec. 4): the identity and camera, from keyframes of a whole video.
+
+    Attributes
+    ----------
+    identity : (K,) float
+        Identity coefficients u, standard deviations.
+    focal : float
+        Pixels.
+    principal_point : (2,) float
+    image_size : (2,) int
+        (width, height).
+    keyframes : (n,) int
+        The frames the identity was fitted on.
+    cost : float
+        The identity fit's final energy.
+    offsets : (68, 3) float or None
+        The detector's landmark offsets (mm, model frame) the fit used.
+    confidence : (T,) float
+        Landmark confidence per frame (0 where invalid).
+    timings : dict
+        Seconds of the initial poses (``init``) and the identity fit (``identity``).
+    """
+
+    identity: np.ndarray
+    focal: float
+    principal_point: np.ndarray
+    image_size: np.ndarray
+    keyframes: np.ndarray
+    cost: float
+    offsets: np.ndarray | None
+    confidence: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+
+def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray, valid: np.ndarray,
+                 image_size: tuple, *, options: FitOptions = FitOptions(), confidence: np.ndarray | None = None,
+                 detector: str | None = None) -> IdentityFit:
+    """The identity and focal length of a landmark track, from keyframes over all of it (steps 1-3).
+
+    Parameters as :func:`fit_landmarks`.
+    """
+    valid = np.asarray(valid, bool)
+    w, h = int(image_size[0]), int(image_size[1])
+    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+    E = basis.size
+    W = options.weights
+    offsets = resolve_offsets(options.landmark_offsets, detector)
+    lmodel = LandmarkModel(model, basis, offsets)
+    vidx = np.flatnonzero(valid)
+    if vidx.size == 0:
+        raise ValueError("no valid frame to fit")
+    t0 = time.perf_counter()
+    # 1-2. initial poses and keyframes
+    f_init = options.focal or 1.2 * max(w, h)
+    init = {int(i): _pnp_state(model, landmarks[i], f_init, c, E) for i in vidx}
+    conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
+    # The identity is learnt from trusted frames only: a drifted shape would teach it a wrong face.
+    kidx = vidx[conf[vidx] >= LOW_CONFIDENCE]
+    if kidx.size < min(options.n_keyframes, vidx.size):
+        kidx = vidx
+    keys = choose_keyframes(np.array([init[int(i)].R for i in kidx]), kidx, options.n_keyframes)
+    timings = {"init": time.perf_counter() - t0}
+    # 3. focal and identity from the keyframes
+    t1 = time.perf_counter()
+    key_lms = [landmarks[i] for i in keys]
+    states = [_pnp_state(model, landmarks[i], f_init, c, E) for i in keys]
+    if options.focal is None:
+        # Identity and log focal length jointly, with a weak prior towards a typical field of view.
+        _, u, cost, focal = levenberg_marquardt(
+            lmodel, key_lms, states, np.zeros(W.n_identity), f_init, c, W, fit_identity=True, fit_focal=True,
+            focal_prior=W.focal_prior_factor * max(w, h), iterations=options.identity_iterations)
+    else:
+        _, u, cost, focal = levenberg_marquardt(
+            lmodel, key_lms, states, np.zeros(W.n_identity), float(options.focal), c, W, fit_identity=True,
+            iterations=options.identity_iterations)
+    timings["identity"] = time.perf_counter() - t1
+    return IdentityFit(u, float(focal), c, np.array([w, h]), np.asarray(keys), float(cost), offsets, conf, timings)
+
+
+def fit_frames(model: FaceModel, basis: ExpressionBasis, ident: IdentityFit, landmarks: np.ndarray,
+               valid: np.ndarray, *, options: FitOptions = FitOptions(), progress=None) -> dict:
+    """Step 4: every frame of a track in order, identity and camera fixed, each from its predecessor.
+
+    A chunk of a video can be fitted on its own (:mod:`workbench.batch`): started a few frames early,
+    the temporal prior has settled by the chunk's first frame.
+
+    Parameters
+    ----------
+    ident : IdentityFit
+    landmarks : (T, 68, 2) float
+    valid : (T,) bool
+
+    Returns
+    -------
+    dict
+        ``rotation`` (T, 3, 3), ``translation`` (T, 3) mm, ``expression`` (T, E), ``landmark_vertices``
+        (T, 68) int, ``fitted_landmarks`` (T, 68, 2) pixels (NaN where invalid), ``identity_vertices``
+        (N, 3) mm, ``seconds``.
+    """
+    T, E = landmarks.shape[0], basis.size
+    t0 = time.perf_counter()
+    out = {"rotation": np.tile(np.eye(3), (T, 1, 1)), "translation": np.zeros((T, 3)),
+           "expression": np.zeros((T, E)), "landmark_vertices": np.full((T, 68), -1, dtype=np.int64),
+           "fitted_landmarks": np.full((T, 68, 2), np.nan)}
+    fitter = FrameFitter(model, basis, ident.focal, ident.principal_point, identity=ident.identity, options=options,
+                         landmark_model=LandmarkModel(model, basis, ident.offsets))
+    for i in range(T):
+        if not valid[i]:
+            fitter.reset()
+        else:
+            fr = fitter.fit(landmarks[i])
+            out["rotation"][i], out["translation"][i], out["expression"][i] = fr.rotation, fr.translation, fr.expression
+            out["landmark_vertices"][i], out["fitted_landmarks"][i] = fr.landmark_vertices, fr.fitted_landmarks
+        if progress is not None:
+            progress(i + 1)
+    out["identity_vertices"] = fitter.identity_vertices
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def assemble_performance(model: FaceModel, basis: ExpressionBasis, ident: IdentityFit, frames: dict,
+                         landmarks: np.ndarray, valid: np.ndarray, *, options: FitOptions = FitOptions(),
+                         meta: dict | None = None, detector: str | None = None) -> Performance:
+    """The Performance of an identity fit and its frames' fits (of the whole track, in order)."""
+    valid = np.asarray(valid, bool)
+    lms = np.where(valid[:, None, None], landmarks, np.nan)
+    info = dict(meta or {})
+    info.update(
+        model=model.name, model_checksum=model.checksum, expression_basis=basis.name,
+        expression_names=list(basis.names), keyframes=[int(k) for k in ident.keyframes],
+        weights=options.weights.__dict__, identity_cost=ident.cost,
+        identity_max_sigma=identity_plausibility(model, ident.identity)["max_vertex_sigma"],
+    )
+    info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}"
+                                     if isinstance(options.landmark_offsets, str)
+                                     else "given" if ident.offsets is not None else "none")
+    fitted = frames["fitted_landmarks"]
+    return Performance(
+        landmarks=lms, fitted_landmarks=fitted, valid=valid, identity=ident.identity, expression=frames["expression"],
+        rotation=frames["rotation"], translation=frames["translation"], focal=ident.focal,
+        principal_point=ident.principal_point, image_size=ident.image_size, residual=lms - fitted,
+        identity_vertices=frames["identity_vertices"], expression_basis=np.asarray(basis.shapes),
+        triangles=model.triangles, landmark_vertices=frames["landmark_vertices"], meta=info,
+        confidence=ident.confidence,
+        landmark_offsets=None if ident.offsets is None else np.asarray(ident.offsets, dtype=np.float64),
+    )
+
+
 def fit_landmarks(
     model: FaceModel,
     basis: ExpressionBasis,
@@ -283,7 +430,7 @@ def fit_landmarks(
     confidence: np.ndarray | None = None,
     detector: str | None = None,
 ) -> FitResult:
-    """Fit the model to a landmark track.
+    """Fit the model to a landmark track: :func:`fit_identity`, then :func:`fit_frames`.
 
     Parameters
     ----------
@@ -313,86 +460,12 @@ def fit_landmarks(
     -------
     FitResult
     """
-    T = landmarks.shape[0]
     valid = np.asarray(valid, bool).copy()
-    w, h = int(image_size[0]), int(image_size[1])
-    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
-    E = basis.size
-    W = options.weights
-    offsets = resolve_offsets(options.landmark_offsets, detector)
-    lmodel = LandmarkModel(model, basis, offsets)
-    vidx = np.flatnonzero(valid)
-    timings = {}
-    t0 = time.perf_counter()
-    if vidx.size == 0:
-        raise ValueError("no valid frame to fit")
-
-    # 1-2. initial poses and keyframes
-    f_init = options.focal or 1.2 * max(w, h)
-    init = {int(i): _pnp_state(model, landmarks[i], f_init, c, E) for i in vidx}
-    conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
-    # The identity is learnt from trusted frames only: a drifted shape would teach it a wrong face.
-    kidx = vidx[conf[vidx] >= LOW_CONFIDENCE]
-    if kidx.size < min(options.n_keyframes, vidx.size):
-        kidx = vidx
-    keys = choose_keyframes(np.array([init[int(i)].R for i in kidx]), kidx, options.n_keyframes)
-    timings["init"] = time.perf_counter() - t0
-
-    # 3. focal and identity from the keyframes
-    t1 = time.perf_counter()
-    K = W.n_identity
-    key_lms = [landmarks[i] for i in keys]
-
-    states = [_pnp_state(model, landmarks[i], f_init, c, E) for i in keys]
-    if options.focal is None:
-        # Identity and log focal length jointly, with a weak prior towards a typical field of view.
-        f0 = W.focal_prior_factor * max(w, h)
-        key_states, u, key_cost, focal = levenberg_marquardt(
-            lmodel, key_lms, states, np.zeros(K), f_init, c, W, fit_identity=True, fit_focal=True,
-            focal_prior=f0, iterations=options.identity_iterations)
-    else:
-        key_states, u, key_cost, focal = levenberg_marquardt(
-            lmodel, key_lms, states, np.zeros(K), float(options.focal), c, W, fit_identity=True,
-            iterations=options.identity_iterations)
-    focal = float(focal)
-    timings["identity"] = time.perf_counter() - t1
-
-    # 4. every frame, identity fixed, temporal prior towards the previous frame
-    t2 = time.perf_counter()
-    R = np.tile(np.eye(3), (T, 1, 1))
-    tr = np.zeros((T, 3))
-    ex = np.zeros((T, E))
-    lm_vertices = np.full((T, 68), -1, dtype=np.int64)
-    fitted = np.full((T, 68, 2), np.nan)
-    fitter = FrameFitter(model, basis, focal, c, identity=u, options=options, landmark_model=lmodel)
-    I = fitter.identity_vertices
-    for n_done, i in enumerate(range(T)):
-        if not valid[i]:
-            fitter.reset()
-        else:
-            fr = fitter.fit(landmarks[i])
-            R[i], tr[i], ex[i] = fr.rotation, fr.translation, fr.expression
-            lm_vertices[i], fitted[i] = fr.landmark_vertices, fr.fitted_landmarks
-        if progress is not None:
-            progress(n_done + 1)
-    timings["frames"] = time.perf_counter() - t2
-    timings["per_frame_ms"] = 1000 * timings["frames"] / max(vidx.size, 1)
-
-    lms = np.where(valid[:, None, None], landmarks, np.nan)
-    info = dict(meta or {})
-    info.update(
-        model=model.name, model_checksum=model.checksum, expression_basis=basis.name,
-        expression_names=list(basis.names), keyframes=[int(k) for k in keys],
-        weights=W.__dict__, identity_cost=float(key_cost),
-        identity_max_sigma=identity_plausibility(model, u)["max_vertex_sigma"],
-    )
-    info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}" if isinstance(options.landmark_offsets, str)
-                                     else "given" if offsets is not None else "none")
-    perf = Performance(
-        landmarks=lms, fitted_landmarks=fitted, valid=valid, identity=u, expression=ex, rotation=R,
-        translation=tr, focal=focal, principal_point=c, image_size=np.array([w, h]),
-        residual=lms - fitted, identity_vertices=I, expression_basis=np.asarray(basis.shapes),
-        triangles=model.triangles, landmark_vertices=lm_vertices, meta=info, confidence=conf,
-        landmark_offsets=None if offsets is None else np.asarray(offsets, dtype=np.float64),
-    )
+    ident = fit_identity(model, basis, landmarks, valid, image_size, options=options, confidence=confidence,
+                         detector=detector)
+    frames = fit_frames(model, basis, ident, landmarks, valid, options=options, progress=progress)
+    timings = dict(ident.timings, frames=frames["seconds"],
+                   per_frame_ms=1000 * frames["seconds"] / max(int(valid.sum()), 1))
+    perf = assemble_performance(model, basis, ident, frames, landmarks, valid, options=options, meta=meta,
+                                detector=detector)
     return FitResult(perf, timings)
