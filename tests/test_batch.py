@@ -162,3 +162,45 @@ def test_an_edit_job_fits_sketches_transfers_and_renders_the_whole_video(client,
     assert np.abs(a[300:360, 190:290] - b[300:360, 190:290]).mean() > 3.0
     assert np.abs(a[:40, :40] - b[:40, :40]).mean() < 2.0
     assert run(load_manifest(manifest, "edit"), out, client, progress=False).rows[0]["status"] == "skipped"
+
+
+def test_a_chunked_fit_agrees_with_the_single_process_fit(client):
+    """d13 (352 frames) in chunks of 100 on 2 workers, against fit_file in one process."""
+    from workbench.batch.chunks import chunk_ranges, fit_chunk, fit_chunked
+    from workbench.fitting.fit import fit_frames, fit_identity
+    from workbench.fitting.fit_video import fit_file
+    from workbench.model.expressions import expression_basis
+    from workbench.model.sfm import load_model
+
+    chunked = fit_chunked(client, D13, chunk_frames=100)
+    whole = fit_file(D13)[0].performance
+    assert chunked.n_frames == whole.n_frames == 352 and chunked.meta["chunks"] == [[0, 100], [100, 200],
+                                                                                    [200, 300], [300, 352]]
+    assert chunked.valid.all() and np.abs(chunked.identity - whole.identity).max() < 0.1  # standard deviations
+    # The fit of a chunk, started 10 frames early, is the fit of the whole video with the same identity and
+    # landmarks: within 0.1 px (measured: 2e-5 px mean, 0.009 px max).
+    model = load_model()
+    basis = expression_basis(model, "extended")
+    ident = fit_identity(model, basis, whole.landmarks, whole.valid, whole.image_size, confidence=whole.confidence)
+    ref = fit_frames(model, basis, ident, whole.landmarks, whole.valid)["fitted_landmarks"]
+    parts = np.concatenate([fit_chunk(ident, whole.landmarks, whole.valid, a, b)["fitted_landmarks"]
+                            for a, b in chunk_ranges(0, 352, 100)])
+    d = np.linalg.norm(parts - ref, axis=2)
+    assert np.nanmean(d) < 0.1 and np.nanmax(d) < 0.5
+    # The tracker is recursive: started afresh on a chunk it follows a path of its own, at the tracker's own
+    # noise level (measured 1.47 px mean against the one-process track; d13's eye distance is about 180 px).
+    dt = np.linalg.norm(chunked.fitted_landmarks - whole.fitted_landmarks, axis=2)
+    assert np.nanmean(dt) < 2.5
+    # No jump at a chunk border beyond the video's own frame-to-frame motion there.
+    motion = lambda p: np.nanmean(np.linalg.norm(np.diff(p.fitted_landmarks, axis=0), axis=2), axis=1)
+    mc, mw = motion(chunked), motion(whole)
+    for border in (100, 200, 300):
+        assert mc[border - 1] <= 1.25 * mw[border - 1] + 0.5, (border, mc[border - 1], mw[border - 1])
+
+
+def test_a_batch_fit_job_over_chunk_frames_is_fitted_in_chunks(client, tmp_path):
+    job = Job("fit", "d13", {"video": str(D13)}, {"chunk_frames": 150})
+    report = run([job], tmp_path, client, progress=False)
+    assert report.rows[0]["status"] == "done", report.rows
+    perf = load_performance(tmp_path / "d13.perf.npz")
+    assert perf.n_frames == 352 and perf.meta["chunks"] == [[0, 150], [150, 300], [300, 352]]

@@ -79,11 +79,23 @@ def limit_threads(n: int = 1) -> None:
 
 
 def _fit(job: Job, outdir: Path) -> dict:
+    from workbench.core.io import check_frame_range
     from workbench.fitting.fit_video import fit_file
+    from workbench.video.io import open_frames
 
+    video, chunk = job.inputs["video"], job.settings.get("chunk_frames")
     frames = tuple(job.settings["frames"]) if job.settings.get("frames") else None
-    result, track = fit_file(job.inputs["video"], frames=frames, detector=job.settings.get("detector"))
-    perf = result.performance
+    start, stop = check_frame_range(video, frames, open_frames(video).frame_count)
+    if chunk and stop - start > chunk:
+        # A long video: its chunks are sub-tasks on the other workers; this task waits outside the pool.
+        from distributed import worker_client
+
+        from workbench.batch.chunks import fit_chunked
+
+        with worker_client() as client:
+            perf = fit_chunked(client, video, frames=frames, chunk_frames=chunk, detector=job.settings.get("detector"))
+    else:
+        perf = fit_file(video, frames=frames, detector=job.settings.get("detector"))[0].performance
     perf.save(job.output(outdir))
     return {"frames": int(perf.n_frames), "fitted": int(perf.valid.sum())}
 

@@ -15,8 +15,10 @@ def cmd_batch(args) -> int:
         jobs = load_manifest(args.manifest, "fit") if args.manifest else fit_jobs(args.videos, frames=args.frames)
     else:
         jobs = load_manifest(args.manifest, "edit")
-    if args.detector:
-        jobs = [j.__class__(j.kind, j.name, j.inputs, dict(j.settings, detector=args.detector)) for j in jobs]
+    extra = {k: v for k, v in (("detector", args.detector), ("chunk_frames", getattr(args, "chunk_frames", None)))
+             if v}
+    if extra:
+        jobs = [j.__class__(j.kind, j.name, j.inputs, dict(j.settings, **extra)) for j in jobs]
     report = run(jobs, args.output, scheduler=args.scheduler, n_workers=args.workers, memory_limit=args.memory_limit,
                  retries=args.retries)
     for r in report.rows:
@@ -37,6 +39,8 @@ def add_commands(sub) -> None:
     f.add_argument("videos", nargs="*", help="video files (or --manifest)")
     f.add_argument("--manifest", help="CSV or JSON manifest of fit jobs (docs/formats.md)")
     f.add_argument("--frames", type=frame_range, help="frame range A:B of every video given on the command line")
+    f.add_argument("--chunk-frames", type=int, help="fit a video longer than this in chunks across the workers, "
+                                                    "with one identity (docs/batch.md; off by default)")
     e = bsub.add_parser("edit", help="per manifest row: fit, sketch and transfer (or an identity edit), render")
     e.add_argument("--manifest", required=True, help="CSV or JSON manifest of edit jobs (docs/formats.md)")
     for p in (f, e):

@@ -431,11 +431,26 @@ class LandmarkTrack:
     def n_reanchors(self) -> int:
         return int(self.reanchored.sum()) if self.reanchored is not None else 0
 
+    _ARRAYS = ("landmarks", "valid", "checked", "agreement", "reanchored", "confidence", "support")
+
     def head(self, n: int) -> "LandmarkTrack":
         """The track of the first ``n`` frames (a video cut short keeps the frames it has)."""
-        cut = {f: (None if getattr(self, f) is None else getattr(self, f)[:n])
-               for f in ("landmarks", "valid", "checked", "agreement", "reanchored", "confidence", "support")}
-        return dataclasses.replace(self, reasons={k: v for k, v in self.reasons.items() if k < n}, **cut)
+        return self.rows(0, n)
+
+    def rows(self, a: int, b: int) -> "LandmarkTrack":
+        """The track of frames ``a <= t < b``, re-indexed from 0 (a chunk less its warm-up frames)."""
+        cut = {f: (None if getattr(self, f) is None else getattr(self, f)[a:b]) for f in self._ARRAYS}
+        return dataclasses.replace(self, reasons={k - a: v for k, v in self.reasons.items() if a <= k < b}, **cut)
+
+    @classmethod
+    def concatenate(cls, tracks: list) -> "LandmarkTrack":
+        """One track of consecutive chunks' tracks (counts added; the first chunk's face choice)."""
+        offsets = np.cumsum([0] + [len(t.valid) for t in tracks])
+        arrays = {f: (None if any(getattr(t, f) is None for t in tracks)
+                      else np.concatenate([getattr(t, f) for t in tracks])) for f in cls._ARRAYS}
+        reasons = {int(k + o): v for t, o in zip(tracks, offsets) for k, v in t.reasons.items()}
+        return dataclasses.replace(tracks[0], reasons=reasons, n_detections=sum(t.n_detections for t in tracks),
+                                   seconds=sum(t.seconds for t in tracks), **arrays)
 
 
 def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None,

@@ -1,0 +1,141 @@
+"""One long video across workers: tracked and fitted in chunks, with one identity (paper sec. 4).
+
+1. Each chunk ``[a, b)`` is tracked on its own worker (:func:`track_chunk`), starting ``warm`` frames
+   early so that the tracker has settled by frame ``a`` (those frames are dropped) and one frame
+   late (the confidence of frame ``b - 1`` looks at its successor).
+2. The chunks' tracks are joined; the landmark confidence is computed again over the whole track,
+   and the identity and focal length are fitted once, from keyframes chosen over the whole video
+   (:func:`workbench.fitting.fit.fit_identity`).
+3. Each chunk's frames are fitted on its own worker with that identity (:func:`fit_chunk`), again
+   from ``warm`` frames early so that the temporal prior has settled.
+4. The chunks are stitched into one Performance (:func:`fit_chunked`).
+
+The tracker follows the face its chunk starts on (the largest, or as ``face`` says) on every chunk.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["CHUNK_FRAMES", "WARM_FRAMES", "chunk_ranges", "track_chunk", "fit_chunk", "fit_chunked"]
+
+#: Frames per chunk (``--chunk-frames``): a chunk of 720p tracks and fits in about 10 s on one core here,
+#: long enough that the warm-up frames cost 1 %, short enough to spread a 10-minute video over 18 workers.
+CHUNK_FRAMES = 1000
+#: Frames a chunk starts early, for the tracker and the temporal prior to settle (dropped).
+WARM_FRAMES = 10
+
+
+def chunk_ranges(start: int, stop: int, chunk_frames: int = CHUNK_FRAMES) -> list:
+    """``[(a, b), ...]`` covering ``start <= t < stop`` in chunks of at most ``chunk_frames``."""
+    edges = list(range(start, stop, max(int(chunk_frames), 1))) + [stop]
+    return list(zip(edges[:-1], edges[1:]))
+
+
+def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAMES, detector: str | None = None,
+                face="largest"):
+    """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames ``a <= t < b``
+    (rows from 0), tracked from ``a - warm`` to ``b + 1`` (within the video)."""
+    from workbench.fitting.fit_video import as_detector
+    from workbench.fitting.tracking import track_frames
+    from workbench.model.sfm import load_model
+    from workbench.video.io import open_frames
+
+    src = open_frames(video)
+    a0, b1 = max(0, a - warm), min(b + 1, stop)
+    track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, as_detector(detector),
+                         load_model(), face=face)
+    return track.rows(a - a0, b - a0)
+
+
+def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, a: int, b: int, *, warm: int = WARM_FRAMES,
+              basis: str = "extended"):
+    """(On a worker) :func:`~workbench.fitting.fit.fit_frames` of whole-video rows ``a <= t < b``, started
+    ``warm`` rows early; the dict of rows ``a``-``b``."""
+    from workbench.fitting.fit import fit_frames
+    from workbench.model.expressions import expression_basis
+    from workbench.model.sfm import load_model
+
+    model = load_model()
+    a0 = max(0, a - warm)
+    out = fit_frames(model, expression_basis(model, basis), ident, landmarks[a0:b], valid[a0:b])
+    return {k: (v[a - a0:] if isinstance(v, np.ndarray) and k != "identity_vertices" else v) for k, v in out.items()}
+
+
+def _identity(tracks: list, image_size: tuple, detector_name: str, basis: str = "extended"):
+    """(On a worker) the joined track, its confidence over the whole video, and the identity fit."""
+    from workbench.fitting.confidence import landmark_confidence
+    from workbench.fitting.fit import fit_identity
+    from workbench.fitting.tracking import LandmarkTrack, reference_shape
+    from workbench.model.expressions import expression_basis
+    from workbench.model.sfm import load_model
+
+    model = load_model()
+    track = LandmarkTrack.concatenate(tracks)
+    track.confidence = landmark_confidence(track.landmarks, track.valid, reference_shape(model), track.support)
+    ident = fit_identity(model, expression_basis(model, basis), track.landmarks, track.valid, image_size,
+                         confidence=track.confidence, detector=detector_name)
+    return track, ident
+
+
+def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None,
+                chunk_frames: int = CHUNK_FRAMES, warm: int = WARM_FRAMES, detector: str | None = None,
+                face="largest", basis: str = "extended"):
+    """Fit a long video on ``client``'s workers, chunk by chunk, with one identity: a Performance.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    video : path-like
+        A path every worker can read.
+    frames : (start, stop), optional
+    chunk_frames, warm : int
+        Frames per chunk, and frames each chunk starts early (:data:`CHUNK_FRAMES`, :data:`WARM_FRAMES`).
+
+    Returns
+    -------
+    Performance
+        As :func:`workbench.fitting.fit_video.fit_file` makes it; ``meta["chunks"]`` lists the chunks.
+
+    Raises
+    ------
+    InputFileError
+        The file cannot be decoded, or no frame has a face.
+    """
+    from workbench.core.errors import InputFileError
+    from workbench.core.io import check_frame_range
+    from workbench.fitting.fit import assemble_performance
+    from workbench.fitting.fit_video import DEFAULT_DETECTOR
+    from workbench.model.expressions import expression_basis
+    from workbench.model.sfm import load_model
+    from workbench.video.io import footage_fingerprint, open_frames
+
+    video = str(Path(video).resolve())
+    src = open_frames(video)
+    start, stop = check_frame_range(video, frames, src.frame_count)
+    ranges = chunk_ranges(start, stop, chunk_frames)
+    name = detector or DEFAULT_DETECTOR
+    tracks = [client.submit(track_chunk, video, a, b, stop, warm=warm, detector=detector, face=face, pure=False)
+              for a, b in ranges]
+    both = client.submit(_identity, tracks, (src.width, src.height), name, basis, pure=False)
+    track, ident = both.result()
+    if not track.valid.any():
+        raise InputFileError(video, f"no face found in any of its {stop - start} frames")
+    L, valid = client.scatter([track.landmarks, track.valid], broadcast=True)
+    rows = [(a - start, b - start) for a, b in ranges]
+    parts = client.gather([client.submit(fit_chunk, ident, L, valid, a, b, warm=warm, basis=basis, pure=False)
+                           for a, b in rows])
+    joined = {k: np.concatenate([p[k] for p in parts]) for k in ("rotation", "translation", "expression",
+                                                                 "landmark_vertices", "fitted_landmarks")}
+    joined["identity_vertices"] = parts[0]["identity_vertices"]
+    meta = dict(video=video, fps=src.fps, frame_count=src.frame_count, first_frame=start,
+                footage=footage_fingerprint(src, start, stop), reasons={str(k): v for k, v in track.reasons.items()},
+                detector=name, detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image,
+                faces_found=track.faces_found, face=track.face_rank, face_choice=str(face),
+                chunks=[list(r) for r in ranges], chunk_warm_frames=warm)
+    model = load_model()
+    return assemble_performance(model, expression_basis(model, basis), ident, joined, track.landmarks, track.valid,
+                                meta=meta, detector=name)
