@@ -204,3 +204,36 @@ def test_a_batch_fit_job_over_chunk_frames_is_fitted_in_chunks(client, tmp_path)
     assert report.rows[0]["status"] == "done", report.rows
     perf = load_performance(tmp_path / "d13.perf.npz")
     assert perf.n_frames == 352 and perf.meta["chunks"] == [[0, 150], [150, 300], [300, 352]]
+
+
+def test_a_chunked_render_has_the_frames_fps_and_audio_of_its_input(client, tmp_path):
+    """d18 (216 frames, with audio) fitted and rendered in chunks of 80 on 2 workers, the segments joined
+    without re-encoding: the frame count, fps and audio are the input's, and the picture is the one-process
+    render's but for the background anchors' fresh start at each chunk."""
+    from workbench.core.paths import demo_strokes
+    from workbench.fitting.performance import load_performance
+    from workbench.model.sfm import load_model
+    from workbench.render.video_render import render_video
+    from workbench.transfer.identity_edit import load_identity_edit
+    from workbench.video.encode import has_audio
+    from workbench.video.io import open_frames
+
+    job = Job("edit", "d18", {"video": str(D18), "strokes": str(demo_strokes())},
+              {"frame": 40, "background": "warp", "mode": "direct", "side_by_side": False, "chunk_frames": 80})
+    report = run([job], tmp_path, client, progress=False)
+    assert report.rows[0]["status"] == "done", report.rows
+    src, out = open_frames(D18), open_frames(tmp_path / "d18.edited.mp4")
+    assert (out.frame_count, out.fps, out.width, out.height) == (216, src.fps, src.width, src.height)
+    assert has_audio(D18) and has_audio(tmp_path / "d18.edited.mp4")
+    assert not list(tmp_path.glob(".d18.edited.chunk*"))  # the segments are gone
+    perf = load_performance(tmp_path / "d18.perf.npz")
+    assert perf.meta["chunks"] == [[0, 80], [80, 160], [160, 216]]
+    model = load_model()
+    edit = load_identity_edit(tmp_path / "d18.identity.npz")
+    render_video(open_frames(D18), perf, tmp_path / "one.mp4", texcoords=model.texcoords, edit=edit)
+    one = open_frames(tmp_path / "one.mp4")
+    for t in (40, 80, 81, 200):  # inside a chunk, at two chunk starts, late
+        a, b = one.read(t).astype(float), out.read(t).astype(float)
+        psnr = 10 * np.log10(255 ** 2 / max(np.mean((a - b) ** 2), 1e-9))
+        print(f"frame {t}: chunked vs one-process render PSNR {psnr:.1f} dB")
+        assert psnr > 30, (t, psnr)

@@ -10,6 +10,11 @@
    from ``warm`` frames early so that the temporal prior has settled.
 4. The chunks are stitched into one Performance (:func:`fit_chunked`).
 
+A render is chunked the same way (:func:`render_chunked`): the mean isomap is made once, each chunk
+is rendered on its own worker into a segment of one encoding (its background anchors first follow
+``warm`` frames before it, not written), and the segments are joined without re-encoding, with the
+input's audio (:func:`workbench.video.concat.concat_videos`).
+
 The tracker follows the face its chunk starts on (the largest, or as ``face`` says) on every chunk.
 """
 
@@ -20,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CHUNK_FRAMES", "WARM_FRAMES", "chunk_ranges", "track_chunk", "fit_chunk", "fit_chunked"]
+__all__ = ["CHUNK_FRAMES", "WARM_FRAMES", "chunk_ranges", "track_chunk", "fit_chunk", "fit_chunked", "render_chunk",
+           "render_chunked"]
 
 #: Frames per chunk (``--chunk-frames``): a chunk of 720p tracks and fits in about 10 s on one core here,
 #: long enough that the warm-up frames cost 1 %, short enough to spread a 10-minute video over 18 workers.
@@ -139,3 +145,70 @@ def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None
     model = load_model()
     return assemble_performance(model, expression_basis(model, basis), ident, joined, track.landmarks, track.valid,
                                 meta=meta, detector=name)
+
+
+def _mean_isomap(video: str, perf, texcoords: np.ndarray, size: int, sigma: float) -> np.ndarray:
+    """(On a worker) the video's mean isomap, as :func:`~workbench.render.video_render.render_video` makes it."""
+    from workbench.render.video_render import mean_isomap
+    from workbench.video.io import open_frames
+
+    return mean_isomap(open_frames(video), perf.smoothed(sigma), texcoords, size)[0]
+
+
+def render_chunk(video: str, perf, edit, segment: str, a: int, b: int, isomap: np.ndarray, *, warm: int = WARM_FRAMES,
+                 mode: str = "direct", background: str = "warp") -> dict:
+    """(On a worker) rows ``a <= t < b`` of the edited video into ``segment`` (no audio); its counts."""
+    from workbench.model.sfm import load_model
+    from workbench.render.compose import RenderSettings
+    from workbench.render.video_render import render_video
+    from workbench.video.io import open_frames
+
+    summary = render_video(open_frames(video), perf, segment, texcoords=load_model().texcoords, edit=edit,
+                           settings=RenderSettings(mode=mode), background=background, frames=(a, b), warm=warm,
+                           isomap=isomap, audio=False)
+    return {"frames": summary.frames, "edited": summary.edited}
+
+
+def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | os.PathLike, *,
+                   chunk_frames: int = CHUNK_FRAMES, warm: int = WARM_FRAMES, mode: str = "direct",
+                   background: str = "warp") -> dict:
+    """Render an edit into a long video on ``client``'s workers, chunk by chunk, into one H.264 file.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    video : path-like
+        The video ``perf`` was fitted on (a path every worker reads).
+    perf : Performance
+    edit : IdentityEdit or None
+    output : path-like
+        .mp4 or .mkv, written atomically: the joined segments, with the input's audio.
+
+    Returns
+    -------
+    dict
+        ``frames``, ``edited``, ``chunks`` ([[a, b], ...] rows of ``perf``).
+    """
+    from workbench.model.sfm import load_model
+    from workbench.render.compose import RenderSettings
+    from workbench.video.concat import concat_videos
+    from workbench.video.io import open_frames
+
+    video, output = str(Path(video).resolve()), Path(output)
+    src = open_frames(video)
+    settings = RenderSettings(mode=mode)
+    iso = client.submit(_mean_isomap, video, perf, load_model().texcoords, settings.size_for(src.height),
+                        settings.stabilise_sigma, pure=False)
+    ranges = chunk_ranges(0, perf.n_frames, chunk_frames)
+    segments = [output.parent / f".{output.stem}.chunk{k:04d}{output.suffix}" for k in range(len(ranges))]
+    perf_f, edit_f = client.scatter([perf, edit], broadcast=True)
+    try:
+        counts = client.gather([client.submit(render_chunk, video, perf_f, edit_f, str(seg), a, b, iso, warm=warm,
+                                              mode=mode, background=background, pure=False)
+                                for seg, (a, b) in zip(segments, ranges)])
+        frames = sum(c["frames"] for c in counts)
+        concat_videos(segments, output, fps=src.fps, n_frames=frames, audio_from=video)
+    finally:
+        for seg in segments:
+            seg.unlink(missing_ok=True)
+    return {"frames": frames, "edited": sum(c["edited"] for c in counts), "chunks": [list(r) for r in ranges]}

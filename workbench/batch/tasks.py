@@ -78,13 +78,12 @@ def limit_threads(n: int = 1) -> None:
     numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
 
 
-def _fit(job: Job, outdir: Path) -> dict:
+def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: str | None, model=None):
+    """The Performance of ``video``: in chunks across the workers when it is longer than ``chunk`` frames."""
     from workbench.core.io import check_frame_range
     from workbench.fitting.fit_video import fit_file
     from workbench.video.io import open_frames
 
-    video, chunk = job.inputs["video"], job.settings.get("chunk_frames")
-    frames = tuple(job.settings["frames"]) if job.settings.get("frames") else None
     start, stop = check_frame_range(video, frames, open_frames(video).frame_count)
     if chunk and stop - start > chunk:
         # A long video: its chunks are sub-tasks on the other workers; this task waits outside the pool.
@@ -93,16 +92,19 @@ def _fit(job: Job, outdir: Path) -> dict:
         from workbench.batch.chunks import fit_chunked
 
         with worker_client() as client:
-            perf = fit_chunked(client, video, frames=frames, chunk_frames=chunk, detector=job.settings.get("detector"))
-    else:
-        perf = fit_file(video, frames=frames, detector=job.settings.get("detector"))[0].performance
+            return fit_chunked(client, video, frames=frames, chunk_frames=chunk, detector=detector)
+    return fit_file(video, frames=frames, detector=detector, model=model)[0].performance
+
+
+def _fit(job: Job, outdir: Path) -> dict:
+    frames = tuple(job.settings["frames"]) if job.settings.get("frames") else None
+    perf = _fit_video(job.inputs["video"], frames, job.settings.get("chunk_frames"), job.settings.get("detector"))
     perf.save(job.output(outdir))
     return {"frames": int(perf.n_frames), "fitted": int(perf.valid.sum())}
 
 
 def _edit(job: Job, outdir: Path) -> dict:
     from workbench.core.io import file_checksum
-    from workbench.fitting.fit_video import fit_file
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
@@ -118,7 +120,7 @@ def _edit(job: Job, outdir: Path) -> dict:
         perf = load_performance(perf_path, model_checksum=model.checksum)
     else:  # fit first, and keep the fit: a rerun of another edit of this video can use it
         perf_path = outdir / f"{job.name}.perf.npz"
-        perf = fit_file(video, model=model)[0].performance
+        perf = _fit_video(video, None, job.settings.get("chunk_frames"), job.settings.get("detector"), model)
         perf.save(perf_path)
     if "strokes" in job.inputs:
         sketch = map_strokes(perf, job.inputs["strokes"], job.settings.get("frame"), performance_path=perf_path)
@@ -128,13 +130,26 @@ def _edit(job: Job, outdir: Path) -> dict:
     else:
         edit = load_identity_edit(job.inputs["edit"], performance_checksum=file_checksum(perf_path), model=model)
     out = job.output(outdir)
-    summary = render_video(open_frames(video), perf, out, texcoords=model.texcoords, edit=edit,
-                           settings=RenderSettings(mode=job.settings["mode"]), background=job.settings["background"])
+    chunk = job.settings.get("chunk_frames")
+    if chunk and perf.n_frames > chunk:
+        # A long video: its chunks render on the other workers; this task waits outside the pool.
+        from distributed import worker_client
+
+        from workbench.batch.chunks import render_chunked
+
+        with worker_client() as client:
+            done = render_chunked(client, video, perf, edit, out, chunk_frames=chunk, mode=job.settings["mode"],
+                                  background=job.settings["background"])
+    else:
+        summary = render_video(open_frames(video), perf, out, texcoords=model.texcoords, edit=edit,
+                               settings=RenderSettings(mode=job.settings["mode"]),
+                               background=job.settings["background"])
+        done = {"frames": summary.frames, "edited": summary.edited}
     if job.settings.get("side_by_side"):
         from workbench.video.side_by_side import side_by_side
 
         side_by_side(video, out, outdir / f"{job.name}.side_by_side.mp4", None)
-    return {"frames": int(summary.frames), "edited": int(summary.edited)}
+    return {"frames": int(done["frames"]), "edited": int(done["edited"])}
 
 
 def run_job(job: Job, outdir: str | os.PathLike) -> dict:

@@ -39,11 +39,11 @@ def add_commands(sub) -> None:
     f.add_argument("videos", nargs="*", help="video files (or --manifest)")
     f.add_argument("--manifest", help="CSV or JSON manifest of fit jobs (docs/formats.md)")
     f.add_argument("--frames", type=frame_range, help="frame range A:B of every video given on the command line")
-    f.add_argument("--chunk-frames", type=int, help="fit a video longer than this in chunks across the workers, "
-                                                    "with one identity (docs/batch.md; off by default)")
     e = bsub.add_parser("edit", help="per manifest row: fit, sketch and transfer (or an identity edit), render")
     e.add_argument("--manifest", required=True, help="CSV or JSON manifest of edit jobs (docs/formats.md)")
     for p in (f, e):
+        p.add_argument("--chunk-frames", type=int, help="fit (and render) a video longer than this in chunks "
+                                                        "across the workers, with one identity (docs/batch.md; off)")
         p.add_argument("-o", "--output", required=True, help="output folder (outputs, records, batch_report.*)")
         p.add_argument("--scheduler", help="address of a running Dask scheduler, tcp://HOST:PORT (default "
                                            "$DASK_SCHEDULER_ADDRESS, else a local cluster)")

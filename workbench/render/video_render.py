@@ -70,7 +70,7 @@ class _ImageOutput:
         self._ctx.__exit__(exc_type, exc, tb)
 
 
-def _output(output, src: FrameSource, lossless: bool):
+def _output(output, src: FrameSource, lossless: bool, audio: bool = True):
     """The sink for rendered frames: an image file for a photo, else a video encoder."""
     from pathlib import Path
 
@@ -80,7 +80,8 @@ def _output(output, src: FrameSource, lossless: bool):
         if Path(output).suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"):
             raise InputFileError(output, "the input is a photo: write the result to an image file (.png, .jpg)")
         return _ImageOutput(output)
-    return VideoEncoder(output, src.fps, (src.width, src.height), lossless=lossless, audio_from=src.path)
+    return VideoEncoder(output, src.fps, (src.width, src.height), lossless=lossless,
+                        audio_from=src.path if audio else None)
 
 
 def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size: int, *,
@@ -111,7 +112,8 @@ def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size
 def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.ndarray, edit=None,
                  settings: RenderSettings = RenderSettings(), background: str = "warp", method: str = "3d",
                  lossless: bool = False, frames: tuple | None = None, progress=None,
-                 force: bool = False) -> RenderSummary:
+                 force: bool = False, warm: int = 0, isomap: np.ndarray | None = None,
+                 audio: bool = True) -> RenderSummary:
     """Render the edited face into every frame and encode the result.
 
     Parameters
@@ -140,6 +142,14 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         Called once per frame.
     force : bool
         Render even if ``src`` is not the footage the Performance was fitted on (:func:`check_match`).
+    warm : int
+        With ``frames``: the background anchors first follow this many frames before ``start`` (not
+        written), so that a chunk of a video starts from settled anchors (:mod:`workbench.batch.chunks`).
+    isomap : (S, S, 3) float32, optional
+        The video's mean isomap (:func:`mean_isomap`), where the caller has it (every chunk of a video
+        shares one); default computed here.
+    audio : bool
+        Carry the input's audio over (a chunk of a video carries none: the joined video gets it).
     """
     first = check_match(src, perf, force=force)
     start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
@@ -153,7 +163,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     renderer = warper = None
     anchors = VideoAnchors()
     if method == "3d":
-        mean, _ = mean_isomap(src, perf, texcoords, size)
+        mean = mean_isomap(src, perf, texcoords, size)[0] if isomap is None else isomap
         renderer = FaceRenderer(perf.triangles, texcoords, mean, settings)
     else:
         from workbench.plugins import load
@@ -168,9 +178,15 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     hidden = covered = 0
     last = None
     t_dec = time.perf_counter()
-    with _output(output, src, lossless) as enc:
-        for i, frame in src.frames_tolerant(first + start, first + stop):
+    warm = min(int(warm), start) if background == "warp" and I_hat is not None and renderer is not None else 0
+    with _output(output, src, lossless, audio) as enc:
+        for i, frame in src.frames_tolerant(first + start - warm, first + stop):
             t = i - first
+            if t < start:  # a warm-up frame: the anchors follow it, nothing is written
+                if frame is not None and perf.trusted[t]:
+                    anchors.update(frame, perf.project(perf.camera_vertices(t)))
+                t_dec = time.perf_counter()
+                continue
             ms["decode"] += time.perf_counter() - t_dec
             summary.frames += 1
             if frame is None:

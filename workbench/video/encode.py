@@ -46,7 +46,7 @@ import numpy as np
 from workbench.core.errors import InputFileError
 from workbench.core.io import atomic_path
 
-__all__ = ["VideoEncoder", "has_audio", "ffmpeg_exe", "fps_fraction"]
+__all__ = ["VideoEncoder", "has_audio", "ffmpeg_exe", "fps_fraction", "mux_audio"]
 
 VIDEO_SUFFIXES = {".mp4", ".mkv"}
 _FRAME_NAME = re.compile(r"frame_\d{6,}\.png")
@@ -481,40 +481,8 @@ class VideoEncoder:
 
     def _mux_audio(self) -> None:
         """Remux the finished video with the audio of :attr:`audio_from` (the video stream is copied)."""
-        try:
-            fd, tmp2 = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=".audio" + self.path.suffix,
-                                        dir=self._tmp.parent)
-        except OSError as e:
-            raise InputFileError(self.path, f"cannot create a temporary file for adding the audio: "
-                                 f"{e.strerror or e}") from e
-        os.close(fd)
-        tmp2 = Path(tmp2)
-        try:
-            copy = self.container == "matroska" or self._audio_codec in _MP4_AUDIO_COPY
-            # Cut the audio at the video's end rather than -shortest: -shortest would also drop
-            # frames of the video when the audio is the shorter one.
-            duration = f"{float(self.n_frames / self.fps):.6f}"
-            for acodec in (["copy"] if copy else []) + ["aac"]:
-                cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-loglevel", "error", "-y",
-                       "-i", str(self._tmp), "-t", duration, "-i", str(self.audio_from),
-                       "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", acodec,
-                       *(["-movflags", "+faststart"] if self.container == "mp4" else []),
-                       "-f", self.container, str(tmp2)]
-                run = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.PIPE, start_new_session=True)
-                if run.returncode == 0:
-                    break
-            else:
-                raise InputFileError(self.path, f"ffmpeg failed adding the audio of {self.audio_from} "
-                                     f"(exit code {run.returncode}): "
-                                     + _tail(run.stderr.decode("utf-8", "replace").splitlines()))
-            try:
-                os.replace(tmp2, self._tmp)
-            except OSError as e:
-                raise InputFileError(self.path, f"cannot rename the video with audio: {e.strerror or e}") from e
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                tmp2.unlink()
+        mux_audio(self._tmp, self.audio_from, self.path, duration=self.n_frames / self.fps,
+                  container=self.container, audio_codec=self._audio_codec)
 
     def _commit_sequence(self) -> None:
         tmp, p = self._tmp, self.path
@@ -586,3 +554,42 @@ class VideoEncoder:
         if not getattr(self, "_closed", True):
             with contextlib.suppress(Exception):
                 self._abort()
+
+
+def mux_audio(video: Path, audio_from: Path, name: Path, *, duration: float, container: str,
+              audio_codec: str | None = None) -> None:
+    """Give the finished ``video`` (a temporary file, replaced in place) the audio of ``audio_from``.
+
+    The video stream is copied; the audio too where the container takes it, else it is encoded as AAC.
+    The audio is cut at the video's end (``duration`` seconds) rather than with ``-shortest``, which
+    would also drop frames of the video when the audio is the shorter one. ``name`` is the final
+    output, named in errors.
+    """
+    audio_codec = audio_codec if audio_codec is not None else _audio_codec(audio_from)
+    try:
+        fd, tmp2 = tempfile.mkstemp(prefix=f".{name.stem}.", suffix=".audio" + name.suffix, dir=video.parent)
+    except OSError as e:
+        raise InputFileError(name, f"cannot create a temporary file for adding the audio: {e.strerror or e}") from e
+    os.close(fd)
+    tmp2 = Path(tmp2)
+    try:
+        copy = container == "matroska" or audio_codec in _MP4_AUDIO_COPY
+        for acodec in (["copy"] if copy else []) + ["aac"]:
+            cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-loglevel", "error", "-y",
+                   "-i", str(video), "-t", f"{float(duration):.6f}", "-i", str(audio_from),
+                   "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", acodec,
+                   *(["-movflags", "+faststart"] if container == "mp4" else []), "-f", container, str(tmp2)]
+            run = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                 start_new_session=True)
+            if run.returncode == 0:
+                break
+        else:
+            raise InputFileError(name, f"ffmpeg failed adding the audio of {audio_from} (exit code {run.returncode}): "
+                                 + _tail(run.stderr.decode("utf-8", "replace").splitlines()))
+        try:
+            os.replace(tmp2, video)
+        except OSError as e:
+            raise InputFileError(name, f"cannot rename the video with audio: {e.strerror or e}") from e
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp2.unlink()
