@@ -50,6 +50,7 @@ def test_a_corrupt_clip_fails_its_own_job_and_the_others_complete(first_run):
     broken = next(r for r in report.rows if r["name"] == "broken")
     assert "broken.mp4" in broken["reason"] and not (out / "broken.perf.npz").exists()
     assert not report.ok and report.workers == 2
+    assert report.frames_reported == 60  # the progress bar's frame count, from the workers as they tracked
     for name in ("d18", "d13"):
         perf = load_performance(out / f"{name}.perf.npz")
         assert perf.n_frames == 30 and perf.valid.all()

@@ -28,7 +28,7 @@ try:
 except ImportError as exc:  # pragma: no cover - the extra is missing
     raise ImportError("workbench batch needs Dask distributed: pip install 'workbench-faceedit[batch]'") from exc
 
-from workbench.batch.tasks import is_done, run_job
+from workbench.batch.tasks import FRAMES_TOPIC, is_done, run_job
 
 __all__ = ["BatchReport", "run", "local_cluster", "SCHEDULER_ENV"]
 
@@ -51,11 +51,14 @@ class BatchReport:
         Wall time of the whole batch.
     workers : int
         Workers the cluster had when the batch started.
+    frames_reported : int
+        Frames the workers reported while their jobs ran (the progress bar's count).
     """
 
     rows: list = field(default_factory=list)
     seconds: float = 0.0
     workers: int = 0
+    frames_reported: int = 0
 
     def count(self, status: str) -> int:
         return sum(r["status"] == status for r in self.rows)
@@ -191,8 +194,16 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
                 todo.append(job)
         futures = {client.submit(run_job, job, str(outdir), key=f"workbench-{job.kind}-{job.name}-{time.time_ns()}",
                                  retries=retries, pure=False): job for job in todo}
-        bar = _bar(len(jobs), progress)
+        bar = _bar(len(jobs), progress, "jobs", "job")
         bar.update(len(jobs) - len(todo))
+        frame_bar = _bar(None, progress, "frames", "frame")
+        seen = {"frames": 0}
+
+        def on_frames(event):  # a worker's FrameCounter: frames done so far, while its job runs
+            seen["frames"] += int(event[1]["frames"])
+            frame_bar.update(int(event[1]["frames"]))
+
+        client.subscribe_topic(FRAMES_TOPIC, on_frames)
         frames = 0
         try:
             for fut in as_completed(list(futures)):
@@ -207,12 +218,19 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
                 bar.set_postfix_str(f"{frames} frames", refresh=False)
                 bar.update(1)
                 fut.release()
+            # The workers' last frame events travel apart from their results: let them arrive (at most 1 s).
+            settle = time.perf_counter() + 1.0
+            while seen["frames"] < frames and time.perf_counter() < settle:
+                time.sleep(0.02)
         except KeyboardInterrupt:
             client.cancel(list(futures))
             raise
         finally:
+            client.unsubscribe_topic(FRAMES_TOPIC)
+            frame_bar.close()
             bar.close()
-            result = BatchReport([rows[j.name] for j in jobs], time.perf_counter() - t_start, n_workers)
+            result = BatchReport([rows[j.name] for j in jobs], time.perf_counter() - t_start, n_workers,
+                                 frames_reported=seen["frames"])
             result.write(outdir)
     finally:
         if own_client:
@@ -222,8 +240,7 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
     return result
 
 
-def _bar(total: int, enabled: bool):
+def _bar(total: int | None, enabled: bool, desc: str, unit: str):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc="jobs", unit="job", file=sys.stderr, dynamic_ncols=True,
-                disable=not enabled)
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, disable=not enabled)

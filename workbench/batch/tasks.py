@@ -22,10 +22,36 @@ from workbench import __version__
 from workbench.batch.manifest import Job
 from workbench.core.errors import WorkbenchError
 
-__all__ = ["RECORD_FORMAT", "record_path", "is_done", "run_job", "limit_threads"]
+__all__ = ["RECORD_FORMAT", "FRAMES_TOPIC", "FrameCounter", "record_path", "is_done", "run_job", "limit_threads"]
 
 RECORD_FORMAT = "workbench.batch_record"
 RECORD_VERSION = 1
+#: The Dask event topic on which tasks report frames done (the client's progress bar subscribes to it).
+FRAMES_TOPIC = "workbench-frames"
+
+
+class FrameCounter:
+    """A per-frame callback that tells the client every ``every`` frames (a Dask worker event on
+    :data:`FRAMES_TOPIC`; nothing outside a worker)."""
+
+    def __init__(self, job: str, every: int = 25):
+        try:
+            from distributed import get_worker
+
+            self._worker = get_worker()
+        except (ImportError, ValueError):
+            self._worker = None
+        self.job, self.every, self._pending = job, every, 0
+
+    def __call__(self, *_) -> None:
+        self._pending += 1
+        if self._pending >= self.every:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._worker is not None and self._pending:
+            self._worker.log_event(FRAMES_TOPIC, {"job": self.job, "frames": self._pending})
+        self._pending = 0
 
 
 def record_path(job: Job, outdir: str | os.PathLike) -> Path:
@@ -78,7 +104,8 @@ def limit_threads(n: int = 1) -> None:
     numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
 
 
-def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: str | None, model=None):
+def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: str | None, model=None,
+               progress=None):
     """The Performance of ``video``: in chunks across the workers when it is longer than ``chunk`` frames."""
     from workbench.core.io import check_frame_range
     from workbench.fitting.fit_video import fit_file
@@ -93,17 +120,18 @@ def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: st
 
         with worker_client() as client:
             return fit_chunked(client, video, frames=frames, chunk_frames=chunk, detector=detector)
-    return fit_file(video, frames=frames, detector=detector, model=model)[0].performance
+    return fit_file(video, frames=frames, detector=detector, model=model, on_frame=progress)[0].performance
 
 
-def _fit(job: Job, outdir: Path) -> dict:
+def _fit(job: Job, outdir: Path, progress) -> dict:
     frames = tuple(job.settings["frames"]) if job.settings.get("frames") else None
-    perf = _fit_video(job.inputs["video"], frames, job.settings.get("chunk_frames"), job.settings.get("detector"))
+    perf = _fit_video(job.inputs["video"], frames, job.settings.get("chunk_frames"), job.settings.get("detector"),
+                      progress=progress)
     perf.save(job.output(outdir))
     return {"frames": int(perf.n_frames), "fitted": int(perf.valid.sum())}
 
 
-def _edit(job: Job, outdir: Path) -> dict:
+def _edit(job: Job, outdir: Path, progress) -> dict:
     from workbench.core.io import file_checksum
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
@@ -120,7 +148,8 @@ def _edit(job: Job, outdir: Path) -> dict:
         perf = load_performance(perf_path, model_checksum=model.checksum)
     else:  # fit first, and keep the fit: a rerun of another edit of this video can use it
         perf_path = outdir / f"{job.name}.perf.npz"
-        perf = _fit_video(video, None, job.settings.get("chunk_frames"), job.settings.get("detector"), model)
+        perf = _fit_video(video, None, job.settings.get("chunk_frames"), job.settings.get("detector"), model,
+                          progress=progress)
         perf.save(perf_path)
     if "strokes" in job.inputs:
         sketch = map_strokes(perf, job.inputs["strokes"], job.settings.get("frame"), performance_path=perf_path)
@@ -143,7 +172,7 @@ def _edit(job: Job, outdir: Path) -> dict:
     else:
         summary = render_video(open_frames(video), perf, out, texcoords=model.texcoords, edit=edit,
                                settings=RenderSettings(mode=job.settings["mode"]),
-                               background=job.settings["background"])
+                               background=job.settings["background"], progress=progress)
         done = {"frames": summary.frames, "edited": summary.edited}
     if job.settings.get("side_by_side"):
         from workbench.video.side_by_side import side_by_side
@@ -169,11 +198,13 @@ def run_job(job: Job, outdir: str | os.PathLike) -> dict:
         worker = get_worker().address
     except (ImportError, ValueError):
         worker = f"pid {os.getpid()}"
+    counter = FrameCounter(job.name)
     try:
-        info = {"fit": _fit, "edit": _edit}[job.kind](job, outdir)
+        info = {"fit": _fit, "edit": _edit}[job.kind](job, outdir, counter)
     except WorkbenchError as exc:  # the input's own fault: no retry can help
         return {"status": "failed", "reason": str(exc), "frames": 0, "seconds": time.perf_counter() - t0,
                 "worker": worker}
+    counter.flush()
     info.update(status="done", reason="", seconds=time.perf_counter() - t0, worker=worker)
     _write_record(job, outdir, info)
     return info
