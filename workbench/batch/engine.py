@@ -96,8 +96,9 @@ class BatchReport:
 def local_cluster(n_workers: int | None = None, memory_limit: str | float | int = "auto"):
     """A ``LocalCluster`` of ``n_workers`` (default one per core) single-threaded worker processes."""
     n = n_workers or os.cpu_count() or 1
+    # Any free port for the dashboard: a second batch (or a notebook's cluster) may hold Dask's default.
     return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=memory_limit,
-                        dashboard_address=":0" if _has_bokeh() else None)
+                        dashboard_address=":0")
 
 
 def _has_bokeh() -> bool:

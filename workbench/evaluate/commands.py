@@ -39,6 +39,12 @@ def _bench_track(args) -> int:
     return run(args)
 
 
+def _bench_batch(args) -> int:
+    from workbench.evaluate.bench_batch import run
+
+    return run(args)
+
+
 def _bench_runtime(args) -> int:
     from workbench.evaluate.bench_runtime import run
 
@@ -90,6 +96,13 @@ def add_commands(sub) -> None:
     tr.add_argument("--threshold", type=float, default=0.3, help="confidence below which a frame is flagged")
     tr.add_argument("--repeats", type=int, default=3, help="timed trackings per clip and detector (the fastest counts)")
     tr.set_defaults(func=_bench_track, io=((), ("output",)))
+    bb = bsub.add_parser("batch", help="batches on Dask (1 and 2 workers) against the serial loop, and one long "
+                                       "video in chunks (docs/batch.md)")
+    bb.add_argument("--clips", type=int, default=8, help="short clips (default 8)")
+    bb.add_argument("--clip-frames", type=int, default=60, help="frames per clip (default 60)")
+    bb.add_argument("--long-frames", type=int, default=10000, help="frames of the long video (default 10000)")
+    bb.add_argument("--chunk-frames", type=int, default=1000, help="chunk length for the long video (default 1000)")
+    bb.set_defaults(func=_bench_batch)
     rt = bsub.add_parser("runtime", help="the paper's runtime table (Table 2): per-step ms and FPS at 360p-1080p, "
                                          "streaming pipeline, floors and peers")
     rt.add_argument("-o", "--output", default="out/bench_runtime", help="folder for runtime.json, runtime.png, clips")
