@@ -239,3 +239,37 @@ def test_a_chunked_render_has_the_frames_fps_and_audio_of_its_input(client, tmp_
         psnr = 10 * np.log10(255 ** 2 / max(np.mean((a - b) ** 2), 1e-9))
         print(f"frame {t}: chunked vs one-process render PSNR {psnr:.1f} dB")
         assert psnr > 30, (t, psnr)
+
+
+def test_a_batch_refuses_to_write_over_an_input_or_into_an_unwritable_folder(clips, tmp_path):
+    """Before any cluster starts: an output that is an input, or a folder that cannot be written, is refused
+    naming it, with exit code 2 and nothing written (docs/safety.md)."""
+    import shutil
+    import subprocess
+
+    from workbench.core.errors import InputFileError
+
+    # A manifest whose edit job's identity edit is where the job would write its own identity edit.
+    edit_in = tmp_path / "d18.identity.npz"
+    edit_in.write_bytes(b"an identity edit the user keeps")
+    job = Job("edit", "d18", {"video": str(D18), "strokes": str(edit_in)}, {})
+    t0 = time.perf_counter()
+    with pytest.raises(InputFileError, match="is the same file as the input"):
+        run([job], tmp_path, progress=False)
+    assert time.perf_counter() - t0 < 5 and edit_in.read_bytes() == b"an identity edit the user keeps"
+    r = subprocess.run(["workbench", "batch", "fit", str(clips / "broken.mp4"), "-o", str(clips / "broken.mp4")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "is a file, not a folder" in r.stderr and "Traceback" not in r.stderr
+    if shutil.which("chattr") is None:
+        pytest.skip("chattr is not available")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    if subprocess.run(["chattr", "+i", str(locked)]).returncode != 0:
+        pytest.skip("chattr +i is not available on this file system")
+    try:
+        r = subprocess.run(["workbench", "batch", "fit", str(D18), "-o", str(locked / "out")],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and "cannot be written" in r.stderr and "Traceback" not in r.stderr
+        assert not any(locked.iterdir())
+    finally:
+        subprocess.run(["chattr", "-i", str(locked)])

@@ -163,12 +163,21 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
 
     Raises
     ------
+    InputFileError
+        Before any work: an output would be one of the inputs, two jobs would write one file, or
+        ``outdir`` cannot be written.
     KeyboardInterrupt
         After cancelling the futures (outputs are atomic: nothing partial has a final name) and
         writing the report, with the unfinished jobs ``cancelled``.
     """
+    from workbench.core.io import check_outputs
+
     t_start = time.perf_counter()
     outdir = Path(outdir)
+    # Before any cluster or work: no output is an input, and the folder can be written (docs/safety.md).
+    check_outputs([outdir / "batch_report.json", outdir / "batch_report.csv"]
+                  + [o for job in jobs for o in job.outputs(outdir)],
+                  [p for job in jobs for p in job.inputs.values()])
     outdir.mkdir(parents=True, exist_ok=True)
     cluster = None
     address = scheduler or os.environ.get(SCHEDULER_ENV)

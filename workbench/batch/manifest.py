@@ -58,7 +58,20 @@ class Job:
 
     def output(self, outdir: str | os.PathLike) -> Path:
         """The job's main output file in ``outdir``."""
-        return Path(outdir) / OUTPUTS[self.kind][0].format(name=self.name)
+        return self.path(outdir, OUTPUTS[self.kind][0].format(name=""))
+
+    def path(self, outdir: str | os.PathLike, suffix: str) -> Path:
+        """``outdir/NAME<suffix>``: how every file of the job is named."""
+        return Path(outdir) / f"{self.name}{suffix}"
+
+    def outputs(self, outdir: str | os.PathLike) -> list:
+        """Every file the job writes in ``outdir`` (docs/batch.md, "Outputs"), its record last."""
+        out = [self.output(outdir)]
+        if self.kind == "edit":
+            wanted = ((".perf.npz", "performance" not in self.inputs), (".identity.npz", "strokes" in self.inputs),
+                      (".side_by_side.mp4", bool(self.settings.get("side_by_side"))))
+            out += [self.path(outdir, suffix) for suffix, yes in wanted if yes]
+        return out + [self.path(outdir, f".{self.kind}.record.json")]
 
 
 def _truthy(value) -> bool:

@@ -55,8 +55,8 @@ class FrameCounter:
 
 
 def record_path(job: Job, outdir: str | os.PathLike) -> Path:
-    """Where the record of ``job`` lives in ``outdir``."""
-    return Path(outdir) / f"{job.name}.{job.kind}.record.json"
+    """Where the record of ``job`` lives in ``outdir`` (the last of :meth:`Job.outputs`)."""
+    return job.outputs(outdir)[-1]
 
 
 def _fingerprint(job: Job) -> dict:
@@ -147,7 +147,7 @@ def _edit(job: Job, outdir: Path, progress) -> dict:
         perf_path = Path(job.inputs["performance"])
         perf = load_performance(perf_path, model_checksum=model.checksum)
     else:  # fit first, and keep the fit: a rerun of another edit of this video can use it
-        perf_path = outdir / f"{job.name}.perf.npz"
+        perf_path = job.path(outdir, ".perf.npz")
         perf = _fit_video(video, None, job.settings.get("chunk_frames"), job.settings.get("detector"), model,
                           progress=progress)
         perf.save(perf_path)
@@ -155,7 +155,7 @@ def _edit(job: Job, outdir: Path, progress) -> dict:
         sketch = map_strokes(perf, job.inputs["strokes"], job.settings.get("frame"), performance_path=perf_path)
         edit = edit_identity(perf, sketch, model.boundary_loop,
                              meta={"performance_checksum": file_checksum(perf_path), "sketch": job.inputs["strokes"]})
-        edit.save(outdir / f"{job.name}.identity.npz")
+        edit.save(job.path(outdir, ".identity.npz"))
     else:
         edit = load_identity_edit(job.inputs["edit"], performance_checksum=file_checksum(perf_path), model=model)
     out = job.output(outdir)
@@ -177,7 +177,7 @@ def _edit(job: Job, outdir: Path, progress) -> dict:
     if job.settings.get("side_by_side"):
         from workbench.video.side_by_side import side_by_side
 
-        side_by_side(video, out, outdir / f"{job.name}.side_by_side.mp4", None)
+        side_by_side(video, out, job.path(outdir, ".side_by_side.mp4"), None)
     return {"frames": int(done["frames"]), "edited": int(done["edited"])}
 
 
