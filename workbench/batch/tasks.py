@@ -154,7 +154,7 @@ def _edit(job: Job, outdir: Path, progress) -> dict:
     if "strokes" in job.inputs:
         sketch = map_strokes(perf, job.inputs["strokes"], job.settings.get("frame"), performance_path=perf_path)
         edit = edit_identity(perf, sketch, model.boundary_loop,
-                             meta={"performance_checksum": file_checksum(perf_path), "sketch": job.inputs["strokes"]})
+                             meta={"sketch": job.inputs["strokes"]})  # the sketch carries the Performance's checksum
         edit.save(job.path(outdir, ".identity.npz"))
     else:
         edit = load_identity_edit(job.inputs["edit"], performance_checksum=file_checksum(perf_path), model=model)

@@ -7,6 +7,8 @@ from workbench.core.io import frame_range
 
 
 def cmd_batch(args) -> int:
+    import dataclasses
+
     from workbench.batch import fit_jobs, load_manifest, run
 
     if args.batch_command == "fit":
@@ -18,7 +20,7 @@ def cmd_batch(args) -> int:
     extra = {k: v for k, v in (("detector", args.detector), ("chunk_frames", getattr(args, "chunk_frames", None)))
              if v}
     if extra:
-        jobs = [j.__class__(j.kind, j.name, j.inputs, dict(j.settings, **extra)) for j in jobs]
+        jobs = [dataclasses.replace(j, settings=dict(j.settings, **extra)) for j in jobs]
     report = run(jobs, args.output, scheduler=args.scheduler, n_workers=args.workers, memory_limit=args.memory_limit,
                  retries=args.retries)
     for r in report.rows:
