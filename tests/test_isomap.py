@@ -119,3 +119,32 @@ def test_round_trip_real_photo(fitted):
     bg = np.full((h, w, 3), 7, np.uint8)
     img, m = render_textured(iso, X, uv, model.triangles, model.texcoords, w, h, background=bg)
     assert np.all(img[~m] == 7)
+
+
+def test_frames_tolerant_only_yields_the_wanted_frames_as_a_full_read_decodes_them():
+    from workbench.video.io import open_frames
+
+    src = open_frames(Path(__file__).resolve().parents[2] / "shared" / "data" / "videos" / "liveportrait_d18.mp4")
+    full = dict(src.frames(10, 60))
+    wanted = {10, 11, 37, 59, 200}  # 200 lies past the range: not yielded
+    got = list(src.frames_tolerant(10, 60, only=wanted))
+    assert [i for i, _ in got] == [10, 11, 37, 59]
+    assert all(np.array_equal(f, full[i]) for i, f in got)
+
+
+def test_a_mean_isomap_made_in_parts_equals_the_one_pass_mean_isomap(model, d18_fit):
+    """The chunked render's mean isomap: chunks add up their frames' isomaps, and the sum is the same."""
+    from workbench.render.video_render import accumulate_isomap, finish_isomap, isomap_rows, mean_isomap
+    from workbench.video.io import open_frames
+
+    perf = d18_fit[0].performance
+    src = open_frames(perf.meta["video"])
+    whole, seen = mean_isomap(src, perf, model.texcoords, 128)
+    rows = isomap_rows(perf)
+    assert len(rows) == 60
+    parts = [accumulate_isomap(src, perf, model.texcoords, 128, rows, frames=r) for r in ((0, 70), (70, 150),
+                                                                                          (150, perf.n_frames))]
+    acc = parts[0].merge(parts[1]).merge(parts[2])
+    merged, seen2 = finish_isomap(acc)
+    assert np.array_equal(seen, seen2)
+    assert np.abs(merged - whole).max() < 1e-3  # float64 sums in another order

@@ -10,8 +10,8 @@
    from ``warm`` frames early so that the temporal prior has settled.
 4. The chunks are stitched into one Performance (:func:`fit_chunked`).
 
-A render is chunked the same way (:func:`render_chunked`): the mean isomap is made once, each chunk
-is rendered on its own worker into a segment of one encoding (its background anchors first follow
+A render is chunked the same way (:func:`render_chunked`): each chunk adds up its share of the mean
+isomap's frames, the shares are merged into the one mean isomap, each chunk is rendered on its own worker into a segment of one encoding (its background anchors first follow
 ``warm`` frames before it, not written), and the segments are joined without re-encoding, with the
 input's audio (:func:`workbench.video.concat.concat_videos`).
 
@@ -45,14 +45,14 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
                 face="largest"):
     """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames ``a <= t < b``
     (rows from 0), tracked from ``a - warm`` to ``b + 1`` (within the video)."""
-    from workbench.fitting.fit_video import as_detector
+    from workbench.batch.tasks import worker_detector
     from workbench.fitting.tracking import track_frames
     from workbench.model.sfm import load_model
     from workbench.video.io import open_frames
 
     src = open_frames(video)
     a0, b1 = max(0, a - warm), min(b + 1, stop)
-    track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, as_detector(detector),
+    track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
                          load_model(), face=face)
     return track.rows(a - a0, b - a0)
 
@@ -111,6 +111,7 @@ def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None
     InputFileError
         The file cannot be decoded, or no frame has a face.
     """
+    from workbench.batch.engine import prepare
     from workbench.core.errors import InputFileError
     from workbench.core.io import check_frame_range
     from workbench.fitting.fit import assemble_performance
@@ -120,6 +121,7 @@ def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None
     from workbench.video.io import footage_fingerprint, open_frames
 
     video = str(Path(video).resolve())
+    prepare(client)
     src = open_frames(video)
     start, stop = check_frame_range(video, frames, src.frame_count)
     ranges = chunk_ranges(start, stop, chunk_frames)
@@ -147,12 +149,23 @@ def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None
                                 meta=meta, detector=name)
 
 
-def _mean_isomap(video: str, perf, texcoords: np.ndarray, size: int, sigma: float) -> np.ndarray:
-    """(On a worker) the video's mean isomap, as :func:`~workbench.render.video_render.render_video` makes it."""
-    from workbench.render.video_render import mean_isomap
+def _isomap_part(video: str, perf, texcoords: np.ndarray, size: int, sigma: float, rows: set, a: int, b: int):
+    """(On a worker) rows ``a <= t < b``'s part of the video's mean isomap (a MeanIsomap)."""
+    from workbench.render.video_render import accumulate_isomap
     from workbench.video.io import open_frames
 
-    return mean_isomap(open_frames(video), perf.smoothed(sigma), texcoords, size)[0]
+    return accumulate_isomap(open_frames(video), perf.smoothed(sigma), texcoords, size, rows, frames=(a, b))
+
+
+def _isomap(parts: list) -> np.ndarray:
+    """(On a worker) the parts added up: the mean isomap, as :func:`~workbench.render.video_render.mean_isomap`
+    makes it in one pass."""
+    from workbench.render.video_render import finish_isomap
+
+    acc = parts[0]
+    for part in parts[1:]:
+        acc.merge(part)
+    return finish_isomap(acc)[0]
 
 
 def render_chunk(video: str, perf, edit, segment: str, a: int, b: int, isomap: np.ndarray, *, warm: int = WARM_FRAMES,
@@ -189,19 +202,29 @@ def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | o
     dict
         ``frames``, ``edited``, ``chunks`` ([[a, b], ...] rows of ``perf``).
     """
+    from workbench.batch.engine import prepare
+    from workbench.core.errors import InputFileError
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
+    from workbench.render.video_render import isomap_rows
     from workbench.video.concat import concat_videos
     from workbench.video.io import open_frames
 
     video, output = str(Path(video).resolve()), Path(output)
+    prepare(client)
     src = open_frames(video)
     settings = RenderSettings(mode=mode)
-    iso = client.submit(_mean_isomap, video, perf, load_model().texcoords, settings.size_for(src.height),
-                        settings.stabilise_sigma, pure=False)
     ranges = chunk_ranges(0, perf.n_frames, chunk_frames)
     segments = [output.parent / f".{output.stem}.chunk{k:04d}{output.suffix}" for k in range(len(ranges))]
+    rows = isomap_rows(perf)
+    if not rows:
+        raise InputFileError(video, "no frame has a fit: nothing to render")
     perf_f, edit_f = client.scatter([perf, edit], broadcast=True)
+    # The mean isomap's frames are decoded where they lie, chunk by chunk, and added up.
+    texcoords, size = load_model().texcoords, settings.size_for(src.height)
+    iso = client.submit(_isomap, [client.submit(_isomap_part, video, perf_f, texcoords, size, settings.stabilise_sigma,
+                                                {t for t in rows if a <= t < b}, a, b, pure=False)
+                                  for a, b in ranges], pure=False)
     try:
         counts = client.gather([client.submit(render_chunk, video, perf_f, edit_f, str(seg), a, b, iso, warm=warm,
                                               mode=mode, background=background, pure=False)

@@ -7,8 +7,8 @@ then :class:`distributed.KilledWorker`); results come back as they complete (``a
 
 Without a client or an address the batch starts a ``LocalCluster`` sized to the machine: one
 single-threaded worker process per core, because the kernels inside a job use threads of their own,
-limited to one per worker (:func:`~workbench.batch.tasks.limit_threads`, a worker plugin, so it holds
-on any cluster). ``scheduler="tcp://host:port"`` (or ``$DASK_SCHEDULER_ADDRESS``) runs on an existing
+limited to one per worker, and decoded frames kept on the C heap (:func:`~workbench.batch.tasks.prepare_worker`,
+a worker plugin registered by :func:`prepare`, so it holds on any cluster). ``scheduler="tcp://host:port"`` (or ``$DASK_SCHEDULER_ADDRESS``) runs on an existing
 cluster whose workers see the same files.
 """
 
@@ -30,7 +30,7 @@ except ImportError as exc:  # pragma: no cover - the extra is missing
 
 from workbench.batch.tasks import FRAMES_TOPIC, is_done, run_job
 
-__all__ = ["BatchReport", "run", "local_cluster", "SCHEDULER_ENV"]
+__all__ = ["BatchReport", "run", "local_cluster", "prepare", "SCHEDULER_ENV"]
 
 #: The environment variable naming a running scheduler (Dask's own).
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
@@ -107,15 +107,21 @@ def _has_bokeh() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
-class _OneThread(WorkerPlugin):
-    """Worker plugin: each worker's kernels run one thread (see :func:`~workbench.batch.tasks.limit_threads`)."""
+class _WorkerSetup(WorkerPlugin):
+    """Worker plugin: :func:`~workbench.batch.tasks.prepare_worker` on every worker, also those that join later."""
 
-    name = "workbench-one-thread"
+    name = "workbench-worker-setup"
 
     def setup(self, worker):
-        from workbench.batch.tasks import limit_threads
+        from workbench.batch.tasks import prepare_worker
 
-        limit_threads(1)
+        prepare_worker()
+
+
+def prepare(client) -> None:
+    """Set up ``client``'s workers for workbench tasks (idempotent): one kernel thread each, frames kept on
+    the heap (:func:`~workbench.batch.tasks.prepare_worker`)."""
+    client.register_plugin(_WorkerSetup(), name=_WorkerSetup.name)
 
 
 def _task_retries(dask_scheduler, keys, allowed):
@@ -189,7 +195,7 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
             client = Client(cluster)
     own_client = cluster is not None or address
     try:
-        client.register_plugin(_OneThread(), name=_OneThread.name)
+        prepare(client)
         n_workers = len(client.scheduler_info().get("workers", {}))
         if _has_bokeh() and client.dashboard_link:
             report(f"dask dashboard: {client.dashboard_link}")

@@ -13,6 +13,7 @@ cannot succeed. An unexpected exception does raise, and Dask's ``retries=`` trie
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -22,7 +23,8 @@ from workbench import __version__
 from workbench.batch.manifest import Job
 from workbench.core.errors import WorkbenchError
 
-__all__ = ["RECORD_FORMAT", "FRAMES_TOPIC", "FrameCounter", "record_path", "is_done", "run_job", "limit_threads"]
+__all__ = ["RECORD_FORMAT", "FRAMES_TOPIC", "FrameCounter", "record_path", "is_done", "run_job", "limit_threads",
+           "keep_frame_memory", "prepare_worker", "worker_detector"]
 
 RECORD_FORMAT = "workbench.batch_record"
 RECORD_VERSION = 1
@@ -104,6 +106,51 @@ def limit_threads(n: int = 1) -> None:
     numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
 
 
+#: Allocations below this many bytes come from (and go back to) the heap: a 1080p frame is 6 MB.
+FRAME_HEAP_BYTES = 32 << 20
+
+
+def keep_frame_memory(limit: int = FRAME_HEAP_BYTES) -> bool:
+    """Let the C heap keep freed video frames for the next one (glibc only; ``False`` elsewhere).
+
+    Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``, so that they give memory back
+    to the system. Setting that fixes glibc's mmap threshold at 128 KiB, and then every decoded frame
+    (2.7 MB at 720p) is a fresh ``mmap`` whose pages the kernel zeroes: decoding d13 took 1.9x as long
+    on a worker as in a plain process. Raising both thresholds to ``limit`` keeps frames on the heap,
+    while memory above ``limit`` at its top is still returned.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
+    return bool(mallopt(M_MMAP_THRESHOLD, int(limit))) and bool(mallopt(M_TRIM_THRESHOLD, int(limit)))
+
+
+def prepare_worker() -> None:
+    """What every worker process does once, on any cluster: one kernel thread, frames kept on the heap."""
+    limit_threads(1)
+    keep_frame_memory()
+
+
+@functools.lru_cache(maxsize=None)
+def worker_detector(name: str | None):
+    """This process's landmark detector ``name`` (None: the default), made once.
+
+    Loading dlib's predictor takes 0.8 s, as long as tracking 150 frames, and a worker runs many tasks.
+    Sharing one is safe: detectors keep no state between calls (the tracker passes ``previous``), and
+    a worker runs one task at a time.
+    """
+    from workbench.fitting.fit_video import as_detector
+
+    return as_detector(name)
+
+
 def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: str | None, model=None,
                progress=None):
     """The Performance of ``video``: in chunks across the workers when it is longer than ``chunk`` frames."""
@@ -120,7 +167,7 @@ def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: st
 
         with worker_client() as client:
             return fit_chunked(client, video, frames=frames, chunk_frames=chunk, detector=detector)
-    return fit_file(video, frames=frames, detector=detector, model=model, on_frame=progress)[0].performance
+    return fit_file(video, frames=frames, detector=worker_detector(detector), model=model, on_frame=progress)[0].performance
 
 
 def _fit(job: Job, outdir: Path, progress) -> dict:

@@ -5,8 +5,10 @@
    (``fit_file``), and :func:`workbench.batch.run` on a LocalCluster of 1 and of 2 workers (started
    and warmed before the clock runs; their start-up is reported apart). Frames per second, speedups, and the
    scheduler's overhead per task (1 worker against the in-process loop).
-2. One long video (d13 played forwards and backwards, so that the motion has no cut) fitted in chunks
-   on 2 workers against ``fit_file`` in one process.
+2. One long video (d13 played forwards and backwards, so that the motion has no cut), fitted and then
+   edited (the demo's strokes, moved onto d13's face) as a batch job chunked on 2 workers, against the
+   same job in one process. Before it, the machine's own ceiling: one tracking task alone against two
+   copies at once on the two workers.
 3. Peak memory (VmHWM) of each worker after each part.
 4. A projection, labelled as such, of throughput on N machines from the measured per-task costs.
 """
@@ -22,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+PARTS = ("clips", "long")
+
 
 def _peak_mb() -> float:
     """(On a worker) its peak resident memory, MiB."""
@@ -32,11 +36,12 @@ def _peak_mb() -> float:
 
 def _warm() -> None:
     """(On a worker) what every fit needs once per process: the model, the detector and the kernels."""
-    from workbench.fitting.fit_video import as_detector
+    from workbench.batch.tasks import prepare_worker, worker_detector
     from workbench.model.sfm import load_model
 
+    prepare_worker()
     load_model()
-    as_detector(None)
+    worker_detector(None)
 
 
 def make_clips(folder: Path, n: int = 8, frames: int = 60) -> list:
@@ -73,76 +78,178 @@ def long_video(path: Path, n_frames: int) -> Path:
     return path
 
 
-def run(args) -> int:
+def moved_demo_strokes(path: Path, landmarks: np.ndarray, image_size: tuple) -> Path:
+    """The demo's strokes (drawn on d18's frame 40) moved onto another face, written to ``path``.
+
+    They follow the similarity that takes d18's frame-40 landmarks onto ``landmarks`` (68, 2), the
+    other face's on its frame 40, so that each stroke lies where it lay on d18's face.
+    """
+    import json
+
+    from workbench.core.paths import demo_strokes, shared_dir
+    from workbench.fitting.fit_video import fit_file
+    from workbench.render.propagate import similarity_transform
+
+    doc = json.loads(demo_strokes().read_text())
+    d18 = fit_file(shared_dir() / "data" / "videos" / "liveportrait_d18.mp4", frames=(0, 41))[0].performance
+    S, t = similarity_transform(d18.landmarks[40], landmarks)
+    for stroke in doc["strokes"]:
+        stroke["points"] = (np.asarray(stroke["points"], float) @ S.T + t).tolist()
+    doc["image_size"] = [int(v) for v in image_size]
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _timed_track(video: str, frames: int) -> float:
+    """(On a worker) seconds to track the first ``frames`` frames of ``video``."""
+    from workbench.batch.chunks import track_chunk
+
+    t0 = time.perf_counter()
+    track_chunk(video, 0, frames, frames)
+    return time.perf_counter() - t0
+
+
+def parallel_efficiency(client, video: Path, frames: int = 400) -> float:
+    """One tracking task alone on a worker, against two copies at once on two: ``alone / together``.
+
+    1.0 means the two workers do not slow each other. Tracking decodes and scans 720p frames, and on a
+    machine whose cores share a memory bus it slows when two run at once, which bounds the speedup of
+    any 2-worker split of it at twice this ratio.
+    """
+    workers = list(client.scheduler_info()["workers"])[:2]
+    client.submit(_timed_track, str(video), 20, workers=workers[:1], pure=False).result()  # warm
+    alone = min(client.submit(_timed_track, str(video), frames, workers=workers[:1], pure=False).result()
+                for _ in range(2))
+    together = max(client.gather([client.submit(_timed_track, str(video), frames, workers=[w], pure=False)
+                                  for w in workers]))
+    return alone / together
+
+
+def _clips(args, tmp: Path) -> dict:
+    """Part 1: the short clips, serial against Dask at 1 and 2 workers."""
     import distributed
 
     from workbench.batch import fit_jobs, local_cluster
     from workbench.batch import run as run_batch
-    from workbench.batch.chunks import fit_chunked
-    from workbench.fitting.fit_video import fit_file
+    from workbench.fitting.fit_video import as_detector, fit_file
 
+    clips = make_clips(tmp, args.clips, args.clip_frames)
+    total = len(clips) * args.clip_frames
+    t0 = time.perf_counter()
+    for c in clips:
+        subprocess.run([sys.executable, "-m", "workbench.cli", "fit", str(c), "-o", str(tmp / f"{c.stem}.cli.npz")],
+                       check=True, capture_output=True)
+    t_cli = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    detector = as_detector(None)  # one for the loop, as each worker keeps one
+    for c in clips:
+        fit_file(c, detector=detector)
+    t_proc = time.perf_counter() - t0
+    rows, peaks = {}, {}
+    for n in (1, 2):
+        t0 = time.perf_counter()
+        with local_cluster(n) as cluster, distributed.Client(cluster) as client:
+            client.run(_warm)  # the in-process loop has loaded these already: not a per-task cost
+            t_start = time.perf_counter() - t0
+            t1 = time.perf_counter()
+            report = run_batch(fit_jobs(clips), tmp / f"w{n}", client, progress=False)
+            rows[n] = (time.perf_counter() - t1, t_start, report.ok)
+            peaks[n] = client.run(_peak_mb)
+    print(f"== {len(clips)} clips of {args.clip_frames} frames ({total} frames), fit ==")
+    print(f"{'how':28s} {'seconds':>8s} {'frames/s':>9s} {'vs CLI loop':>12s} {'vs in-process':>14s}")
+    print(f"{'serial CLI loop':28s} {t_cli:8.1f} {total / t_cli:9.1f} {1.0:12.2f} {t_proc / t_cli:14.2f}")
+    print(f"{'serial, one process':28s} {t_proc:8.1f} {total / t_proc:9.1f} {t_cli / t_proc:12.2f} {1.0:14.2f}")
+    for n, (t, t_start, ok) in rows.items():
+        print(f"{f'dask, {n} worker' + ('s' if n > 1 else ''):28s} {t:8.1f} {total / t:9.1f} {t_cli / t:12.2f} "
+              f"{t_proc / t:14.2f}   (cluster start {t_start:.1f} s; all done: {ok})")
+    overhead = (rows[1][0] - t_proc) / len(clips)
+    print(f"scheduler overhead per task at 1 worker (against the in-process loop): {1000 * overhead:.0f} ms "
+          f"= {100 * (rows[1][0] / t_proc - 1):.1f} % (target <= 5 % against the serial loop: "
+          f"{100 * (rows[1][0] / t_cli - 1):+.1f} % against the CLI loop)")
+    print(f"speedup with 2 workers: {t_proc / rows[2][0]:.2f}x the in-process loop, {t_cli / rows[2][0]:.2f}x the "
+          f"CLI loop (target >= 1.8x)")
+    print("peak memory per worker (MiB): " + "; ".join(
+        f"{n} worker(s): " + ", ".join(f"{v:.0f}" for v in p.values()) for n, p in peaks.items()))
+    per_task = rows[1][0] / len(clips)
+    print(f"\nprojection (not measured): with the measured {per_task:.2f} s per {args.clip_frames}-frame task on one "
+          f"core and {1000 * overhead:.0f} ms of scheduling each, N single-core workers fit about "
+          f"N x {args.clip_frames / per_task:.0f} frames/s, until one scheduler's per-task cost (measured above) or "
+          f"the shared file system limits; a task sends its job (a few hundred bytes) and gets back a few "
+          f"hundred bytes (the worker writes the Performance itself).")
+    return {"peaks": peaks}
+
+
+def _video_psnr(a: Path, b: Path) -> tuple:
+    """(frames of a, frames of b, mean PSNR dB over the frames both have)."""
+    import cv2
+
+    from workbench.video.io import open_frames
+
+    fa, fb = open_frames(a), open_frames(b)
+    values = [cv2.PSNR(x, y) for (_, x), (_, y) in zip(fa.frames(), fb.frames())]
+    return fa.frame_count, fb.frame_count, float(np.mean(values))
+
+
+def _long(args, tmp: Path) -> None:
+    """Part 2: one long video, fitted and edited, chunked on 2 workers against one process."""
+    import distributed
+
+    from workbench.batch import Job, local_cluster
+    from workbench.batch import run as run_batch
+    from workbench.batch.tasks import run_job
+    from workbench.fitting.performance import load_performance
+    from workbench.video.io import open_frames
+
+    video = long_video(tmp / "long.mp4", args.long_frames)
+    src = open_frames(video)
+    n = args.long_frames
+    one, chunked = tmp / "one", tmp / "chunked"
+    fit = Job("fit", "long", {"video": str(video)}, {"chunk_frames": 0})
+    t0 = time.perf_counter()
+    run_job(fit, one)
+    t_fit_one = time.perf_counter() - t0
+    perf_one = load_performance(one / "long.perf.npz")
+    strokes = moved_demo_strokes(tmp / "strokes.json", perf_one.landmarks[40], (src.width, src.height))
+    edit = Job("edit", "long", {"video": str(video), "performance": str(one / "long.perf.npz"),
+                                "strokes": str(strokes)},
+               {"frame": 40, "background": "warp", "mode": "direct", "chunk_frames": 0})
+    t0 = time.perf_counter()
+    run_job(edit, one)
+    t_edit_one = time.perf_counter() - t0
+    chunk = {"chunk_frames": args.chunk_frames}
+    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
+        client.run(_warm)
+        efficiency = parallel_efficiency(client, video)
+        t0 = time.perf_counter()
+        ok_fit = run_batch([Job("fit", "long", fit.inputs, chunk)], chunked, client, progress=False).ok
+        t_fit_chunk = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ok_edit = run_batch([Job("edit", "long", edit.inputs, dict(edit.settings, **chunk))], chunked, client,
+                            progress=False).ok
+        t_edit_chunk = time.perf_counter() - t0
+        peak = client.run(_peak_mb)
+    perf_chunk = load_performance(chunked / "long.perf.npz")
+    d = np.nanmean(np.linalg.norm(perf_chunk.fitted_landmarks - perf_one.fitted_landmarks, axis=2))
+    n_one, n_chunk, psnr = _video_psnr(one / "long.edited.mp4", chunked / "long.edited.mp4")
+    print(f"\n== one long video: d13 forwards and backwards, {n} frames ({src.width}x{src.height}), chunks of "
+          f"{args.chunk_frames} frames on 2 workers ==")
+    print(f"this machine's ceiling: two tracking tasks at once each run at {efficiency:.2f}x the speed of one alone, "
+          f"so a 2-worker split of tracking is bounded at {2 * efficiency:.2f}x")
+    print(f"{'job':6s} {'one process s':>14s} {'chunked s':>10s} {'speedup':>8s}   (target >= 1.7x)")
+    for name, a, b, ok in (("fit", t_fit_one, t_fit_chunk, ok_fit), ("edit", t_edit_one, t_edit_chunk, ok_edit)):
+        print(f"{name:6s} {a:14.1f} {b:10.1f} {a / b:7.2f}x   ({n / a:.0f} and {n / b:.0f} frames/s; done: {ok})")
+    print(f"fitted landmarks, chunked against one process: {d:.2f} px mean; the edited videos: {n_one} and "
+          f"{n_chunk} frames ({n} in), {psnr:.1f} dB PSNR between them")
+    print("peak memory per worker (MiB): " + ", ".join(f"{v:.0f}" for v in peak.values()))
+
+
+def run(args) -> int:
     t_all = time.perf_counter()
+    parts = args.parts or PARTS
     with tempfile.TemporaryDirectory(prefix="wb-bench-batch-") as tmp:
-        tmp = Path(tmp)
-        clips = make_clips(tmp, args.clips, args.clip_frames)
-        total = len(clips) * args.clip_frames
-        t0 = time.perf_counter()
-        for c in clips:
-            subprocess.run([sys.executable, "-m", "workbench.cli", "fit", str(c), "-o", str(tmp / f"{c.stem}.cli.npz")],
-                           check=True, capture_output=True)
-        t_cli = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        for c in clips:
-            fit_file(c)
-        t_proc = time.perf_counter() - t0
-        rows, peaks = {}, {}
-        for n in (1, 2):
-            t0 = time.perf_counter()
-            with local_cluster(n) as cluster, distributed.Client(cluster) as client:
-                client.run(_warm)  # the in-process loop has loaded these already: not a per-task cost
-                t_start = time.perf_counter() - t0
-                t1 = time.perf_counter()
-                report = run_batch(fit_jobs(clips), tmp / f"w{n}", client, progress=False)
-                rows[n] = (time.perf_counter() - t1, t_start, report.ok)
-                peaks[n] = client.run(_peak_mb)
-        print(f"== {len(clips)} clips of {args.clip_frames} frames ({total} frames), fit ==")
-        print(f"{'how':28s} {'seconds':>8s} {'frames/s':>9s} {'vs CLI loop':>12s} {'vs in-process':>14s}")
-        print(f"{'serial CLI loop':28s} {t_cli:8.1f} {total / t_cli:9.1f} {1.0:12.2f} {t_proc / t_cli:14.2f}")
-        print(f"{'serial, one process':28s} {t_proc:8.1f} {total / t_proc:9.1f} {t_cli / t_proc:12.2f} {1.0:14.2f}")
-        for n, (t, t_start, ok) in rows.items():
-            print(f"{f'dask, {n} worker' + ('s' if n > 1 else ''):28s} {t:8.1f} {total / t:9.1f} {t_cli / t:12.2f} "
-                  f"{t_proc / t:14.2f}   (cluster start {t_start:.1f} s; all done: {ok})")
-        overhead = (rows[1][0] - t_proc) / len(clips)
-        print(f"scheduler overhead per task at 1 worker (against the in-process loop): {1000 * overhead:.0f} ms "
-              f"= {100 * (rows[1][0] / t_proc - 1):.1f} % (target <= 5 % against the serial loop: "
-              f"{100 * (rows[1][0] / t_cli - 1):+.1f} % against the CLI loop)")
-        print(f"speedup with 2 workers: {t_proc / rows[2][0]:.2f}x the in-process loop, {t_cli / rows[2][0]:.2f}x the "
-              f"CLI loop (target >= 1.8x)")
-        print("peak memory per worker (MiB): " + "; ".join(
-            f"{n} worker(s): " + ", ".join(f"{v:.0f}" for v in p.values()) for n, p in peaks.items()))
-
-        video = long_video(tmp / "long.mp4", args.long_frames)
-        t0 = time.perf_counter()
-        one = fit_file(video)[0].performance
-        t_one = time.perf_counter() - t0
-        with local_cluster(2) as cluster, distributed.Client(cluster) as client:
-            client.run(_warm)
-            t0 = time.perf_counter()
-            chunked = fit_chunked(client, video, chunk_frames=args.chunk_frames)
-            t_chunk = time.perf_counter() - t0
-            peak = client.run(_peak_mb)
-        d = np.nanmean(np.linalg.norm(chunked.fitted_landmarks - one.fitted_landmarks, axis=2))
-        print(f"\n== one long video: d13 forwards and backwards, {args.long_frames} frames, fit ==")
-        print(f"one process {t_one:.1f} s ({args.long_frames / t_one:.1f} frames/s); chunked ({args.chunk_frames} "
-              f"frames) on 2 workers {t_chunk:.1f} s ({args.long_frames / t_chunk:.1f} frames/s): "
-              f"{t_one / t_chunk:.2f}x (target >= 1.7x)")
-        print(f"fitted landmarks chunked against one process: {d:.2f} px mean; peak memory per worker (MiB): "
-              + ", ".join(f"{v:.0f}" for v in peak.values()))
-        per_task = rows[1][0] / len(clips)
-        print(f"\nprojection (not measured): with the measured {per_task:.2f} s per {args.clip_frames}-frame task on one "
-              f"core and {1000 * overhead:.0f} ms of scheduling each, N single-core workers fit about "
-              f"N x {args.clip_frames / per_task:.0f} frames/s, until one scheduler's per-task cost (measured above) or "
-              f"the shared file system limits; a task sends its job (a few hundred bytes) and gets back a few "
-              f"hundred bytes (the worker writes the Performance itself).")
+        if "clips" in parts:
+            _clips(args, Path(tmp))
+        if "long" in parts:
+            _long(args, Path(tmp))
     print(f"\n(bench took {time.perf_counter() - t_all:.0f} s; machine: {os.cpu_count()} cores)")
     return 0

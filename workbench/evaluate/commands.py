@@ -102,6 +102,7 @@ def add_commands(sub) -> None:
     bb.add_argument("--clip-frames", type=int, default=60, help="frames per clip (default 60)")
     bb.add_argument("--long-frames", type=int, default=10000, help="frames of the long video (default 10000)")
     bb.add_argument("--chunk-frames", type=int, default=1000, help="chunk length for the long video (default 1000)")
+    bb.add_argument("--parts", nargs="+", choices=("clips", "long"), help="run only these parts (default both)")
     bb.set_defaults(func=_bench_batch)
     rt = bsub.add_parser("runtime", help="the paper's runtime table (Table 2): per-step ms and FPS at 360p-1080p, "
                                          "streaming pipeline, floors and peers")

@@ -99,6 +99,14 @@ class MeanIsomap:
         self.sum += lab * w[..., None]
         self.weight += w
 
+    def merge(self, other: "MeanIsomap") -> "MeanIsomap":
+        """Add another part's frames (of the same video and size) to this one; ``self``."""
+        if other.size != self.size:
+            raise ValueError(f"isomaps of {other.size} and {self.size} texels do not add up")
+        self.sum += other.sum
+        self.weight += other.weight
+        return self
+
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         """The mean isomap (S, S, 3) float32 BGR in [0, 255] and the texels seen at least once."""
         seen = self.weight > 0

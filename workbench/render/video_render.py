@@ -84,27 +84,48 @@ def _output(output, src: FrameSource, lossless: bool, audio: bool = True):
                         audio_from=src.path if audio else None)
 
 
+def isomap_rows(perf: Performance, max_frames: int = 60) -> set:
+    """The rows whose frames make the mean isomap: up to ``max_frames`` trusted ones, spread evenly."""
+    valid = np.flatnonzero(perf.trusted)
+    return set(valid[np.linspace(0, valid.size - 1, min(max_frames, valid.size)).round().astype(int)].tolist()) \
+        if valid.size else set()
+
+
+def accumulate_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size: int, rows: set, *,
+                      frames: tuple | None = None) -> MeanIsomap:
+    """The isomaps of ``rows`` (within ``frames``, default all) added up: one part of a mean isomap.
+
+    Parts of one video add up (:meth:`MeanIsomap.merge`), so chunks can make theirs apart. Only the
+    frames of ``rows`` are converted from the decoder (:meth:`FrameSource.frames_tolerant` ``only=``).
+    """
+    first = perf.first_frame
+    a, b = (0, perf.n_frames) if frames is None else frames
+    acc = MeanIsomap(size)
+    for i, frame in src.frames_tolerant(first + a, first + b, only={first + t for t in rows}):
+        if frame is None:
+            continue
+        X = perf.camera_vertices(i - first)
+        iso, mask = extract_isomap(frame, X, perf.project(X), perf.triangles, texcoords, size)
+        acc.add(iso, mask, facing_weight(X, perf.triangles, texcoords, size))
+    return acc
+
+
+def finish_isomap(acc: MeanIsomap) -> tuple[np.ndarray, np.ndarray]:
+    """The hole-free mean isomap (S, S, 3) float32 and the texels ever seen (S, S) bool."""
+    mean, seen = acc.result()
+    return fill_holes(mean, seen, erode=1, smooth=2.0), seen
+
+
 def mean_isomap(src: FrameSource, perf: Performance, texcoords: np.ndarray, size: int, *,
                 max_frames: int = 60) -> tuple[np.ndarray, np.ndarray]:
     """The video's visibility-weighted mean isomap (hole-free) and the texels ever seen.
 
-    Uses up to ``max_frames`` trusted frames spread evenly over the video.
+    Uses up to ``max_frames`` trusted frames spread evenly over the video (:func:`isomap_rows`).
     """
-    first = perf.first_frame
-    valid = np.flatnonzero(perf.trusted)
-    if valid.size == 0:
+    rows = isomap_rows(perf, max_frames)
+    if not rows:
         raise InputFileError(src.path, "no frame has a fit: nothing to render")
-    pick = set(valid[np.linspace(0, valid.size - 1, min(max_frames, valid.size)).round().astype(int)].tolist())
-    acc = MeanIsomap(size)
-    for i, frame in src.frames_tolerant(first, first + perf.n_frames):
-        t = i - first
-        if t not in pick or frame is None:
-            continue
-        X = perf.camera_vertices(t)
-        iso, mask = extract_isomap(frame, X, perf.project(X), perf.triangles, texcoords, size)
-        acc.add(iso, mask, facing_weight(X, perf.triangles, texcoords, size))
-    mean, seen = acc.result()
-    return fill_holes(mean, seen, erode=1, smooth=2.0), seen
+    return finish_isomap(accumulate_isomap(src, perf, texcoords, size, rows))
 
 
 # Stays whole (about 105 lines): the second pass over the video, decode -> render -> encode in one loop

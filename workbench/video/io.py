@@ -80,7 +80,8 @@ class FrameSource:
         finally:
             cap.release()
 
-    def frames_tolerant(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray | None]]:
+    def frames_tolerant(self, start: int = 0, stop: int | None = None, *,
+                        only=None) -> Iterator[tuple[int, np.ndarray | None]]:
         """Like :meth:`frames`, but a frame that cannot be decoded is yielded as ``None`` and reading goes
         on with the next one (a corrupt frame in the middle of a video does not end the stream).
 
@@ -90,23 +91,35 @@ class FrameSource:
         So after a seek or a failed read each frame's index is read from its own presentation time
         (``CAP_PROP_POS_MSEC`` times the frame rate), never counted: OpenCV's own frame number, too, is
         only counted after a failed read.
+
+        ``only`` (a set of indices) yields those frames alone; the others are decoded (a video has to
+        be) but neither converted to BGR nor copied (``grab`` without ``retrieve``: 0.6x the time of a
+        ``read`` at 720p here).
         """
         if self.is_image:
-            yield from self.frames(start, stop)
+            yield from ((i, f) for i, f in self.frames(start, stop) if only is None or i in only)
             return
         cap = cv2.VideoCapture(str(self.path))
         if start:
             cap.set(cv2.CAP_PROP_POS_FRAMES, start)
         end = self.frame_count if stop is None else min(stop, self.frame_count)
+        wanted = (lambda k: True) if only is None else only.__contains__
         i, misses, timed = start, 0, bool(start)
         try:
             while i < end:
-                ok, frame = cap.read()
-                if ok and frame is not None and frame.shape[:2] == (self.height, self.width):
+                ok, frame = cap.grab(), None  # grab + retrieve is OpenCV's read
+                if ok:
                     j = round(cap.get(cv2.CAP_PROP_POS_MSEC) * self.fps / 1000) if timed else i
                     if j < i:  # a seek landed before the damage: frames already yielded
                         continue
-                    for k in range(i, min(j, end)):
+                    if not wanted(j):
+                        for k in filter(wanted, range(i, min(j, end))):
+                            yield k, None
+                        i, misses = j + 1, 0
+                        continue
+                    ok, frame = cap.retrieve()
+                if ok and frame is not None and frame.shape[:2] == (self.height, self.width):
+                    for k in filter(wanted, range(i, min(j, end))):
                         yield k, None
                     if j >= end:
                         return
@@ -116,7 +129,8 @@ class FrameSource:
                 misses, timed = misses + 1, True  # a failed read may have consumed a frame: count no more
                 if misses < _READ_RETRIES:
                     continue
-                yield i, None  # skip past the damaged frame
+                if wanted(i):
+                    yield i, None  # skip past the damaged frame
                 i, misses = i + 1, 0
                 cap.set(cv2.CAP_PROP_POS_FRAMES, i)
         finally:
