@@ -273,3 +273,66 @@ def test_a_batch_refuses_to_write_over_an_input_or_into_an_unwritable_folder(cli
         assert not any(locked.iterdir())
     finally:
         subprocess.run(["chattr", "-i", str(locked)])
+
+
+def test_is_done_hashes_an_input_again_only_when_its_size_or_time_changed(tmp_path, monkeypatch):
+    """The quick check: an unchanged input (size and mtime) is not read; a touched one is hashed again and
+    still done when its content is the same; a changed one is not done."""
+    import workbench.core.io as wio
+    from workbench.batch import tasks
+
+    video = tmp_path / "clip.mp4"
+    video.write_bytes(b"frames" * 1000)
+    job = Job("fit", "clip", {"video": str(video)}, {"frames": [0, 10]})
+    out = tmp_path / "out"
+    out.mkdir()
+    job.output(out).write_bytes(b"a performance")
+    tasks._write_record(job, out, {"frames": 10})
+    reads = []
+    real = wio.file_checksum
+    monkeypatch.setattr(wio, "file_checksum", lambda p: reads.append(p) or real(p))
+    assert tasks.is_done(job, out) and reads == []
+    os.utime(video, ns=(time.time_ns(), time.time_ns() + 10**9))  # touched, same content
+    assert tasks.is_done(job, out) and reads == [str(video)]
+    video.write_bytes(b"FRAMES" * 1000)  # same size, new content, new time
+    assert not tasks.is_done(job, out)
+    assert not tasks.is_done(Job("fit", "clip", job.inputs, {"frames": [0, 11]}), out)  # another setting
+
+
+@pytest.fixture(scope="module")
+def big_clip(tmp_path_factory):
+    """Three 12K frames (11520x6480, d18 scaled up; MJPEG): 224 MB each decoded, a fit that needs far more
+    memory than a 480p one."""
+    import cv2
+
+    from workbench.video.io import open_frames
+
+    path = tmp_path_factory.mktemp("big") / "big12k.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25, (11520, 6480))
+    for _, f in open_frames(D18).frames(0, 3):
+        w.write(cv2.resize(cv2.copyMakeBorder(f, 0, 0, 187, 187, cv2.BORDER_REPLICATE), (11520, 6480)))
+    w.release()
+    return path
+
+
+def test_a_job_over_the_worker_memory_limit_is_reported_as_such_and_the_others_complete(big_clip, tmp_path):
+    """Workers of 700 MiB: a 12K fit goes over, Dask's nanny restarts its worker on each try, and the job fails
+    naming the memory limit, within a bounded time; the 480p job beside it completes."""
+    import dask
+
+    from workbench.batch import local_cluster
+
+    jobs = fit_jobs([big_clip]) + fit_jobs([D18], frames=(0, 20))
+    t0 = time.perf_counter()
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            local_cluster(2, memory_limit="700MiB") as cluster, distributed.Client(cluster) as c:
+        report = run(jobs, tmp_path, c, progress=False)
+    seconds = time.perf_counter() - t0
+    big, small = report.rows
+    assert small["status"] == "done", small
+    assert big["status"] == "failed" and "over the worker memory limit" in big["reason"], big
+    assert "of its 700 MiB" in big["reason"] and "on each of 2 tries" in big["reason"], big["reason"]
+    assert big["retries"] >= 1 and seconds < 120, (big, seconds)
+    assert not (tmp_path / "big12k.perf.npz").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # nothing partial left
+    assert json.loads((tmp_path / "batch_report.json").read_text())["jobs"][0]["status"] == "failed"

@@ -133,11 +133,26 @@ def _task_retries(dask_scheduler, keys, allowed):
     return out
 
 
-def _failure(exc: BaseException) -> str:
-    if isinstance(exc, KilledWorker):
-        return ("its worker died every time it ran it (over the worker memory limit, or killed): "
-                f"{exc}")
-    return f"{type(exc).__name__}: {exc}"
+#: The event a nanny logs when it restarts its worker for going over the memory limit (Dask's own).
+MEMORY_TOPIC = "worker-restart-memory"
+
+
+def _failure(exc: BaseException, memory_deaths: list, limits: dict) -> str:
+    """The reason a job failed, for the report; ``memory_deaths`` are the batch's :data:`MEMORY_TOPIC`
+    events so far, ``limits`` the workers' memory limits (bytes) by address."""
+    if not isinstance(exc, KilledWorker):
+        return f"{type(exc).__name__}: {exc}"
+    tries = exc.allowed_failures + 1
+    last = getattr(exc.last_worker, "address", str(exc.last_worker))
+    over = [e for e in memory_deaths if e.get("worker") == last]
+    if over:
+        rss = over[-1].get("rss", 0) / 2**20
+        limit = limits.get(last) or max([v for v in limits.values() if v] or [0])  # a restarted worker's is new
+        of = f" of its {limit / 2**20:.0f} MiB" if limit else ""
+        return (f"over the worker memory limit: the worker running it reached {rss:.0f} MiB{of} and was "
+                f"restarted by Dask, on each of {tries} tries "
+                f"(give the workers more memory, --memory-limit, or cut the video with --chunk-frames)")
+    return f"its worker died on each of {tries} tries (killed, or out of memory outside Dask's watch): {exc}"
 
 
 def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | None = None,
@@ -196,7 +211,9 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
     own_client = cluster is not None or address
     try:
         prepare(client)
-        n_workers = len(client.scheduler_info().get("workers", {}))
+        workers = client.scheduler_info().get("workers", {})
+        n_workers = len(workers)
+        limits = {a: w.get("memory_limit") for a, w in workers.items()}
         if _has_bokeh() and client.dashboard_link:
             report(f"dask dashboard: {client.dashboard_link}")
         rows, todo = {}, []
@@ -220,6 +237,8 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
             frame_bar.update(int(event[1]["frames"]))
 
         client.subscribe_topic(FRAMES_TOPIC, on_frames)
+        memory_deaths = []  # the nannies' restarts of workers over the memory limit, during this batch
+        client.subscribe_topic(MEMORY_TOPIC, lambda event: memory_deaths.append(event[1]))
         frames = 0
         try:
             for fut in as_completed(list(futures)):
@@ -228,7 +247,10 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
                 if fut.status == "finished":
                     row.update({k: v for k, v in fut.result().items() if k in REPORT_FIELDS})
                 else:
-                    row.update(status="failed", reason=_failure(fut.exception()))
+                    exc = fut.exception()
+                    if isinstance(exc, KilledWorker):
+                        time.sleep(0.2)  # the nanny's event may come just after the scheduler gave up
+                    row.update(status="failed", reason=_failure(exc, memory_deaths, limits))
                 row["retries"] = client.run_on_scheduler(_task_retries, keys=[fut.key], allowed=retries)[fut.key]
                 frames += int(row["frames"] or 0)
                 bar.set_postfix_str(f"{frames} frames", refresh=False)
@@ -243,6 +265,7 @@ def run(jobs: list, outdir: str | os.PathLike, client=None, *, scheduler: str | 
             raise
         finally:
             client.unsubscribe_topic(FRAMES_TOPIC)
+            client.unsubscribe_topic(MEMORY_TOPIC)
             frame_bar.close()
             bar.close()
             result = BatchReport([rows[j.name] for j in jobs], time.perf_counter() - t_start, n_workers,

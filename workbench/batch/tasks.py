@@ -61,38 +61,57 @@ def record_path(job: Job, outdir: str | os.PathLike) -> Path:
     return job.outputs(outdir)[-1]
 
 
-def _fingerprint(job: Job) -> dict:
-    """What the outputs of ``job`` depend on: its inputs' checksums, its settings, the software."""
+def _stamp(path: str) -> dict:
+    """A file's size and modification time: when both are unchanged its checksum is taken as unchanged."""
+    st = os.stat(path)
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def _fingerprint(job: Job, known: dict | None = None) -> tuple:
+    """What the outputs of ``job`` depend on (its inputs' checksums, its settings, the software), and
+    its inputs' stamps.
+
+    An input whose path, size and modification time are those of ``known`` (a record's) keeps that
+    record's checksum without being read again, as rsync's quick check does: a batch over an hour of
+    footage does not hash gigabytes to find that nothing changed. Any other input is hashed.
+    """
     from workbench.core.io import file_checksum
 
-    return {"format": RECORD_FORMAT, "version": RECORD_VERSION, "software": __version__, "kind": job.kind,
-            "inputs": {role: {"path": p, "checksum": file_checksum(p)} for role, p in sorted(job.inputs.items())},
-            "settings": job.settings}
+    known = known or {}
+    inputs, stamps = {}, {}
+    for role, p in sorted(job.inputs.items()):
+        stamps[role] = _stamp(p)
+        old = known.get("inputs", {}).get(role, {})
+        same = old.get("path") == p and known.get("stamps", {}).get(role) == stamps[role]
+        inputs[role] = {"path": p, "checksum": old["checksum"] if same and "checksum" in old else file_checksum(p)}
+    return ({"format": RECORD_FORMAT, "version": RECORD_VERSION, "software": __version__, "kind": job.kind,
+             "inputs": inputs, "settings": job.settings}, stamps)
 
 
 def is_done(job: Job, outdir: str | os.PathLike) -> bool:
     """Whether ``job``'s output exists with a record of the same inputs and settings (a rerun skips it).
 
-    An input that cannot be read is not done: the job then runs, and fails with the reason.
+    Inputs are compared by checksum; one whose size and modification time are unchanged since the
+    record is not read again (:func:`_fingerprint`). An input that cannot be read is not done: the job
+    then runs, and fails with the reason.
     """
     rec, out = record_path(job, outdir), job.output(outdir)
     if not (rec.exists() and out.exists()):
         return False
     try:
         old = json.loads(rec.read_text())
-        now = _fingerprint(job)
-    except (OSError, ValueError):
+        now, _ = _fingerprint(job, old if isinstance(old, dict) else None)
+    except (OSError, ValueError, TypeError, AttributeError):
         return False
-    keep = ("format", "version", "software", "kind", "inputs", "settings")
-    return {k: old.get(k) for k in keep} == now
+    return {k: old.get(k) for k in now} == now
 
 
 def _write_record(job: Job, outdir, info: dict) -> None:
     from workbench.core.io import atomic_path
 
-    doc = dict(_fingerprint(job), result=info)
+    now, stamps = _fingerprint(job)
     with atomic_path(record_path(job, outdir)) as tmp:
-        tmp.write_text(json.dumps(doc, indent=1))
+        tmp.write_text(json.dumps(dict(now, stamps=stamps, result=info), indent=1))
 
 
 def limit_threads(n: int = 1) -> None:

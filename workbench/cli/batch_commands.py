@@ -33,6 +33,7 @@ def cmd_batch(args) -> int:
 
 def add_commands(sub) -> None:
     """Register ``batch fit`` and ``batch edit`` on the ``workbench`` sub-parser ``sub``."""
+    from workbench.batch.chunks import CHUNK_FRAMES
     from workbench.cli.options import detector_option
 
     b = sub.add_parser("batch", help="fit or edit many videos on Dask (a local cluster, or --scheduler ADDRESS)")
@@ -44,8 +45,9 @@ def add_commands(sub) -> None:
     e = bsub.add_parser("edit", help="per manifest row: fit, sketch and transfer (or an identity edit), render")
     e.add_argument("--manifest", required=True, help="CSV or JSON manifest of edit jobs (docs/formats.md)")
     for p in (f, e):
-        p.add_argument("--chunk-frames", type=int, help="fit (and render) a video longer than this in chunks "
-                                                        "across the workers, with one identity (docs/batch.md; off)")
+        p.add_argument("--chunk-frames", type=int, default=CHUNK_FRAMES,
+                       help=f"fit (and render) a video longer than this in chunks across the workers, with one "
+                            f"identity (docs/batch.md; default {CHUNK_FRAMES}, 0: never)")
         p.add_argument("-o", "--output", required=True, help="output folder (outputs, records, batch_report.*)")
         p.add_argument("--scheduler", help="address of a running Dask scheduler, tcp://HOST:PORT (default "
                                            "$DASK_SCHEDULER_ADDRESS, else a local cluster)")

@@ -190,8 +190,24 @@ def _video_psnr(a: Path, b: Path) -> tuple:
     return fa.frame_count, fb.frame_count, float(np.mean(values))
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and its finished children (ffmpeg) so far."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+def _timed(fn, *a, **k) -> tuple:
+    """(wall seconds, cores used on average in this process) of ``fn(*a, **k)``."""
+    t0, c0 = time.perf_counter(), _cpu_seconds()
+    fn(*a, **k)
+    wall = time.perf_counter() - t0
+    return wall, (_cpu_seconds() - c0) / wall
+
+
 def _long(args, tmp: Path) -> None:
-    """Part 2: one long video, fitted and edited, chunked on 2 workers against one process."""
+    """Part 2: one long video, fitted and edited, chunked on 2 workers (and fitted on 1) against one process."""
     import distributed
 
     from workbench.batch import Job, local_cluster
@@ -203,44 +219,50 @@ def _long(args, tmp: Path) -> None:
     video = long_video(tmp / "long.mp4", args.long_frames)
     src = open_frames(video)
     n = args.long_frames
-    one, chunked = tmp / "one", tmp / "chunked"
+    one = tmp / "one"
     fit = Job("fit", "long", {"video": str(video)}, {"chunk_frames": 0})
-    t0 = time.perf_counter()
-    run_job(fit, one)
-    t_fit_one = time.perf_counter() - t0
+    t_fit_one, cores_fit = _timed(run_job, fit, one)
     perf_one = load_performance(one / "long.perf.npz")
     strokes = moved_demo_strokes(tmp / "strokes.json", perf_one.landmarks[40], (src.width, src.height))
     edit = Job("edit", "long", {"video": str(video), "performance": str(one / "long.perf.npz"),
                                 "strokes": str(strokes)},
                {"frame": 40, "background": "warp", "mode": "direct", "chunk_frames": 0})
-    t0 = time.perf_counter()
-    run_job(edit, one)
-    t_edit_one = time.perf_counter() - t0
+    t_edit_one, cores_edit = _timed(run_job, edit, one)
     chunk = {"chunk_frames": args.chunk_frames}
-    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
-        client.run(_warm)
-        efficiency = parallel_efficiency(client, video)
-        t0 = time.perf_counter()
-        ok_fit = run_batch([Job("fit", "long", fit.inputs, chunk)], chunked, client, progress=False).ok
-        t_fit_chunk = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        ok_edit = run_batch([Job("edit", "long", edit.inputs, dict(edit.settings, **chunk))], chunked, client,
-                            progress=False).ok
-        t_edit_chunk = time.perf_counter() - t0
-        peak = client.run(_peak_mb)
-    perf_chunk = load_performance(chunked / "long.perf.npz")
+    t, ok, peak, efficiency = {}, {}, {}, None
+    for workers in (2, 1):
+        out = tmp / f"chunked{workers}"
+        with local_cluster(workers) as cluster, distributed.Client(cluster) as client:
+            client.run(_warm)
+            if workers == 2:
+                efficiency = parallel_efficiency(client, video)
+            t0 = time.perf_counter()
+            ok[("fit", workers)] = run_batch([Job("fit", "long", fit.inputs, chunk)], out, client, progress=False).ok
+            t[("fit", workers)] = time.perf_counter() - t0
+            if workers == 2:  # one worker would render for as long as one process does with its threads
+                t0 = time.perf_counter()
+                ok[("edit", 2)] = run_batch([Job("edit", "long", edit.inputs, dict(edit.settings, **chunk))], out,
+                                            client, progress=False).ok
+                t[("edit", 2)] = time.perf_counter() - t0
+            peak[workers] = client.run(_peak_mb)
+    perf_chunk = load_performance(tmp / "chunked2" / "long.perf.npz")
     d = np.nanmean(np.linalg.norm(perf_chunk.fitted_landmarks - perf_one.fitted_landmarks, axis=2))
-    n_one, n_chunk, psnr = _video_psnr(one / "long.edited.mp4", chunked / "long.edited.mp4")
+    n_one, n_chunk, psnr = _video_psnr(one / "long.edited.mp4", tmp / "chunked2" / "long.edited.mp4")
     print(f"\n== one long video: d13 forwards and backwards, {n} frames ({src.width}x{src.height}), chunks of "
-          f"{args.chunk_frames} frames on 2 workers ==")
+          f"{args.chunk_frames} frames ==")
     print(f"this machine's ceiling: two tracking tasks at once each run at {efficiency:.2f}x the speed of one alone, "
           f"so a 2-worker split of tracking is bounded at {2 * efficiency:.2f}x")
-    print(f"{'job':6s} {'one process s':>14s} {'chunked s':>10s} {'speedup':>8s}   (target >= 1.7x)")
-    for name, a, b, ok in (("fit", t_fit_one, t_fit_chunk, ok_fit), ("edit", t_edit_one, t_edit_chunk, ok_edit)):
-        print(f"{name:6s} {a:14.1f} {b:10.1f} {a / b:7.2f}x   ({n / a:.0f} and {n / b:.0f} frames/s; done: {ok})")
+    print(f"{'job':6s} {'one process s':>14s} {'its cores':>10s} {'1 worker s':>11s} {'2 workers s':>12s} "
+          f"{'vs one process':>15s} {'vs 1 worker':>12s}   (target >= 1.7x)")
+    for name, a, cores in (("fit", t_fit_one, cores_fit), ("edit", t_edit_one, cores_edit)):
+        w1, w2 = t.get((name, 1)), t[(name, 2)]
+        print(f"{name:6s} {a:14.1f} {cores:10.2f} {w1 or float('nan'):11.1f} {w2:12.1f} {a / w2:14.2f}x "
+              f"{(w1 or float('nan')) / w2:11.2f}x   ({n / a:.0f} and {n / w2:.0f} frames/s; done: "
+              f"{ok[(name, 2)] and ok.get((name, 1), True)})")
     print(f"fitted landmarks, chunked against one process: {d:.2f} px mean; the edited videos: {n_one} and "
           f"{n_chunk} frames ({n} in), {psnr:.1f} dB PSNR between them")
-    print("peak memory per worker (MiB): " + ", ".join(f"{v:.0f}" for v in peak.values()))
+    print("peak memory per worker (MiB): " + "; ".join(
+        f"{w} worker(s): " + ", ".join(f"{v:.0f}" for v in p.values()) for w, p in peak.items()))
 
 
 def run(args) -> int:
