@@ -285,3 +285,21 @@ def test_a_smoothed_performance_keeps_the_motion_and_removes_jitter(d18_fit):
     np.testing.assert_allclose(s.translation[s.trusted].mean(0), perf.translation[perf.trusted].mean(0), atol=0.2)
     R = s.rotation[s.trusted]
     np.testing.assert_allclose(np.einsum("tij,tkj->tik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-9)
+
+
+def test_rows_of_a_performance_are_its_frames_and_match_the_footage_and_the_smoothing(d18_fit):
+    """A chunk's rows: the same meshes at the same video frames, the footage check still passes, and with
+    the smoothing radius on both sides (batch.chunks.chunk_rows) the chunk's smoothed poses are the whole's."""
+    from workbench.batch.chunks import chunk_rows
+    from workbench.fitting.performance import check_match
+    from workbench.video.io import open_frames
+
+    perf = d18_fit[0].performance
+    part = perf.rows(100, 150)
+    assert part.n_frames == 50 and part.first_frame == 100
+    np.testing.assert_array_equal(part.camera_vertices(7), perf.camera_vertices(107))
+    assert check_match(open_frames(perf.meta["video"]), part) == 100
+    rows, a, b = chunk_rows(perf, 100, 150, 10, 1.5)
+    whole, chunk = perf.smoothed(1.5), rows.smoothed(1.5)
+    np.testing.assert_allclose(chunk.rotation[a - 10:b], whole.rotation[90:150], atol=1e-12)
+    np.testing.assert_allclose(chunk.translation[a - 10:b], whole.translation[90:150], atol=1e-12)

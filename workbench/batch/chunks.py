@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["CHUNK_FRAMES", "WARM_FRAMES", "chunk_ranges", "track_chunk", "fit_chunk", "fit_chunked", "render_chunk",
-           "render_chunked"]
+           "render_chunked", "chunk_rows"]
 
 #: Frames per chunk (``--chunk-frames``): a chunk of 720p tracks and fits in about 10 s on one core here,
 #: long enough that the warm-up frames cost 1 %, short enough to spread a 10-minute video over 18 workers.
@@ -170,7 +170,8 @@ def _isomap(parts: list) -> np.ndarray:
 
 def render_chunk(video: str, perf, edit, segment: str, a: int, b: int, isomap: np.ndarray, *, warm: int = WARM_FRAMES,
                  mode: str = "direct", background: str = "warp") -> dict:
-    """(On a worker) rows ``a <= t < b`` of the edited video into ``segment`` (no audio); its counts."""
+    """(On a worker) rows ``a <= t < b`` of ``perf`` (a chunk's rows, :func:`chunk_rows`) into ``segment``
+    (no audio); its counts."""
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
     from workbench.render.video_render import render_video
@@ -178,20 +179,32 @@ def render_chunk(video: str, perf, edit, segment: str, a: int, b: int, isomap: n
 
     summary = render_video(open_frames(video), perf, segment, texcoords=load_model().texcoords, edit=edit,
                            settings=RenderSettings(mode=mode), background=background, frames=(a, b), warm=warm,
-                           isomap=isomap, audio=False)
+                           isomap=isomap, audio=False, footage_checked=True)
     return {"frames": summary.frames, "edited": summary.edited}
+
+
+def chunk_rows(perf, a: int, b: int, before: int, sigma: float) -> tuple:
+    """``(rows, a', b')``: the Performance rows a chunk ``[a, b)`` needs, and the chunk within them.
+
+    The rows reach ``before`` frames before the chunk (its warm-up) and the temporal smoothing's radius
+    (3 sigma) beyond both ends, so that the smoothing of the chunk's own frames is the whole video's.
+    A worker gets these rows only, so that its memory does not grow with the video.
+    """
+    r = int(np.ceil(3 * sigma)) if sigma > 0 else 0
+    lo, hi = max(0, a - before - r), min(perf.n_frames, b + r)
+    return perf.rows(lo, hi), a - lo, b - lo
 
 
 def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | os.PathLike, *,
                    chunk_frames: int = CHUNK_FRAMES, warm: int = WARM_FRAMES, mode: str = "direct",
-                   background: str = "warp") -> dict:
+                   background: str = "warp", force: bool = False) -> dict:
     """Render an edit into a long video on ``client``'s workers, chunk by chunk, into one H.264 file.
 
     Parameters
     ----------
     client : distributed.Client
     video : path-like
-        The video ``perf`` was fitted on (a path every worker reads).
+        The video ``perf`` was fitted on (a path every worker reads); checked once, here.
     perf : Performance
     edit : IdentityEdit or None
     output : path-like
@@ -204,6 +217,7 @@ def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | o
     """
     from workbench.batch.engine import prepare
     from workbench.core.errors import InputFileError
+    from workbench.fitting.performance import check_match
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
     from workbench.render.video_render import isomap_rows
@@ -213,22 +227,30 @@ def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | o
     video, output = str(Path(video).resolve()), Path(output)
     prepare(client)
     src = open_frames(video)
+    check_match(src, perf, force=force)
     settings = RenderSettings(mode=mode)
+    sigma = settings.stabilise_sigma
     ranges = chunk_ranges(0, perf.n_frames, chunk_frames)
     segments = [output.parent / f".{output.stem}.chunk{k:04d}{output.suffix}" for k in range(len(ranges))]
-    rows = isomap_rows(perf)
-    if not rows:
+    picked = isomap_rows(perf)
+    if not picked:
         raise InputFileError(video, "no frame has a fit: nothing to render")
-    perf_f, edit_f = client.scatter([perf, edit], broadcast=True)
+    edit_f = client.scatter(edit, broadcast=True)
     # The mean isomap's frames are decoded where they lie, chunk by chunk, and added up.
     texcoords, size = load_model().texcoords, settings.size_for(src.height)
-    iso = client.submit(_isomap, [client.submit(_isomap_part, video, perf_f, texcoords, size, settings.stabilise_sigma,
-                                                {t for t in rows if a <= t < b}, a, b, pure=False)
-                                  for a, b in ranges], pure=False)
+    parts = []
+    for a, b in ranges:
+        rows, a1, b1 = chunk_rows(perf, a, b, 0, sigma)
+        parts.append(client.submit(_isomap_part, video, rows, texcoords, size, sigma,
+                                   {t - a + a1 for t in picked if a <= t < b}, a1, b1, pure=False))
+    iso = client.submit(_isomap, parts, pure=False)
     try:
-        counts = client.gather([client.submit(render_chunk, video, perf_f, edit_f, str(seg), a, b, iso, warm=warm,
-                                              mode=mode, background=background, pure=False)
-                                for seg, (a, b) in zip(segments, ranges)])
+        futures = []
+        for seg, (a, b) in zip(segments, ranges):
+            rows, a1, b1 = chunk_rows(perf, a, b, warm, sigma)
+            futures.append(client.submit(render_chunk, video, rows, edit_f, str(seg), a1, b1, iso, warm=warm,
+                                         mode=mode, background=background, pure=False))
+        counts = client.gather(futures)
         frames = sum(c["frames"] for c in counts)
         concat_videos(segments, output, fps=src.fps, n_frames=frames, audio_from=video)
     finally:

@@ -3,7 +3,7 @@
 The commands live by what they do: :mod:`~workbench.cli.fit_commands` (fit, show),
 :mod:`~workbench.cli.edit_commands` (sketch, edit, export-mesh, render, contours, refine),
 :mod:`~workbench.cli.model_commands` (models, demo), :mod:`~workbench.cli.stream_command` (stream),
-:mod:`~workbench.cli.batch_commands` (batch),
+:mod:`~workbench.cli.batch_commands` (batch), :mod:`~workbench.cli.export_command` (export),
 and the shared arguments in :mod:`~workbench.cli.options`; ``gui`` and ``bench`` register themselves
 from :mod:`workbench.gui.cli` and :mod:`workbench.evaluate.commands`.
 """
@@ -24,15 +24,16 @@ __all__ = ["main", "build_parser", "confidence_report", "side_by_side", "plugin_
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``workbench`` parser: each command module registers its own commands, in this order."""
-    from workbench.cli import batch_commands, edit_commands, fit_commands, model_commands
+    from workbench.cli import batch_commands, edit_commands, export_command, fit_commands, model_commands
     from workbench.cli.stream_command import add_stream_command
     from workbench.evaluate import commands as ev
     from workbench.gui.cli import add_gui_command
 
     p = argparse.ArgumentParser(prog="workbench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
-    for register in (fit_commands.add_commands, edit_commands.add_commands, model_commands.add_commands,
-                     add_stream_command, batch_commands.add_commands, add_gui_command, ev.add_commands):
+    for register in (fit_commands.add_commands, edit_commands.add_commands, export_command.add_commands,
+                     model_commands.add_commands, add_stream_command, batch_commands.add_commands, add_gui_command,
+                     ev.add_commands):
         register(sub)
     return p
 

@@ -25,7 +25,7 @@ def cmd_fit(args) -> int:
     src = open_frames(args.input)
     start, stop = check_frame_range(args.input, args.frames, src.frame_count)
     n = stop - start
-    bar = _progress(n, "tracking")
+    bar = _progress(n, "tracking" if not args.landmarks else "reading")
     fit_bar = None
 
     def on_fit(k):
@@ -38,12 +38,16 @@ def cmd_fit(args) -> int:
 
     options = FitOptions(focal=args.focal) if args.focal else FitOptions()
     result, track = fit_file(args.input, basis=args.basis, options=options, frames=args.frames,
-                             detector=args.detector, face=args.face, on_frame=bar.update, on_fit=on_fit)
+                             detector=args.detector, face=args.face, on_frame=bar.update, on_fit=on_fit,
+                             landmarks=args.landmarks)
     (fit_bar or bar).close()
     perf = result.performance
     perf.save(args.output)
     s = summary(perf, result.timings)
     print(f"wrote {args.output}")
+    if args.landmarks:
+        print(f"landmarks from {args.landmarks} ({track.detector_name} track), with the correspondences of "
+              f"{perf.meta['correspondences_of']}")
     cut = perf.meta.get("cut_short")
     if cut:
         print(f"the video is cut short: frames {cut['undecodable_from']}-{cut['declared_stop'] - 1} cannot be "
@@ -165,7 +169,10 @@ def add_commands(sub) -> None:
     detector_option(f)
     f.add_argument("--face", type=_face, default="largest",
                    help="with several faces: largest (default), center, or N (the N-th from the left, from 1)")
-    f.set_defaults(func=cmd_fit, io=(("input",), ("output",)))
+    f.add_argument("--landmarks", help="fit this 68-point track of another tracker instead of tracking: an "
+                                       "OpenFace 2.0 CSV, a .npy (frames, 68, 2) or a folder of iBUG .pts files "
+                                       "(docs/formats.md); --detector then names whose correspondences to use")
+    f.set_defaults(func=cmd_fit, io=(("input", "landmarks"), ("output",)))
 
     s = sub.add_parser("show", help="draw landmarks and the fitted mesh on the video (PNG or MP4)")
     s.add_argument("performance", help="Performance file (.npz)")

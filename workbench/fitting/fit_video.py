@@ -46,6 +46,7 @@ def fit_file(
     face="largest",
     on_frame=None,
     on_fit=None,
+    landmarks: str | os.PathLike | None = None,
 ) -> tuple[FitResult, LandmarkTrack]:
     """Fit the model to every frame of a video or image file.
 
@@ -67,6 +68,10 @@ def fit_file(
         k-th from the left (from 1), chosen on the first frame with a face and followed.
     on_frame, on_fit : callable, optional
         Progress callbacks (one call per tracked frame; per fitted frame count).
+    landmarks : path-like, optional
+        Fit another tracker's 68-point track instead of tracking (an OpenFace CSV, a ``.npy`` or a folder
+        of ``.pts``: :mod:`workbench.fitting.landmark_files`). Its landmarks take the correspondences of
+        ``detector`` (default dlib's, whose 68 points follow the same iBUG scheme).
 
     Raises
     ------
@@ -78,9 +83,17 @@ def fit_file(
     model = model or load_model()
     src = open_frames(path)
     start, stop = check_frame_range(path, frames, src.frame_count)
-    detector = as_detector(detector)
-    track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
-                         model, progress=on_frame, face=face)
+    if landmarks is not None:
+        from workbench.fitting.landmark_files import read_landmark_track
+
+        track = read_landmark_track(landmarks, src.frame_count, (src.width, src.height), model,
+                                    frames=(start, stop))
+        offsets_of = detector if isinstance(detector, str) else getattr(detector, "name", None) or DEFAULT_DETECTOR
+    else:
+        detector = as_detector(detector)
+        track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start,
+                             detector, model, progress=on_frame, face=face)
+        offsets_of = detector.name
     bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
     cut_short = None
     if bad and bad == list(range(bad[0], stop - start)):
@@ -98,12 +111,14 @@ def fit_file(
 
     meta = dict(video=str(path.resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
                 footage=footage_fingerprint(src, start, stop),
-                reasons={str(k): v for k, v in track.reasons.items()}, detector=detector.name,
+                reasons={str(k): v for k, v in track.reasons.items()}, detector=track.detector_name or offsets_of,
                 detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image,
                 faces_found=track.faces_found, face=track.face_rank, face_choice=str(face), cut_short=cut_short)
+    if landmarks is not None:
+        meta.update(landmarks_file=str(Path(landmarks).resolve()), correspondences_of=offsets_of)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
                            (src.width, src.height), options=options, meta=meta, progress=on_fit,
-                           confidence=track.confidence, detector=detector.name)
+                           confidence=track.confidence, detector=offsets_of)
     result.timings["tracking"] = track.seconds
     return result, track
 

@@ -200,6 +200,23 @@ class Performance:
                                    image_size=size.astype(int), landmarks=points(self.landmarks),
                                    fitted_landmarks=points(self.fitted_landmarks), residual=self.residual * k)
 
+    #: The fields with one row per frame.
+    PER_FRAME = ("landmarks", "fitted_landmarks", "valid", "expression", "rotation", "translation", "residual",
+                 "landmark_vertices", "confidence")
+
+    def rows(self, a: int, b: int) -> Performance:
+        """Rows ``a <= t < b`` as a Performance of their own: video frames ``first_frame + a`` on.
+
+        The footage fingerprint stays the video's (it names its frames by their index in the video), so
+        the rows still match their footage (:func:`check_match`). A chunk of a render gets only its rows:
+        a worker's memory then does not grow with the video's length.
+        """
+        a, b = max(0, int(a)), min(self.n_frames, int(b))
+        meta = dict(self.meta)
+        meta["reasons"] = {str(int(k) - a): v for k, v in self.meta.get("reasons", {}).items() if a <= int(k) < b}
+        return dataclasses.replace(self, meta=meta, first_frame=self.first_frame + a,
+                                   **{f: getattr(self, f)[a:b] for f in self.PER_FRAME})
+
     def smoothed(self, sigma: float) -> Performance:
         """A copy whose rotations, translations and expressions are smoothed over time.
 

@@ -134,7 +134,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
                  settings: RenderSettings = RenderSettings(), background: str = "warp", method: str = "3d",
                  lossless: bool = False, frames: tuple | None = None, progress=None,
                  force: bool = False, warm: int = 0, isomap: np.ndarray | None = None,
-                 audio: bool = True) -> RenderSummary:
+                 audio: bool = True, footage_checked: bool = False) -> RenderSummary:
     """Render the edited face into every frame and encode the result.
 
     Parameters
@@ -171,8 +171,11 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         shares one); default computed here.
     audio : bool
         Carry the input's audio over (a chunk of a video carries none: the joined video gets it).
+    footage_checked : bool
+        The caller has checked that ``src`` is the Performance's footage (:func:`check_match` reads 8
+        frames, seconds on a long video: a chunked render checks once, not in every chunk).
     """
-    first = check_match(src, perf, force=force)
+    first = perf.first_frame if footage_checked else check_match(src, perf, force=force)
     start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
     if not src.is_image:  # before the mean isomap's work, not when the disk fills
         check_room(output, (src.width, src.height), stop - start, lossless=lossless)
