@@ -83,7 +83,7 @@ sphinx_gallery_conf = {
     "gallery_dirs": "auto_examples",
     # Run every example (the default runs only plot_*.py); _common.py is their shared command line, no example.
     "filename_pattern": r"/[^_][^/]*\.py$",
-    "ignore_pattern": r"(^|/)_common\.py$",
+    "ignore_pattern": r"(^|/)_[^/]*\.py$",
     "reset_argv": "gallery_hooks.reset_argv",
     "image_scrapers": ("gallery_hooks.picture_scraper",),
     "within_subsection_order": "FileNameSortKey",

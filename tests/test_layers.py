@@ -13,8 +13,8 @@ LAYERS = (
     "core", "protocols", "plugins",
     # the stages, in the order of the data flow
     "model", "video", "fitting", "sketch", "transfer", "render", "contours", "stream",
-    # scale-out: many of the stages' jobs on Dask
-    "batch",
+    # scale-out: many of the stages' jobs on Dask; the stages' results as other tools' files
+    "batch", "export",
     # tools
     "viz", "evaluate",
     # interfaces

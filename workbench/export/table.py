@@ -36,7 +36,7 @@ def pose_table(perf, *, frames: tuple | None = None, unit: str = "mm") -> dict:
     angles = head_angles(perf.rotation[rows])
     rvec = np.array([rotation_vector(R) for R in perf.rotation[rows]])
     t = perf.translation[rows] * UNITS[unit]
-    out = {"frame": frame, "time_s": (frame - frame[0]) / fps, "valid": valid.astype(int),
+    out = {"frame": frame, "time_s": frame / fps, "valid": valid.astype(int),
            "confidence": perf.confidence[rows], "yaw_deg": angles[:, 0] * nan, "pitch_deg": angles[:, 1] * nan,
            "roll_deg": angles[:, 2] * nan, "rx_rad": rvec[:, 0] * nan, "ry_rad": rvec[:, 1] * nan,
            "rz_rad": rvec[:, 2] * nan, "tx": t[:, 0] * nan, "ty": t[:, 1] * nan, "tz": t[:, 2] * nan,
