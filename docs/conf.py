@@ -33,17 +33,25 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "numpydoc",
-    "myst_parser",
+    "myst_nb",  # MyST Markdown (it includes myst_parser) and the notebooks of docs/notebooks
     "sphinx_gallery.gen_gallery",
 ]
 # sphinx.ext.intersphinx is deliberately not enabled: the build must not need the network.
 
-source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
 root_doc = "index"
 templates_path = ["_templates"]
 # docs/README.md is the index for reading the pages on a forge (it links ../README.md and ../examples/,
 # which are outside this site); here index.rst is, so README.md is left out.
-exclude_patterns = ["_build", "README.md"]
+# auto_examples/*.ipynb: sphinx-gallery's download copies of the examples, not pages (myst-nb would run them).
+exclude_patterns = ["_build", "README.md", "auto_examples/*.ipynb", "**/.ipynb_checkpoints"]
+
+# -- MyST-NB: the notebooks are stored without outputs and run here, as tests/test_notebooks.py runs them -----
+# (their 3D cells render off screen: .ci/run builds the site under xvfb-run). An error in a cell fails the build.
+nb_execution_mode = "force"
+nb_execution_timeout = 600
+nb_execution_raise_on_error = True
+nb_merge_streams = True
 
 # -- MyST: the existing Markdown pages ----------------------------------------------------------------
 myst_heading_anchors = 4  # GitHub-style #anchors for headings down to ####, as the pages link them

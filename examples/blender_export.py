@@ -23,6 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+import _common
 from _common import SKETCH_FRAME, d18_performance, demo_identity_edit, example_args, wrote
 from workbench.core.paths import demo_video
 from workbench.export import export
@@ -49,7 +50,7 @@ else:
                                "size": [w, h], "out": str(render.resolve()), "samples": 8 if args.small else 32}))
     # Debian's Blender takes its Python's home from the first python3 on the PATH: put the system's first.
     env = dict(os.environ, PATH=f"/usr/bin:/bin:{os.environ.get('PATH', '')}")
-    script = Path(__file__).resolve().parent / "_blender_render.py"
+    script = Path(_common.__file__).resolve().parent / "_blender_render.py"  # beside the examples
     subprocess.run(["blender", "-b", "--factory-startup", "--python", str(script), "--", str(job)], check=True,
                    capture_output=True, env=env)
     rgba = cv2.imread(str(render), cv2.IMREAD_UNCHANGED).astype(np.float32)

@@ -23,14 +23,13 @@ import cv2
 import numpy as np
 
 from _common import SMALL_FRAMES, example_args, wrote
-from workbench.contours import extract_contours, render_image
 from workbench.core.camera import Camera
 from workbench.core.paths import shared_dir
 from workbench.evaluate import identity_error, render_and_track, similarity_align
 from workbench.fitting import EXACT_LANDMARKS, FitOptions, fit_file, fit_landmarks
 from workbench.model import load_model
 from workbench.model.expressions import expression_basis
-from workbench.render import rasterize
+from workbench.viz.panels import line_drawing, shaded_mesh
 
 args = example_args("fitted_identities", __doc__, performance=False)
 model = load_model()
@@ -43,25 +42,8 @@ OPTIONS = {"before": EXACT_LANDMARKS, "after": FitOptions()}
 def drawing(V: np.ndarray, yaw: float, caption: str) -> np.ndarray:
     """Mesh V (N, 3) from ``yaw`` degrees, BGR: shaded by a light at the camera (so that folds and spikes
     show), with its silhouette and feature lines (``workbench contours``) and a caption."""
-    F = model.triangles
     cam = Camera.look_at(V, yaw, 0, CELL, CELL)
-    X = V @ cam.R.T + cam.t
-    r = rasterize(cam.project(V), X[:, 2], F, CELL, CELL)
-    n = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
-    N = np.zeros_like(X)
-    for k in range(3):
-        np.add.at(N, F[:, k], n)
-    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
-    inside = r.triangle >= 0
-    normal = np.einsum("hwk,hwkd->hwd", r.bary, N[F[np.maximum(r.triangle, 0)]])
-    view = -(X[F[np.maximum(r.triangle, 0)]] * r.bary[..., None]).sum(2)  # towards the camera
-    lit = np.abs(np.einsum("hwd,hwd->hw", normal, view)) / np.maximum(np.linalg.norm(normal, axis=2)
-                                                                     * np.linalg.norm(view, axis=2), 1e-12)
-    grey = np.where(inside, 60 + 180 * lit, 255).astype(np.uint8)
-    img = np.ascontiguousarray(np.repeat(grey[..., None], 3, axis=2))
-    lines = [ln for ln in extract_contours(V, F, cam) if ln.kind in ("silhouette", "occluding", "feature")]
-    ink = render_image(lines, CELL, CELL)[:, :, ::-1]
-    img = np.minimum(img, ink)
+    img = np.minimum(shaded_mesh(V, model.triangles, cam), line_drawing(V, model.triangles, cam))
     cv2.putText(img, caption, (6, CELL - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 160), 1, cv2.LINE_AA)
     return img
 

@@ -168,8 +168,7 @@ def _clips(args, tmp: Path) -> dict:
           f"{100 * (rows[1][0] / t_cli - 1):+.1f} % against the CLI loop)")
     print(f"speedup with 2 workers: {t_proc / rows[2][0]:.2f}x the in-process loop, {t_cli / rows[2][0]:.2f}x the "
           f"CLI loop (target >= 1.8x)")
-    print("peak memory per worker (MiB): " + "; ".join(
-        f"{n} worker(s): " + ", ".join(f"{v:.0f}" for v in p.values()) for n, p in peaks.items()))
+    print(_peaks(peaks))
     per_task = rows[1][0] / len(clips)
     print(f"\nprojection (not measured): with the measured {per_task:.2f} s per {args.clip_frames}-frame task on one "
           f"core and {1000 * overhead:.0f} ms of scheduling each, N single-core workers fit about "
@@ -177,6 +176,12 @@ def _clips(args, tmp: Path) -> dict:
           f"the shared file system limits; a task sends its job (a few hundred bytes) and gets back a few "
           f"hundred bytes (the worker writes the Performance itself).")
     return {"peaks": peaks}
+
+
+def _peaks(peaks: dict) -> str:
+    """The line of peak memory per worker, from ``{workers: {address: MiB}}``."""
+    return "peak memory per worker (MiB): " + "; ".join(
+        f"{n} worker(s): " + ", ".join(f"{v:.0f}" for v in p.values()) for n, p in peaks.items())
 
 
 def _video_psnr(a: Path, b: Path) -> tuple:
@@ -261,8 +266,7 @@ def _long(args, tmp: Path) -> None:
               f"{ok[(name, 2)] and ok.get((name, 1), True)})")
     print(f"fitted landmarks, chunked against one process: {d:.2f} px mean; the edited videos: {n_one} and "
           f"{n_chunk} frames ({n} in), {psnr:.1f} dB PSNR between them")
-    print("peak memory per worker (MiB): " + "; ".join(
-        f"{w} worker(s): " + ", ".join(f"{v:.0f}" for v in p.values()) for w, p in peak.items()))
+    print(_peaks(peak))
 
 
 def run(args) -> int:
