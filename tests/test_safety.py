@@ -45,6 +45,9 @@ COMMANDS = [
     (["contours", "{ident.npz}", "-o", "{OUT}"], "ident.npz"),
     (["refine", "{ident.npz}", "--erase", "{erase.json}", "--redraw", "{redraw.json}", "-o", "{OUT}"], "ident.npz"),
     (["export-mesh", "{ident.npz}", "-o", "{OUT}"], "ident.npz"),
+    (["export", "{perf.npz}", "-o", "{OUT}"], "perf.npz"),
+    (["export", "{perf.npz}", "--edit", "{ident.npz}", "-o", "{OUT}"], "ident.npz"),
+    (["fit", "{video.mp4}", "--landmarks", "{strokes.json}", "-o", "{OUT}"], "strokes.json"),
     (["stream", "--edit", "{ident.npz}", "--input", "{video.mp4}", "-o", "{OUT}"], "video.mp4"),
     (["evaluate", "content-distance", "{video.mp4}", "-o", "{OUT}"], "video.mp4"),
 ]
@@ -103,7 +106,9 @@ def test_an_unwritable_folder_is_refused_before_the_work(tmp_path, capsys):
         for argv in (["fit", str(D18), "-o", str(locked / "d18.perf.npz")],
                      ["fit", str(D18), "-o", str(locked / "new" / "d18.perf.npz")],
                      ["synth", "-o", str(locked / "synthetic")],
-                     ["bench", "fit", "--learn-offsets", str(locked / "landmark_offsets_dlib.json")]):
+                     ["bench", "fit", "--learn-offsets", str(locked / "landmark_offsets_dlib.json")],
+                     ["export", str(tmp_path / "any.perf.npz"), "-o", str(locked / "d18.glb")],
+                     ["export", str(tmp_path / "any.perf.npz"), "-o", str(locked / "d18.usda")]):
             t0 = time.perf_counter()
             rc, err = _run(capsys, argv)
             assert rc == 2 and time.perf_counter() - t0 < 1.0, argv
