@@ -104,6 +104,12 @@ def test_glb_read_back_by_pygltflib_gives_the_performances_mesh_at_every_frame(f
     np.testing.assert_allclose(times, np.arange(60) / perf.meta["fps"], atol=1e-6)
     cam = gl.cameras[0].perspective
     assert abs(cam.yfov - 2 * np.arctan(240 / perf.focal)) < 1e-6 and cam.aspectRatio == 1.0
+    # Seen through the glTF camera (at the origin, looking down -z, image centre at (w-1)/2 in pixel
+    # indices), the mesh falls where the Performance projects it: on the video frame.
+    V, _ = gltf_world(out, 31)
+    f_gl = 240 / np.tan(cam.yfov / 2)
+    uv = np.column_stack([239.5 + f_gl * V[:, 0] / -V[:, 2], 239.5 - f_gl * V[:, 1] / -V[:, 2]])
+    assert np.abs(uv - perf.project(perf.camera_vertices(31))).max() < 1e-3
     assert gl.images[0].mimeType == "image/png" and gl.materials[0].pbrMetallicRoughness.baseColorTexture.index == 0
     extras = gl.scenes[0].extras
     assert extras["invalid_frames"] == [20, 21, 22] and extras["unit"] == "mm"
