@@ -9,7 +9,8 @@
    edited (the demo's strokes, moved onto d13's face) as a batch job chunked on 2 workers, against the
    same job in one process. Before it, the machine's own ceiling: one tracking task alone against two
    copies at once on the two workers.
-3. Peak memory (VmHWM) of each worker after each part.
+3. Peak memory (VmHWM) of each worker after each part, and (``memory``) after a chunked fit and edit of
+   the long video at two lengths, on fresh clusters: does it grow with the video?
 4. A projection, labelled as such, of throughput on N machines from the measured per-task costs.
 """
 
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-PARTS = ("clips", "long")
+PARTS = ("clips", "long", "memory")
 
 
 def _peak_mb() -> float:
@@ -269,6 +270,37 @@ def _long(args, tmp: Path) -> None:
     print(_peaks(peak))
 
 
+def _memory(args, tmp: Path) -> None:
+    """Part 3: each worker's peak memory after a chunked fit and then edit, at each of ``--memory-frames``."""
+    import distributed
+
+    from workbench.batch import Job, local_cluster
+    from workbench.batch import run as run_batch
+    from workbench.fitting.performance import load_performance
+    from workbench.video.io import open_frames
+
+    print(f"\n== peak memory per worker (MiB), chunks of {args.chunk_frames} on 2 workers, fresh clusters ==")
+    for n in args.memory_frames:
+        d = tmp / f"memory{n}"
+        d.mkdir()
+        video = long_video(d / "long.mp4", n)
+        src = open_frames(video)
+        with local_cluster(2) as cluster, distributed.Client(cluster) as client:
+            client.run(_warm)
+            warm = client.run(_peak_mb)
+            chunk = {"chunk_frames": args.chunk_frames}
+            run_batch([Job("fit", "long", {"video": str(video)}, chunk)], d, client, progress=False)
+            fit = client.run(_peak_mb)
+            perf = load_performance(d / "long.perf.npz")
+            strokes = moved_demo_strokes(d / "strokes.json", perf.landmarks[40], (src.width, src.height))
+            run_batch([Job("edit", "long", {"video": str(video), "performance": str(d / "long.perf.npz"),
+                                            "strokes": str(strokes)},
+                           dict(chunk, frame=40, background="warp", mode="direct"))], d, client, progress=False)
+            edit = client.run(_peak_mb)
+        fmt = lambda m: "/".join(f"{v:.0f}" for v in sorted(m.values()))  # noqa: E731
+        print(f"{n:6d} frames: warmed {fmt(warm)}, after the fit {fmt(fit)}, after the edit {fmt(edit)}")
+
+
 def run(args) -> int:
     t_all = time.perf_counter()
     parts = args.parts or PARTS
@@ -277,5 +309,7 @@ def run(args) -> int:
             _clips(args, Path(tmp))
         if "long" in parts:
             _long(args, Path(tmp))
+        if "memory" in parts:
+            _memory(args, Path(tmp))
     print(f"\n(bench took {time.perf_counter() - t_all:.0f} s; machine: {os.cpu_count()} cores)")
     return 0

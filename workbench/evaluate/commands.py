@@ -102,7 +102,10 @@ def add_commands(sub) -> None:
     bb.add_argument("--clip-frames", type=int, default=60, help="frames per clip (default 60)")
     bb.add_argument("--long-frames", type=int, default=10000, help="frames of the long video (default 10000)")
     bb.add_argument("--chunk-frames", type=int, default=1000, help="chunk length for the long video (default 1000)")
-    bb.add_argument("--parts", nargs="+", choices=("clips", "long"), help="run only these parts (default both)")
+    bb.add_argument("--parts", nargs="+", choices=("clips", "long", "memory"),
+                    help="run only these parts (default all)")
+    bb.add_argument("--memory-frames", type=int, nargs="+", default=[2000, 8000],
+                    help="lengths of the long video for the memory part (default 2000 8000)")
     bb.set_defaults(func=_bench_batch)
     rt = bsub.add_parser("runtime", help="the paper's runtime table (Table 2): per-step ms and FPS at 360p-1080p, "
                                          "streaming pipeline, floors and peers")
