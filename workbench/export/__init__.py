@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench import __version__
 from workbench.core.errors import InputFileError
 from workbench.export.animation import CV_TO_GL, UNITS, Animation, animation
 
@@ -143,8 +144,6 @@ def export(perf, path: str | os.PathLike, *, edit=None, frames: tuple | None = N
     except ValueError as exc:
         raise InputFileError(path, str(exc)) from None
     summary.shapes, summary.edit_weight0_error = len(anim.shape_names), anim.edit_weight0_error
-    from workbench import __version__
-
     if suffix == ".glb":
         from workbench.export.gltf import write_gltf
 
