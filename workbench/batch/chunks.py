@@ -115,10 +115,10 @@ def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None
     from workbench.core.errors import InputFileError
     from workbench.core.io import check_frame_range
     from workbench.fitting.fit import assemble_performance
-    from workbench.fitting.fit_video import DEFAULT_DETECTOR
+    from workbench.fitting.fit_video import DEFAULT_DETECTOR, track_meta
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
-    from workbench.video.io import footage_fingerprint, open_frames
+    from workbench.video.io import open_frames
 
     video = str(Path(video).resolve())
     prepare(client)
@@ -139,11 +139,8 @@ def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None
     joined = {k: np.concatenate([p[k] for p in parts]) for k in ("rotation", "translation", "expression",
                                                                  "landmark_vertices", "fitted_landmarks")}
     joined["identity_vertices"] = parts[0]["identity_vertices"]
-    meta = dict(video=video, fps=src.fps, frame_count=src.frame_count, first_frame=start,
-                footage=footage_fingerprint(src, start, stop), reasons={str(k): v for k, v in track.reasons.items()},
-                detector=name, detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image,
-                faces_found=track.faces_found, face=track.face_rank, face_choice=str(face),
-                chunks=[list(r) for r in ranges], chunk_warm_frames=warm)
+    meta = dict(track_meta(src, start, stop, track, detector=name, face=face), chunks=[list(r) for r in ranges],
+                chunk_warm_frames=warm)
     model = load_model()
     return assemble_performance(model, expression_basis(model, basis), ident, joined, track.landmarks, track.valid,
                                 meta=meta, detector=name)

@@ -11,8 +11,9 @@ def cmd_export(args) -> int:
     from workbench.fitting.performance import load_performance
     from workbench.model.sfm import load_model
 
-    # Before the work: every file it writes (a USD's texture too) is no input, and can be written.
-    check_outputs(outputs_of(args.output, texture=not args.no_texture),
+    # Before the work: the files it writes beside the output (a USD's texture) are no input, and can be
+    # written, as the command line's pre-flight has checked for the output itself; an unknown extension stops here.
+    check_outputs(outputs_of(args.output, texture=not args.no_texture)[1:],
                   [p for p in (args.performance, args.edit, args.video) if p])
     model = load_model()
     perf = load_performance(args.performance, model_checksum=model.checksum)

@@ -29,7 +29,6 @@ FORMATS = {".glb": "glTF 2.0 binary: mesh, morph targets, animation, camera, tex
            ".vtkhdf": "transient VTKHDF: one time step per frame, per-vertex arrays (ParaView)",
            ".csv": "per-frame pose and expression coefficients (pandas, spreadsheets)",
            ".json": "as .csv, as JSON columns and rows"}
-_MESH_FORMATS = (".glb", ".usd", ".usda", ".usdc", ".vtkhdf")
 
 
 @dataclass
@@ -119,7 +118,7 @@ def export(perf, path: str | os.PathLike, *, edit=None, frames: tuple | None = N
         raise InputFileError(path, f"frames {frames[0]}-{frames[1] - 1} are not within the Performance's frames "
                                    f"{first}-{first + perf.n_frames - 1}")
     summary = ExportSummary(path, suffix, frames=b - a,
-                            invalid_frames=[int(f) for f in np.flatnonzero(~perf.valid[a:b]) + a + perf.first_frame])
+                            invalid_frames=[int(f) for f in np.flatnonzero(~perf.valid[a:b]) + a + first])
     if suffix in (".csv", ".json"):
         from workbench.export.table import pose_table, table_text
 

@@ -100,14 +100,14 @@ class Animation:
         tool that turns seconds into frames at the video's fps numbers them as the video does."""
         return self.frames / self.fps
 
-    def local_vertices(self, t: int, weights: np.ndarray | None = None) -> np.ndarray:
-        """(N, 3) row ``t``'s blended mesh before the pose, file unit (``weights`` overrides row t's)."""
-        w = self.weights[t] if weights is None else weights
-        return self.base + np.tensordot(w, self.shapes, axes=1)
+    def to_world(self, t: int, local: np.ndarray) -> np.ndarray:
+        """(N, 3) points of the model frame (file unit) posed as row ``t``, in the file's world (camera at
+        the origin, y up, looking down -z)."""
+        return local @ self.rotation[t].T + self.translation[t]
 
-    def world_vertices(self, t: int, weights: np.ndarray | None = None) -> np.ndarray:
-        """(N, 3) row ``t``'s mesh in the file's world (camera at the origin, y up, looking down -z)."""
-        return self.local_vertices(t, weights) @ self.rotation[t].T + self.translation[t]
+    def world_vertices(self, t: int) -> np.ndarray:
+        """(N, 3) row ``t``'s mesh in the file's world."""
+        return self.to_world(t, self.base + np.tensordot(self.weights[t], self.shapes, axes=1))
 
     def one_sided(self) -> "Animation":
         """The same animation with every weight in [0, 1]: each shape but ``identity_edit`` as two

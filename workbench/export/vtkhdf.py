@@ -42,16 +42,13 @@ def frame_polydata(anim: Animation, t: int, colors: np.ndarray | None = None):
     """Row ``t`` as a pyvista PolyData with the module's point arrays."""
     import pyvista as pv
 
-    names = list(anim.shape_names)
-    has_edit = names and names[-1] == "identity_edit"
-    w_expr = anim.weights[t].copy()
-    edit = np.zeros_like(anim.base)
-    if has_edit:
-        edit = anim.shapes[-1] * anim.weights[t, -1]
-        w_expr[-1] = 0.0
+    n_expr = len(anim.shape_names) - (anim.shape_names[-1:] == ["identity_edit"])
+    expression = np.tensordot(anim.weights[t, :n_expr], anim.shapes[:n_expr], axes=1)
+    edit = np.tensordot(anim.weights[t, n_expr:], anim.shapes[n_expr:], axes=1) if n_expr < len(anim.shape_names) \
+        else np.zeros_like(anim.base)
     faces = np.hstack([np.full((len(anim.triangles), 1), 3), anim.triangles]).ravel()
-    mesh = pv.PolyData(anim.world_vertices(t), faces)
-    mesh.point_data["expression_displacement"] = np.tensordot(w_expr, anim.shapes, axes=1)
+    mesh = pv.PolyData(anim.to_world(t, anim.base + expression + edit), faces)
+    mesh.point_data["expression_displacement"] = expression
     mesh.point_data["edit_displacement"] = edit
     mesh.point_data["isomap_color"] = vertex_colors(anim) if colors is None else colors
     mesh.field_data["valid"] = np.array([int(anim.valid[t])])

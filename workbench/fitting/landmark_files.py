@@ -152,13 +152,13 @@ def read_landmark_track(path: str | os.PathLike, video_frames: int, image_size: 
     conf = None
     if path.is_dir():
         L, kind = read_pts_folder(path), "pts"
-        ok = np.isfinite(L).all(axis=(1, 2))
+        ok = np.ones(len(L), bool)  # a row with a NaN is a lost frame (below)
     elif path.suffix.lower() == ".csv":
         L, ok, conf = read_openface_csv(path, face_id=face_id)
         kind = "openface"
     elif path.suffix.lower() == ".npy":
         L, kind = read_npy_track(path), "npy"
-        ok = np.isfinite(L).all(axis=(1, 2))
+        ok = np.ones(len(L), bool)
     else:
         raise InputFileError(path, "is not a landmark track: give an OpenFace .csv, a .npy of (frames, 68, 2), "
                                    "or a folder of .pts files")
