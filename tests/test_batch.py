@@ -165,7 +165,7 @@ def test_an_edit_job_fits_sketches_transfers_and_renders_the_whole_video(client,
     assert run(load_manifest(manifest, "edit"), out, client, progress=False).rows[0]["status"] == "skipped"
 
 
-def test_a_chunked_fit_agrees_with_the_single_process_fit(client):
+def test_a_chunked_fit_agrees_with_the_single_process_fit(client, tmp_path):
     """d13 (352 frames) in chunks of 100 on 2 workers, against fit_file in one process."""
     from workbench.batch.chunks import chunk_ranges, fit_chunk, fit_chunked
     from workbench.fitting.fit import fit_frames, fit_identity
@@ -173,10 +173,15 @@ def test_a_chunked_fit_agrees_with_the_single_process_fit(client):
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
 
-    chunked = fit_chunked(client, D13, chunk_frames=100)
+    done = fit_chunked(client, D13, tmp_path / "d13.perf.npz", chunk_frames=100)
+    chunked = load_performance(tmp_path / "d13.perf.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d13.perf.npz"]  # the chunks' files are gone
     whole = fit_file(D13)[0].performance
-    assert chunked.n_frames == whole.n_frames == 352 and chunked.meta["chunks"] == [[0, 100], [100, 200],
-                                                                                    [200, 300], [300, 352]]
+    assert chunked.n_frames == whole.n_frames == done["frames"] == 352
+    assert chunked.meta["chunks"] == done["chunks"] == [[0, 100], [100, 200], [200, 300], [300, 352]]
+    # The keyframes are chosen over the whole video, as one process chooses them.
+    assert len(chunked.meta["keyframes"]) == len(whole.meta["keyframes"])
+    assert chunked.meta["detections"] >= whole.meta["detections"]  # each chunk starts with a detection
     assert chunked.valid.all() and np.abs(chunked.identity - whole.identity).max() < 0.1  # standard deviations
     # The fit of a chunk, started 10 frames early, is the fit of the whole video with the same identity and
     # landmarks: within 0.1 px (measured: 2e-5 px mean, 0.009 px max).
@@ -184,8 +189,8 @@ def test_a_chunked_fit_agrees_with_the_single_process_fit(client):
     basis = expression_basis(model, "extended")
     ident = fit_identity(model, basis, whole.landmarks, whole.valid, whole.image_size, confidence=whole.confidence)
     ref = fit_frames(model, basis, ident, whole.landmarks, whole.valid)["fitted_landmarks"]
-    parts = np.concatenate([fit_chunk(ident, whole.landmarks, whole.valid, a, b)["fitted_landmarks"]
-                            for a, b in chunk_ranges(0, 352, 100)])
+    parts = np.concatenate([fit_chunk(ident, whole.landmarks[max(0, a - 10):b], whole.valid[max(0, a - 10):b],
+                                      a - max(0, a - 10))["fitted_landmarks"] for a, b in chunk_ranges(0, 352, 100)])
     d = np.linalg.norm(parts - ref, axis=2)
     assert np.nanmean(d) < 0.1 and np.nanmax(d) < 0.5
     # The tracker is recursive: started afresh on a chunk it follows a path of its own, at the tracker's own

@@ -1,19 +1,25 @@
-"""One long video across workers: tracked and fitted in chunks, with one identity (paper sec. 4).
+"""One long video across workers: tracked, fitted and rendered in chunks, with one identity (paper sec. 4).
 
 1. Each chunk ``[a, b)`` is tracked on its own worker (:func:`track_chunk`), starting ``warm`` frames
    early so that the tracker has settled by frame ``a`` (those frames are dropped) and one frame
-   late (the confidence of frame ``b - 1`` looks at its successor).
-2. The chunks' tracks are joined; the landmark confidence is computed again over the whole track,
-   and the identity and focal length are fitted once, from keyframes chosen over the whole video
-   (:func:`workbench.fitting.fit.fit_identity`).
-3. Each chunk's frames are fitted on its own worker with that identity (:func:`fit_chunk`), again
-   from ``warm`` frames early so that the temporal prior has settled.
-4. The chunks are stitched into one Performance (:func:`fit_chunked`).
+   late (the confidence of frame ``b - 1`` looks at its successor). The track stays on that worker.
+2. From each chunk's rows come their validity, confidence and initial head rotations; the keyframes
+   are chosen from these over the whole video, and the identity and focal length are fitted once from
+   the keyframes' landmarks (:func:`workbench.fitting.fit.select_keyframes`,
+   :func:`~workbench.fitting.fit.fit_keyframes`), as one process does.
+3. Each chunk's frames are fitted with that identity where its track is (:func:`fit_chunk`), again
+   from ``warm`` frames early so that the temporal prior has settled, and written as a file of rows.
+4. The files are joined on disk into one Performance (:func:`fit_chunked`).
 
-A render is chunked the same way (:func:`render_chunked`): each chunk adds up its share of the mean
-isomap's frames, the shares are merged into the one mean isomap, each chunk is rendered on its own worker into a segment of one encoding (its background anchors first follow
-``warm`` frames before it, not written), and the segments are joined without re-encoding, with the
-input's audio (:func:`workbench.video.concat.concat_videos`).
+A render is chunked the same way (:func:`render_chunked`). Each chunk reads its rows of the
+Performance file (:class:`~workbench.fitting.performance.PerformanceFile`) and adds up its share of
+the mean isomap's frames; the shares are merged into the one mean isomap; each chunk is rendered on its
+own worker into a segment of one encoding (its background anchors first follow ``warm`` frames before
+it, not written); the segments are joined without re-encoding, with the input's audio
+(:func:`workbench.video.concat.concat_videos`).
+
+No process holds a row per frame of the video beyond a few scalars (validity, confidence, a rotation):
+the memory of every worker stays flat with the video's length (docs/batch.md, "Memory").
 
 The tracker follows the face its chunk starts on (the largest, or as ``face`` says) on every chunk.
 """
@@ -43,8 +49,13 @@ def chunk_ranges(start: int, stop: int, chunk_frames: int = CHUNK_FRAMES) -> lis
 
 def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAMES, detector: str | None = None,
                 face="largest"):
-    """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames ``a <= t < b``
-    (rows from 0), tracked from ``a - warm`` to ``b + 1`` (within the video)."""
+    """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames
+    ``max(0, a - warm) <= t < b``, its warm-up rows first.
+
+    It is tracked on to ``b + 1`` (within the video), since the confidence of frame ``b - 1`` looks at its
+    successor: the confidence of every frame from ``a`` on is then the whole video's formula on the chunk's
+    own track, and a border between two chunks' tracks is never scored as motion.
+    """
     from workbench.batch.tasks import worker_detector
     from workbench.fitting.tracking import track_frames
     from workbench.model.sfm import load_model
@@ -54,57 +65,93 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
     a0, b1 = max(0, a - warm), min(b + 1, stop)
     track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
                          load_model(), face=face)
-    return track.rows(a - a0, b - a0)
+    return track.rows(0, b - a0)
 
 
-def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, a: int, b: int, *, warm: int = WARM_FRAMES,
-              basis: str = "extended"):
-    """(On a worker) :func:`~workbench.fitting.fit.fit_frames` of whole-video rows ``a <= t < b``, started
-    ``warm`` rows early; the dict of rows ``a``-``b``."""
+def _summary(track, skip: int, image_size: tuple) -> dict:
+    """(On the track's worker) what the identity's keyframes are chosen from, for the chunk's own rows:
+    ``valid``, ``confidence``, ``rotations`` (:func:`~workbench.fitting.fit.initial_rotations`) and the
+    track's ``stats``; some 90 bytes a frame."""
+    from workbench.fitting.fit import initial_rotations
+    from workbench.model.sfm import load_model
+
+    own = track.rows(skip, len(track.valid))
+    return {"valid": own.valid, "confidence": own.confidence, "stats": own.stats(),
+            "rotations": initial_rotations(load_model(), own.landmarks, own.valid, image_size)}
+
+
+def _landmarks_at(track, rows: np.ndarray) -> np.ndarray:
+    """(On the track's worker) the landmarks of ``rows``, (n, 68, 2)."""
+    return track.landmarks[rows]
+
+
+def _identity(key_landmarks: list, keys: np.ndarray, image_size: tuple, confidence: np.ndarray, detector_name: str,
+              basis: str):
+    """(On a worker) the identity fit from the keyframes' landmarks."""
+    from workbench.fitting.fit import fit_keyframes
+    from workbench.model.expressions import expression_basis
+    from workbench.model.sfm import load_model
+
+    model = load_model()
+    return fit_keyframes(model, expression_basis(model, basis), np.concatenate(key_landmarks), keys, image_size,
+                         confidence, detector=detector_name)
+
+
+def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, skip: int, *, basis: str = "extended") -> dict:
+    """(On a worker) :func:`~workbench.fitting.fit.fit_frames` of a chunk's rows, its warm-up first: the dict
+    of its rows from ``skip`` on (the temporal prior has settled by then)."""
     from workbench.fitting.fit import fit_frames
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
 
     model = load_model()
-    a0 = max(0, a - warm)
-    out = fit_frames(model, expression_basis(model, basis), ident, landmarks[a0:b], valid[a0:b])
-    return {k: (v[a - a0:] if isinstance(v, np.ndarray) and k != "identity_vertices" else v) for k, v in out.items()}
+    out = fit_frames(model, expression_basis(model, basis), ident, landmarks, valid)
+    return {k: (v[skip:] if isinstance(v, np.ndarray) and k != "identity_vertices" else v) for k, v in out.items()}
 
 
-def _identity(tracks: list, image_size: tuple, detector_name: str, basis: str = "extended"):
-    """(On a worker) the joined track, its confidence over the whole video, and the identity fit."""
-    from workbench.fitting.confidence import landmark_confidence
-    from workbench.fitting.fit import fit_identity
-    from workbench.fitting.tracking import LandmarkTrack, reference_shape
+def _fit_part(ident, track, skip: int, path: str, first: int, detector_name: str, basis: str) -> str:
+    """(On the track's worker) the chunk's rows fitted and written as a Performance file at ``path``
+    (its rows numbered from 0, of video frame ``first`` on); ``path``."""
+    import dataclasses
+
+    from workbench.fitting.fit import assemble_performance
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
 
     model = load_model()
-    track = LandmarkTrack.concatenate(tracks)
-    track.confidence = landmark_confidence(track.landmarks, track.valid, reference_shape(model), track.support)
-    ident = fit_identity(model, expression_basis(model, basis), track.landmarks, track.valid, image_size,
-                         confidence=track.confidence, detector=detector_name)
-    return track, ident
+    own = track.rows(skip, len(track.valid))
+    fitted = fit_chunk(ident, track.landmarks, track.valid, skip, basis=basis)
+    perf = assemble_performance(model, expression_basis(model, basis), dataclasses.replace(ident, confidence=own.confidence),
+                                fitted, own.landmarks, own.valid, meta={"first_frame": first}, detector=detector_name)
+    perf.save(path)
+    return path
 
 
-def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None,
+def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, frames: tuple | None = None,
                 chunk_frames: int = CHUNK_FRAMES, warm: int = WARM_FRAMES, detector: str | None = None,
-                face="largest", basis: str = "extended"):
-    """Fit a long video on ``client``'s workers, chunk by chunk, with one identity: a Performance.
+                face="largest", basis: str = "extended") -> dict:
+    """Fit a long video on ``client``'s workers, chunk by chunk, with one identity, into a Performance file.
+
+    No process holds the whole video's track or fit: each chunk's track stays on the worker that made
+    it, the keyframes are chosen from some 90 bytes a frame, and each chunk writes its fitted rows to a
+    file that is joined into ``output`` on disk (:func:`~workbench.fitting.performance.join_performances`).
 
     Parameters
     ----------
     client : distributed.Client
     video : path-like
         A path every worker can read.
+    output : path-like
+        The Performance ``.npz``, written atomically; the chunks' files beside it (hidden, removed after).
     frames : (start, stop), optional
     chunk_frames, warm : int
         Frames per chunk, and frames each chunk starts early (:data:`CHUNK_FRAMES`, :data:`WARM_FRAMES`).
 
     Returns
     -------
-    Performance
-        As :func:`workbench.fitting.fit_video.fit_file` makes it; ``meta["chunks"]`` lists the chunks.
+    dict
+        ``frames``, ``fitted`` (valid frames) and ``chunks`` ([[a, b], ...] video frames). The file is what
+        :func:`workbench.fitting.fit_video.fit_file` makes, with ``meta["chunks"]``.
 
     Raises
     ------
@@ -114,44 +161,55 @@ def fit_chunked(client, video: str | os.PathLike, *, frames: tuple | None = None
     from workbench.batch.engine import prepare
     from workbench.core.errors import InputFileError
     from workbench.core.io import check_frame_range
-    from workbench.fitting.fit import assemble_performance
+    from workbench.fitting.fit import select_keyframes
     from workbench.fitting.fit_video import DEFAULT_DETECTOR, track_meta
-    from workbench.model.expressions import expression_basis
-    from workbench.model.sfm import load_model
+    from workbench.fitting.performance import join_performances
+    from workbench.fitting.tracking import LandmarkTrack
     from workbench.video.io import open_frames
 
-    video = str(Path(video).resolve())
+    video, output = str(Path(video).resolve()), Path(output)
     prepare(client)
     src = open_frames(video)
     start, stop = check_frame_range(video, frames, src.frame_count)
     ranges = chunk_ranges(start, stop, chunk_frames)
-    name = detector or DEFAULT_DETECTOR
+    skips = [a - max(0, a - warm) for a, _ in ranges]
+    name, size = detector or DEFAULT_DETECTOR, (src.width, src.height)
     tracks = [client.submit(track_chunk, video, a, b, stop, warm=warm, detector=detector, face=face, pure=False)
               for a, b in ranges]
-    both = client.submit(_identity, tracks, (src.width, src.height), name, basis, pure=False)
-    track, ident = both.result()
-    if not track.valid.any():
+    summaries = client.gather([client.submit(_summary, tr, k, size, pure=False) for tr, k in zip(tracks, skips)])
+    valid = np.concatenate([s["valid"] for s in summaries])
+    if not valid.any():
         raise InputFileError(video, f"no face found in any of its {stop - start} frames")
-    L, valid = client.scatter([track.landmarks, track.valid], broadcast=True)
-    rows = [(a - start, b - start) for a, b in ranges]
-    parts = client.gather([client.submit(fit_chunk, ident, L, valid, a, b, warm=warm, basis=basis, pure=False)
-                           for a, b in rows])
-    joined = {k: np.concatenate([p[k] for p in parts]) for k in ("rotation", "translation", "expression",
-                                                                 "landmark_vertices", "fitted_landmarks")}
-    joined["identity_vertices"] = parts[0]["identity_vertices"]
-    meta = dict(track_meta(src, start, stop, track, detector=name, face=face), chunks=[list(r) for r in ranges],
-                chunk_warm_frames=warm)
-    model = load_model()
-    return assemble_performance(model, expression_basis(model, basis), ident, joined, track.landmarks, track.valid,
-                                meta=meta, detector=name)
+    conf = np.concatenate([s["confidence"] for s in summaries])
+    keys = select_keyframes(np.concatenate([s["rotations"] for s in summaries]), valid, conf)
+    edges = [a - start for a, _ in ranges] + [stop - start]
+    at = [client.submit(_landmarks_at, tr, keys[(keys >= lo) & (keys < hi)] - lo + k, pure=False)
+          for tr, k, lo, hi in zip(tracks, skips, edges[:-1], edges[1:])]
+    ident = client.submit(_identity, at, keys, size, conf, name, basis, pure=False)
+    paths = [str(output.parent / f".{output.stem}.part{i:04d}.npz") for i in range(len(ranges))]
+    try:
+        parts = client.gather([client.submit(_fit_part, ident, tr, k, p, a, name, basis, pure=False)
+                               for tr, k, p, (a, _) in zip(tracks, skips, paths, ranges)])
+        del tracks, at, ident  # the tracks and the identity leave the workers' memory
+        stats = LandmarkTrack.join_stats([s["stats"] for s in summaries], [len(s["valid"]) for s in summaries])
+        join_performances(parts, output, dict(track_meta(src, start, stop, stats, detector=name, face=face),
+                                              chunks=[list(r) for r in ranges], chunk_warm_frames=warm))
+    finally:
+        for p in paths:
+            Path(p).unlink(missing_ok=True)
+    return {"frames": stop - start, "fitted": int(valid.sum()), "chunks": [list(r) for r in ranges]}
 
 
-def _isomap_part(video: str, perf, texcoords: np.ndarray, size: int, sigma: float, rows: set, a: int, b: int):
-    """(On a worker) rows ``a <= t < b``'s part of the video's mean isomap (a MeanIsomap)."""
+def _isomap_part(video: str, perf_path: str, texcoords: np.ndarray, size: int, sigma: float, picked: set,
+                 a: int, b: int):
+    """(On a worker) rows ``a <= t < b``'s part of the video's mean isomap (a MeanIsomap), from the rows of
+    the Performance file that the chunk needs (:func:`chunk_rows`)."""
     from workbench.render.video_render import accumulate_isomap
     from workbench.video.io import open_frames
 
-    return accumulate_isomap(open_frames(video), perf.smoothed(sigma), texcoords, size, rows, frames=(a, b))
+    perf, a1, b1 = chunk_rows(perf_path, a, b, 0, sigma)
+    rows = {t - a + a1 for t in picked if a <= t < b}
+    return accumulate_isomap(open_frames(video), perf.smoothed(sigma), texcoords, size, rows, frames=(a1, b1))
 
 
 def _isomap(parts: list) -> np.ndarray:
@@ -165,17 +223,19 @@ def _isomap(parts: list) -> np.ndarray:
     return finish_isomap(acc)[0]
 
 
-def render_chunk(video: str, perf, edit, segment: str, a: int, b: int, isomap: np.ndarray, *, warm: int = WARM_FRAMES,
-                 mode: str = "direct", background: str = "warp") -> dict:
-    """(On a worker) rows ``a <= t < b`` of ``perf`` (a chunk's rows, :func:`chunk_rows`) into ``segment``
-    (no audio); its counts."""
+def render_chunk(video: str, perf_path: str, edit, segment: str, a: int, b: int, isomap: np.ndarray, *,
+                 warm: int = WARM_FRAMES, mode: str = "direct", background: str = "warp") -> dict:
+    """(On a worker) rows ``a <= t < b`` of the Performance file ``perf_path`` into ``segment`` (no audio),
+    reading only the rows it needs (:func:`chunk_rows`); its counts."""
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
     from workbench.render.video_render import render_video
     from workbench.video.io import open_frames
 
+    settings = RenderSettings(mode=mode)
+    perf, a1, b1 = chunk_rows(perf_path, a, b, warm, settings.stabilise_sigma)
     summary = render_video(open_frames(video), perf, segment, texcoords=load_model().texcoords, edit=edit,
-                           settings=RenderSettings(mode=mode), background=background, frames=(a, b), warm=warm,
+                           settings=settings, background=background, frames=(a1, b1), warm=warm,
                            isomap=isomap, audio=False, footage_checked=True)
     return {"frames": summary.frames, "edited": summary.edited}
 
@@ -185,14 +245,19 @@ def chunk_rows(perf, a: int, b: int, before: int, sigma: float) -> tuple:
 
     The rows reach ``before`` frames before the chunk (its warm-up) and the temporal smoothing's radius
     (3 sigma) beyond both ends, so that the smoothing of the chunk's own frames is the whole video's.
-    A worker gets these rows only, so that its memory does not grow with the video.
+    ``perf`` is a Performance, a :class:`~workbench.fitting.performance.PerformanceFile` or its path: from
+    a file only these rows are read, so that a worker's memory does not grow with the video.
     """
+    from workbench.fitting.performance import PerformanceFile
+
+    if isinstance(perf, (str, os.PathLike)):
+        perf = PerformanceFile(perf)
     r = int(np.ceil(3 * sigma)) if sigma > 0 else 0
     lo, hi = max(0, a - before - r), min(perf.n_frames, b + r)
     return perf.rows(lo, hi), a - lo, b - lo
 
 
-def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | os.PathLike, *,
+def render_chunked(client, video: str | os.PathLike, perf: str | os.PathLike, edit, output: str | os.PathLike, *,
                    chunk_frames: int = CHUNK_FRAMES, warm: int = WARM_FRAMES, mode: str = "direct",
                    background: str = "warp", force: bool = False) -> dict:
     """Render an edit into a long video on ``client``'s workers, chunk by chunk, into one H.264 file.
@@ -201,8 +266,9 @@ def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | o
     ----------
     client : distributed.Client
     video : path-like
-        The video ``perf`` was fitted on (a path every worker reads); checked once, here.
-    perf : Performance
+        The video the Performance was fitted on (a path every worker reads); checked once, here.
+    perf : path-like
+        The Performance file (every worker reads its chunk's rows of it, :func:`chunk_rows`).
     edit : IdentityEdit or None
     output : path-like
         .mp4 or .mkv, written atomically: the joined segments, with the input's audio.
@@ -210,43 +276,38 @@ def render_chunked(client, video: str | os.PathLike, perf, edit, output: str | o
     Returns
     -------
     dict
-        ``frames``, ``edited``, ``chunks`` ([[a, b], ...] rows of ``perf``).
+        ``frames``, ``edited``, ``chunks`` ([[a, b], ...] rows of the Performance).
     """
     from workbench.batch.engine import prepare
     from workbench.core.errors import InputFileError
-    from workbench.fitting.performance import check_match
+    from workbench.fitting.performance import PerformanceFile, check_match
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
     from workbench.render.video_render import isomap_rows
     from workbench.video.concat import concat_videos
     from workbench.video.io import open_frames
 
-    video, output = str(Path(video).resolve()), Path(output)
+    video, output, perf_path = str(Path(video).resolve()), Path(output), str(Path(perf).resolve())
     prepare(client)
     src = open_frames(video)
-    check_match(src, perf, force=force)
+    pf = PerformanceFile(perf_path)
+    check_match(src, pf, force=force)
     settings = RenderSettings(mode=mode)
     sigma = settings.stabilise_sigma
-    ranges = chunk_ranges(0, perf.n_frames, chunk_frames)
+    ranges = chunk_ranges(0, pf.n_frames, chunk_frames)
     segments = [output.parent / f".{output.stem}.chunk{k:04d}{output.suffix}" for k in range(len(ranges))]
-    picked = isomap_rows(perf)
+    picked = isomap_rows(pf)
     if not picked:
         raise InputFileError(video, "no frame has a fit: nothing to render")
     edit_f = client.scatter(edit, broadcast=True)
     # The mean isomap's frames are decoded where they lie, chunk by chunk, and added up.
     texcoords, size = load_model().texcoords, settings.size_for(src.height)
-    parts = []
-    for a, b in ranges:
-        rows, a1, b1 = chunk_rows(perf, a, b, 0, sigma)
-        parts.append(client.submit(_isomap_part, video, rows, texcoords, size, sigma,
-                                   {t - a + a1 for t in picked if a <= t < b}, a1, b1, pure=False))
+    parts = [client.submit(_isomap_part, video, perf_path, texcoords, size, sigma,
+                           {t for t in picked if a <= t < b}, a, b, pure=False) for a, b in ranges]
     iso = client.submit(_isomap, parts, pure=False)
     try:
-        futures = []
-        for seg, (a, b) in zip(segments, ranges):
-            rows, a1, b1 = chunk_rows(perf, a, b, warm, sigma)
-            futures.append(client.submit(render_chunk, video, rows, edit_f, str(seg), a1, b1, iso, warm=warm,
-                                         mode=mode, background=background, pure=False))
+        futures = [client.submit(render_chunk, video, perf_path, edit_f, str(seg), a, b, iso, warm=warm, mode=mode,
+                                 background=background, pure=False) for seg, (a, b) in zip(segments, ranges)]
         counts = client.gather(futures)
         frames = sum(c["frames"] for c in counts)
         concat_videos(segments, output, fps=src.fps, n_frames=frames, audio_from=video)

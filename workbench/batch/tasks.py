@@ -170,9 +170,10 @@ def worker_detector(name: str | None):
     return as_detector(name)
 
 
-def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: str | None, model=None,
-               progress=None):
-    """The Performance of ``video``: in chunks across the workers when it is longer than ``chunk`` frames."""
+def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: str | None, output: Path, model=None,
+               progress=None) -> dict:
+    """Fit ``video`` into the Performance file ``output``: in chunks across the workers when it is longer
+    than ``chunk`` frames. Its ``frames`` and ``fitted`` counts."""
     from workbench.core.io import check_frame_range
     from workbench.fitting.fit_video import fit_file
     from workbench.video.io import open_frames
@@ -185,58 +186,62 @@ def _fit_video(video: str, frames: tuple | None, chunk: int | None, detector: st
         from workbench.batch.chunks import fit_chunked
 
         with worker_client() as client:
-            return fit_chunked(client, video, frames=frames, chunk_frames=chunk, detector=detector)
-    return fit_file(video, frames=frames, detector=worker_detector(detector), model=model, on_frame=progress)[0].performance
+            done = fit_chunked(client, video, output, frames=frames, chunk_frames=chunk, detector=detector)
+        return {"frames": done["frames"], "fitted": done["fitted"]}
+    perf = fit_file(video, frames=frames, detector=worker_detector(detector), model=model,
+                    on_frame=progress)[0].performance
+    perf.save(output)
+    return {"frames": int(perf.n_frames), "fitted": int(perf.valid.sum())}
 
 
 def _fit(job: Job, outdir: Path, progress) -> dict:
     frames = tuple(job.settings["frames"]) if job.settings.get("frames") else None
-    perf = _fit_video(job.inputs["video"], frames, job.settings.get("chunk_frames"), job.settings.get("detector"),
-                      progress=progress)
-    perf.save(job.output(outdir))
-    return {"frames": int(perf.n_frames), "fitted": int(perf.valid.sum())}
+    return _fit_video(job.inputs["video"], frames, job.settings.get("chunk_frames"), job.settings.get("detector"),
+                      job.output(outdir), progress=progress)
 
 
 def _edit(job: Job, outdir: Path, progress) -> dict:
     from workbench.core.io import file_checksum
-    from workbench.fitting.performance import load_performance
+    from workbench.fitting.performance import PerformanceFile
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
     from workbench.render.video_render import render_video
     from workbench.sketch.sketch_edit import map_strokes
+    from workbench.sketch.strokes import load_sketch
     from workbench.transfer.identity_edit import edit_identity, load_identity_edit
     from workbench.video.io import open_frames
 
     model = load_model()
     video = job.inputs["video"]
+    chunk = job.settings.get("chunk_frames")
     if "performance" in job.inputs:
         perf_path = Path(job.inputs["performance"])
-        perf = load_performance(perf_path, model_checksum=model.checksum)
     else:  # fit first, and keep the fit: a rerun of another edit of this video can use it
         perf_path = job.path(outdir, ".perf.npz")
-        perf = _fit_video(video, None, job.settings.get("chunk_frames"), job.settings.get("detector"), model,
-                          progress=progress)
-        perf.save(perf_path)
+        _fit_video(video, None, chunk, job.settings.get("detector"), perf_path, model, progress=progress)
+    # The Performance stays on disk: the sketch needs the rows up to its frame, a chunk its own rows.
+    pf = PerformanceFile(perf_path, model_checksum=model.checksum)
     if "strokes" in job.inputs:
-        sketch = map_strokes(perf, job.inputs["strokes"], job.settings.get("frame"), performance_path=perf_path)
-        edit = edit_identity(perf, sketch, model.boundary_loop,
+        t0 = load_sketch(job.inputs["strokes"]).frame
+        head = pf.rows(0, t0 + 1) if 0 <= t0 < pf.n_frames else pf  # out of range: map_strokes refuses it
+        sketch = map_strokes(head, job.inputs["strokes"], job.settings.get("frame"), performance_path=perf_path)
+        edit = edit_identity(head, sketch, model.boundary_loop,
                              meta={"sketch": job.inputs["strokes"]})  # the sketch carries the Performance's checksum
         edit.save(job.path(outdir, ".identity.npz"))
     else:
         edit = load_identity_edit(job.inputs["edit"], performance_checksum=file_checksum(perf_path), model=model)
     out = job.output(outdir)
-    chunk = job.settings.get("chunk_frames")
-    if chunk and perf.n_frames > chunk:
+    if chunk and pf.n_frames > chunk:
         # A long video: its chunks render on the other workers; this task waits outside the pool.
         from distributed import worker_client
 
         from workbench.batch.chunks import render_chunked
 
         with worker_client() as client:
-            done = render_chunked(client, video, perf, edit, out, chunk_frames=chunk, mode=job.settings["mode"],
+            done = render_chunked(client, video, perf_path, edit, out, chunk_frames=chunk, mode=job.settings["mode"],
                                   background=job.settings["background"])
     else:
-        summary = render_video(open_frames(video), perf, out, texcoords=model.texcoords, edit=edit,
+        summary = render_video(open_frames(video), pf.read(), out, texcoords=model.texcoords, edit=edit,
                                settings=RenderSettings(mode=job.settings["mode"]),
                                background=job.settings["background"], progress=progress)
         done = {"frames": summary.frames, "edited": summary.edited}

@@ -161,7 +161,7 @@ def check_performance(meta: dict, performance_checksum: str, path) -> None:
 
 
 def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int | tuple, what: str, arrays: tuple,
-                       hint: str = "") -> tuple[dict, dict]:
+                       hint: str = "", *, skip: tuple = ()) -> tuple[dict, dict]:
     """Read a workbench ``.npz`` with a JSON ``meta`` entry, checking its format, version and arrays.
 
     Parameters
@@ -177,11 +177,13 @@ def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int | tuple, 
         Arrays that must be present.
     hint : str
         Appended to the version message (what to do instead).
+    skip : tuple of str
+        Arrays checked for presence but not read (a caller reads them by rows, :func:`npz_rows`).
 
     Returns
     -------
     data : dict
-        Arrays by name (``meta`` removed).
+        Arrays by name (``meta`` and ``skip`` removed).
     meta : dict
 
     Raises
@@ -203,7 +205,8 @@ def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int | tuple, 
         raise InputFileError(path, "file not found")
     try:
         with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
+            data = {k: z[k] for k in z.files if k not in skip}
+            present = set(z.files)
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
         raise InputFileError(path, f"not a workbench {what} file (.npz): {exc}") from None
     if "meta" not in data:
@@ -219,10 +222,116 @@ def read_versioned_npz(path: str | os.PathLike, fmt: str, version: int | tuple, 
         readable = " and ".join(str(v) for v in versions)
         raise FormatVersionError(path, f"{what} format version {meta.get('version')} is not supported "
                                        f"(this workbench reads version {readable}){hint}")
-    missing = [k for k in arrays if k not in data]
+    missing = [k for k in arrays if k not in present]
     if missing:
         raise InputFileError(path, f"{what} file lacks arrays: {', '.join(missing)}")
     return data, meta
+
+
+def _npy_header(fh) -> tuple:
+    """Shape, dtype and the byte count of one row (first axis) of the ``.npy`` stream ``fh``, left at its data.
+
+    The header is numpy's own format (:mod:`numpy.lib.format`), read by numpy's reader.
+    """
+    import numpy as np
+
+    version = np.lib.format.read_magic(fh)
+    readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+    if version not in readers:
+        raise ValueError(f".npy format version {version} cannot be read by rows")
+    shape, fortran, dtype = readers[version](fh)
+    if fortran and len(shape) > 1:
+        raise ValueError("a Fortran-ordered array cannot be read by rows")
+    if dtype.hasobject:
+        raise ValueError("an object array cannot be read by rows")
+    row = dtype.itemsize * int(np.prod(shape[1:], dtype=np.int64)) if shape else dtype.itemsize
+    return tuple(shape), dtype, row
+
+
+def npz_headers(path: str | os.PathLike) -> dict:
+    """``{name: (shape, dtype)}`` of the arrays of an ``.npz``, from their headers only (no data is read)."""
+    import zipfile
+
+    out = {}
+    with zipfile.ZipFile(path) as zf:
+        for name in zf.namelist():
+            if name.endswith(".npy"):
+                with zf.open(name) as fh:
+                    out[name[:-4]] = _npy_header(fh)[:2]
+    return out
+
+
+def npz_rows(path: str | os.PathLike, names, a: int, b: int) -> dict:
+    """Rows ``a <= t < b`` (first axis) of the arrays ``names`` of an ``.npz``, in memory of those rows only.
+
+    A compressed member is decompressed as a stream up to row ``b``, the rows before ``a`` read past in
+    blocks of 1 MiB, so a worker can take its chunk of an hour's fit without holding the hour.
+
+    Returns
+    -------
+    dict
+        ``{name: array}``, each of ``max(0, min(b, T) - a)`` rows.
+    """
+    import zipfile
+
+    import numpy as np
+
+    out = {}
+    with zipfile.ZipFile(path) as zf:
+        for name in names:
+            with zf.open(name + ".npy") as fh:
+                shape, dtype, row = _npy_header(fh)
+                lo, hi = max(0, int(a)), max(max(0, int(a)), min(int(b), shape[0]))
+                skip = lo * row
+                while skip > 0:  # read past in small blocks (zipfile's own seek reads 16 MB at a time)
+                    got = len(fh.read(min(skip, 1 << 20)))
+                    if not got:
+                        break
+                    skip -= got
+                buf = fh.read((hi - lo) * row)
+                if len(buf) != (hi - lo) * row:
+                    raise ValueError(f"{name} ends before row {hi}")
+                out[name] = np.frombuffer(buf, dtype).reshape((hi - lo,) + shape[1:]).copy()
+    return out
+
+
+def write_npz_joined(path: str | os.PathLike, sources: list, names, whole: dict) -> None:
+    """An ``.npz`` (deflated) of the arrays ``names`` joined along their first axis from the ``.npz`` files
+    ``sources`` in order, plus the arrays ``whole``, in memory of a few megabytes whatever the length.
+
+    Each joined array's rows are copied from its sources as bytes, behind one header written by numpy's
+    format writer: the file is what :func:`numpy.savez_compressed` would write of the concatenation.
+
+    Raises
+    ------
+    ValueError
+        A source's array has another dtype or row shape than the first source's.
+    """
+    import zipfile
+
+    import numpy as np
+
+    heads = [npz_headers(s) for s in sources]
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name in names:
+            shape0, dtype = heads[0][name]
+            for src, h in zip(sources, heads):
+                if h[name][1] != dtype or h[name][0][1:] != shape0[1:]:
+                    raise ValueError(f"{src}: {name} is {h[name][1]} {h[name][0]}, the first part's "
+                                     f"{dtype} {shape0}")
+            rows = sum(h[name][0][0] for h in heads)
+            header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
+                      "shape": (rows,) + tuple(shape0[1:])}
+            with zf.open(name + ".npy", "w", force_zip64=True) as out:
+                np.lib.format.write_array_header_2_0(out, header)
+                for src in sources:
+                    with zipfile.ZipFile(src) as part, part.open(name + ".npy") as fh:
+                        _npy_header(fh)
+                        while block := fh.read(1 << 20):
+                            out.write(block)
+        for name, value in whole.items():
+            with zf.open(name + ".npy", "w", force_zip64=True) as out:
+                np.lib.format.write_array(out, np.asanyarray(value), allow_pickle=False)
 
 
 def read_json(path: str | os.PathLike, problem: str = "not valid JSON"):

@@ -303,49 +303,116 @@ class IdentityFit:
     timings: dict = field(default_factory=dict)
 
 
-def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray, valid: np.ndarray,
-                 image_size: tuple, *, options: FitOptions = FitOptions(), confidence: np.ndarray | None = None,
-                 detector: str | None = None) -> IdentityFit:
-    """The identity and focal length of a landmark track, from keyframes over all of it (steps 1-3).
+def _camera_start(image_size: tuple, options: FitOptions) -> tuple:
+    """The focal length the poses start from and the principal point (the image centre)."""
+    w, h = int(image_size[0]), int(image_size[1])
+    return options.focal or 1.2 * max(w, h), np.array([(w - 1) / 2.0, (h - 1) / 2.0])
 
-    Parameters as :func:`fit_landmarks`.
+
+def initial_rotations(model: FaceModel, landmarks: np.ndarray, valid: np.ndarray, image_size: tuple, *,
+                      options: FitOptions = FitOptions()) -> np.ndarray:
+    """Step 1: each valid frame's head rotation, the mean face's by PnP at the starting focal length.
+
+    Frames are independent here, so a long video's chunks compute theirs apart (:mod:`workbench.batch`).
+
+    Parameters
+    ----------
+    landmarks : (T, 68, 2) float
+    valid : (T,) bool
+    image_size : (2,) int
+
+    Returns
+    -------
+    (T, 3, 3) float
+        NaN where invalid.
+    """
+    f, c = _camera_start(image_size, options)
+    R = np.full((len(valid), 3, 3), np.nan)
+    for i in np.flatnonzero(valid):
+        R[i] = _pnp_state(model, landmarks[i], f, c, 0).R
+    return R
+
+
+def select_keyframes(rotations: np.ndarray, valid: np.ndarray, confidence: np.ndarray | None = None, *,
+                     options: FitOptions = FitOptions()) -> np.ndarray:
+    """Step 2: the keyframes, covering the poses of the trusted frames (:func:`choose_keyframes`).
+
+    Parameters
+    ----------
+    rotations : (T, 3, 3) float
+        :func:`initial_rotations`.
+    valid : (T,) bool
+    confidence : (T,) float, optional
+
+    Returns
+    -------
+    (n,) int
     """
     valid = np.asarray(valid, bool)
-    w, h = int(image_size[0]), int(image_size[1])
-    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
-    E = basis.size
-    W = options.weights
-    offsets = resolve_offsets(options.landmark_offsets, detector)
-    lmodel = LandmarkModel(model, basis, offsets)
     vidx = np.flatnonzero(valid)
     if vidx.size == 0:
         raise ValueError("no valid frame to fit")
-    t0 = time.perf_counter()
-    # 1-2. initial poses and keyframes
-    f_init = options.focal or 1.2 * max(w, h)
-    init = {int(i): _pnp_state(model, landmarks[i], f_init, c, E) for i in vidx}
     conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
     # The identity is learnt from trusted frames only: a drifted shape would teach it a wrong face.
     kidx = vidx[conf[vidx] >= LOW_CONFIDENCE]
     if kidx.size < min(options.n_keyframes, vidx.size):
         kidx = vidx
-    keys = choose_keyframes(np.array([init[int(i)].R for i in kidx]), kidx, options.n_keyframes)
-    timings = {"init": time.perf_counter() - t0}
-    # 3. focal and identity from the keyframes
+    return choose_keyframes(rotations[kidx], kidx, options.n_keyframes)
+
+
+def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.ndarray, keyframes: np.ndarray,
+                  image_size: tuple, confidence: np.ndarray, *, options: FitOptions = FitOptions(),
+                  detector: str | None = None) -> IdentityFit:
+    """Step 3: the identity and focal length from the keyframes' landmarks.
+
+    Parameters
+    ----------
+    key_landmarks : (n, 68, 2) float
+        The landmarks of ``keyframes``.
+    keyframes : (n,) int
+    image_size : (2,) int
+    confidence : (T,) float
+        Every frame's (0 where invalid): the IdentityFit keeps it.
+    """
+    W = options.weights
+    f_init, c = _camera_start(image_size, options)
+    offsets = resolve_offsets(options.landmark_offsets, detector)
+    lmodel = LandmarkModel(model, basis, offsets)
     t1 = time.perf_counter()
-    key_lms = [landmarks[i] for i in keys]
-    states = [_pnp_state(model, landmarks[i], f_init, c, E) for i in keys]
+    key_lms = list(key_landmarks)
+    states = [_pnp_state(model, lm, f_init, c, basis.size) for lm in key_lms]
     if options.focal is None:
         # Identity and log focal length jointly, with a weak prior towards a typical field of view.
         _, u, cost, focal = levenberg_marquardt(
             lmodel, key_lms, states, np.zeros(W.n_identity), f_init, c, W, fit_identity=True, fit_focal=True,
-            focal_prior=W.focal_prior_factor * max(w, h), iterations=options.identity_iterations)
+            focal_prior=W.focal_prior_factor * max(int(image_size[0]), int(image_size[1])),
+            iterations=options.identity_iterations)
     else:
         _, u, cost, focal = levenberg_marquardt(
             lmodel, key_lms, states, np.zeros(W.n_identity), float(options.focal), c, W, fit_identity=True,
             iterations=options.identity_iterations)
-    timings["identity"] = time.perf_counter() - t1
-    return IdentityFit(u, float(focal), c, np.array([w, h]), np.asarray(keys), float(cost), offsets, conf, timings)
+    return IdentityFit(u, float(focal), c, np.array([int(image_size[0]), int(image_size[1])]),
+                       np.asarray(keyframes), float(cost), offsets, np.asarray(confidence, np.float64),
+                       {"identity": time.perf_counter() - t1})
+
+
+def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray, valid: np.ndarray,
+                 image_size: tuple, *, options: FitOptions = FitOptions(), confidence: np.ndarray | None = None,
+                 detector: str | None = None) -> IdentityFit:
+    """The identity and focal length of a landmark track, from keyframes over all of it (steps 1-3:
+    :func:`initial_rotations`, :func:`select_keyframes`, :func:`fit_keyframes`).
+
+    Parameters as :func:`fit_landmarks`.
+    """
+    valid = np.asarray(valid, bool)
+    t0 = time.perf_counter()
+    R = initial_rotations(model, landmarks, valid, image_size, options=options)
+    keys = select_keyframes(R, valid, confidence, options=options)
+    init = time.perf_counter() - t0
+    conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
+    ident = fit_keyframes(model, basis, landmarks[keys], keys, image_size, conf, options=options, detector=detector)
+    ident.timings = {"init": init, **ident.timings}
+    return ident
 
 
 def fit_frames(model: FaceModel, basis: ExpressionBasis, ident: IdentityFit, landmarks: np.ndarray,

@@ -35,16 +35,15 @@ def as_detector(detector: LandmarkDetector | str | None) -> LandmarkDetector:
     return default_detector(detector) if detector is None or isinstance(detector, str) else detector
 
 
-def track_meta(src, start: int, stop: int, track: LandmarkTrack, *, detector: str, face) -> dict:
+def track_meta(src, start: int, stop: int, stats: dict, *, detector: str, face) -> dict:
     """What a Performance's meta records of the video and of its landmark track (docs/formats.md): for a
-    fit of frames ``start <= f < stop`` of ``src``, by :func:`fit_file` or in chunks (``workbench batch``)."""
+    fit of frames ``start <= f < stop`` of ``src`` whose track has :meth:`LandmarkTrack.stats` ``stats``, by
+    :func:`fit_file` or in chunks (``workbench batch``)."""
     from workbench.video.io import footage_fingerprint
 
     return dict(video=str(Path(src.path).resolve()), fps=src.fps, frame_count=src.frame_count, first_frame=start,
-                footage=footage_fingerprint(src, start, stop),
-                reasons={str(k): v for k, v in track.reasons.items()}, detector=detector,
-                detections=track.n_detections, reanchors=track.n_reanchors, is_image=src.is_image,
-                faces_found=track.faces_found, face=track.face_rank, face_choice=str(face))
+                footage=footage_fingerprint(src, start, stop), **stats, detector=detector,
+                is_image=src.is_image, face_choice=str(face))
 
 
 def fit_file(
@@ -119,7 +118,7 @@ def fit_file(
         track, stop = track.head(bad[0]), start + bad[0]
     if not track.valid.any():
         raise InputFileError(path, f"no face found in any of its {stop - start} frames")
-    meta = dict(track_meta(src, start, stop, track, detector=track.detector_name or offsets_of, face=face),
+    meta = dict(track_meta(src, start, stop, track.stats(), detector=track.detector_name or offsets_of, face=face),
                 cut_short=cut_short)
     if landmarks is not None:
         meta.update(landmarks_file=str(Path(landmarks).resolve()), correspondences_of=offsets_of)

@@ -18,7 +18,7 @@ import numpy as np
 from workbench import __version__
 from workbench.core.camera import project, transform
 from workbench.core.errors import FormatVersionError
-from workbench.core.io import atomic_path, read_versioned_npz
+from workbench.core.io import atomic_path, npz_headers, read_versioned_npz
 
 FORMAT = "workbench.performance"
 #: Version 2 adds ``confidence``; version 1 files are still read (every valid frame then counts as trusted).
@@ -32,6 +32,17 @@ ARRAYS = ("landmarks", "fitted_landmarks", "valid", "identity", "expression", "r
           "triangles", "landmark_vertices")
 #: Arrays added in later versions (absent from older files).
 OPTIONAL = ("confidence",)
+
+
+def _trusted(valid: np.ndarray, confidence: np.ndarray, threshold: float) -> np.ndarray:
+    return valid & (confidence >= threshold)
+
+
+def _rows_meta(meta: dict, a: int, b: int) -> dict:
+    """``meta`` of rows ``a <= t < b``: the reasons of their invalid frames, numbered from ``a``."""
+    meta = dict(meta)
+    meta["reasons"] = {str(int(k) - a): v for k, v in meta.get("reasons", {}).items() if a <= int(k) < b}
+    return meta
 
 
 @dataclass(eq=False)
@@ -133,7 +144,7 @@ class Performance:
 
         Render and stream edit only these; the others pass through unedited.
         """
-        return self.valid & (self.confidence >= self.confidence_threshold)
+        return _trusted(self.valid, self.confidence, self.confidence_threshold)
 
     def untrusted_reason(self, t: int) -> str:
         """Why frame ``t`` is not edited ("" when it is trusted)."""
@@ -212,9 +223,7 @@ class Performance:
         a worker's memory then does not grow with the video's length.
         """
         a, b = max(0, int(a)), min(self.n_frames, int(b))
-        meta = dict(self.meta)
-        meta["reasons"] = {str(int(k) - a): v for k, v in self.meta.get("reasons", {}).items() if a <= int(k) < b}
-        return dataclasses.replace(self, meta=meta, first_frame=self.first_frame + a,
+        return dataclasses.replace(self, meta=_rows_meta(self.meta, a, b), first_frame=self.first_frame + a,
                                    **{f: getattr(self, f)[a:b] for f in self.PER_FRAME})
 
     def smoothed(self, sigma: float) -> Performance:
@@ -259,34 +268,126 @@ class Performance:
                 np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
 
 
-def _check_arrays(path: Path, data: dict) -> None:
-    """Refuse a Performance whose arrays do not fit together (before any reaches a solver or native code)."""
+def _check_arrays(path: Path, data: dict, shapes: dict) -> None:
+    """Refuse a Performance whose arrays do not fit together (before any reaches a solver or native code).
+
+    ``data`` holds the arrays of the whole video (identity, meshes, camera); ``shapes`` the shapes of the
+    per-frame ones, read from their headers (:func:`~workbench.core.io.npz_headers`).
+    """
     from workbench.core.errors import InputFileError
 
-    T = len(data["valid"])
+    T = shapes["valid"][0] if len(shapes.get("valid", ())) == 1 else -1
     N = len(data["identity_vertices"])
-    E = data["expression"].shape[1] if data["expression"].ndim == 2 else -1
+    E = shapes["expression"][1] if len(shapes["expression"]) == 2 else -1
     want = {"landmarks": (T, 68, 2), "fitted_landmarks": (T, 68, 2), "valid": (T,), "expression": (T, E),
             "rotation": (T, 3, 3), "translation": (T, 3), "principal_point": (2,), "image_size": (2,),
             "residual": (T, 68, 2), "identity_vertices": (N, 3), "expression_basis": (E, N, 3),
             "landmark_vertices": (T, 68), "confidence": (T,)}
+    have = dict(shapes, **{k: v.shape for k, v in data.items()})
     for name, shape in want.items():
-        if name in data and data[name].shape != shape:
-            raise InputFileError(path, f"{name} is {data[name].shape}, but {shape} is needed with its {T} frames, "
+        if name in have and tuple(have[name]) != shape:
+            raise InputFileError(path, f"{name} is {tuple(have[name])}, but {shape} is needed with its {T} frames, "
                                        f"{N} vertices and {E} expression shapes")
     F = data["triangles"]
     if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer) or (F.size and (F.min() < 0 or F.max() >= N)):
         raise InputFileError(path, f"triangles {F.shape} must be (F, 3) indices of its {N} vertices")
-    lv = data["landmark_vertices"]
-    if lv.size and (lv.min() < -1 or lv.max() >= N):
-        raise InputFileError(path, f"landmark_vertices has indices outside -1..{N - 1}")
-    valid = data["valid"].astype(bool)
-    for name in ("identity_vertices", "expression_basis", "rotation", "translation"):
-        a = data[name][valid] if name in ("rotation", "translation") else data[name]
-        if not np.all(np.isfinite(a)):
+    for name in ("identity_vertices", "expression_basis"):
+        if not np.all(np.isfinite(data[name])):
             raise InputFileError(path, f"{name} contains NaN or infinite values")
     if int(np.prod(data["image_size"])) <= 0 or not np.isfinite(float(data["focal"])) or float(data["focal"]) <= 0:
         raise InputFileError(path, "image_size and focal must be positive")
+
+
+def _check_rows(path: Path, rows: dict, n_vertices: int) -> None:
+    """Refuse per-frame rows with vertex indices out of range, or a valid frame's pose not finite."""
+    from workbench.core.errors import InputFileError
+
+    lv = rows["landmark_vertices"]
+    if lv.size and (lv.min() < -1 or lv.max() >= n_vertices):
+        raise InputFileError(path, f"landmark_vertices has indices outside -1..{n_vertices - 1}")
+    valid = rows["valid"].astype(bool)
+    for name in ("rotation", "translation"):
+        if not np.all(np.isfinite(rows[name][valid])):
+            raise InputFileError(path, f"{name} contains NaN or infinite values")
+
+
+class PerformanceFile:
+    """A Performance file, read by rows.
+
+    The per-frame arrays (:attr:`Performance.PER_FRAME`) stay on disk until :meth:`rows` reads some, so
+    a worker of a long video's batch holds its chunk and not the hour (docs/batch.md, "Memory"). Every
+    check of :func:`load_performance` applies: to the shapes when the file is opened, to the values of
+    the rows as they are read.
+
+    Parameters
+    ----------
+    path : path-like
+    model_checksum : str, optional
+        Refuse a file fitted with another model.
+
+    Attributes
+    ----------
+    path : Path
+    meta : dict
+    n_frames, first_frame : int
+    image_size : (2,) int
+    """
+
+    def __init__(self, path: str | os.PathLike, *, model_checksum: str | None = None):
+        from workbench.core.errors import InputFileError
+
+        path = Path(path)
+        data, meta = read_versioned_npz(path, FORMAT, READ_VERSIONS, "Performance", ARRAYS, "; refit the video",
+                                        skip=Performance.PER_FRAME)
+        try:
+            heads = npz_headers(path)  # read_versioned_npz has opened it as an .npz already
+        except (OSError, ValueError, EOFError) as exc:
+            raise InputFileError(path, f"not a workbench Performance file (.npz): {exc}") from None
+        self._per_frame = tuple(k for k in Performance.PER_FRAME if k in heads)
+        shapes = {k: heads[k][0] for k in self._per_frame}
+        fixed = {k: v for k, v in data.items() if k in ARRAYS + OPTIONAL}
+        _check_arrays(path, fixed, shapes)
+        if model_checksum is not None and meta.get("model_checksum") != model_checksum:
+            raise FormatVersionError(path, f"fitted with model {meta.get('model')} checksum "
+                                           f"{meta.get('model_checksum')}, but the loaded model has checksum "
+                                           f"{model_checksum}; refit or point WORKBENCH_MODEL_DIR at that model")
+        fixed["focal"] = float(fixed["focal"])
+        self.path, self.meta, self._fixed = path, meta, fixed
+        self.n_frames = int(shapes["valid"][0])
+        self.first_frame = int(meta.get("first_frame", 0))
+        self.image_size = fixed["image_size"]
+
+    def rows(self, a: int, b: int) -> Performance:
+        """Rows ``a <= t < b`` as a Performance, as ``load_performance(path).rows(a, b)`` (read alone)."""
+        from workbench.core.errors import InputFileError
+        from workbench.core.io import npz_rows
+
+        a, b = max(0, int(a)), min(self.n_frames, int(b))
+        try:
+            data = npz_rows(self.path, self._per_frame, a, max(a, b))
+        except (OSError, ValueError, EOFError) as exc:
+            raise InputFileError(self.path, f"rows {a}-{b - 1} cannot be read: {exc}") from None
+        _check_rows(self.path, data, len(self._fixed["identity_vertices"]))
+        perf = Performance(meta=self.meta, **self._fixed, **data)
+        return dataclasses.replace(perf, meta=_rows_meta(perf.meta, a, b), first_frame=perf.first_frame + a)
+
+    def read(self) -> Performance:
+        """The whole Performance."""
+        return self.rows(0, self.n_frames)
+
+    def column(self, name: str) -> np.ndarray:
+        """One per-frame array of every frame (``valid``, ``confidence``, ``rotation`` ...), read alone."""
+        from workbench.core.io import npz_rows
+
+        return npz_rows(self.path, [name], 0, self.n_frames)[name]
+
+    @property
+    def trusted(self) -> np.ndarray:
+        """(T,) bool, as :attr:`Performance.trusted`, from two columns."""
+        conf = self.column("confidence") if "confidence" in self._per_frame else None
+        valid = self.column("valid").astype(bool)
+        return _trusted(valid, valid.astype(np.float64) if conf is None else conf,
+                        float(self.meta.get("confidence_threshold", LOW_CONFIDENCE)))
 
 
 def load_performance(path: str | os.PathLike, *, model_checksum: str | None = None) -> Performance:
@@ -299,16 +400,24 @@ def load_performance(path: str | os.PathLike, *, model_checksum: str | None = No
     FormatVersionError
         Another format version, or fitted with another model.
     """
-    path = Path(path)
-    data, meta = read_versioned_npz(path, FORMAT, READ_VERSIONS, "Performance", ARRAYS, "; refit the video")
-    data = {k: v for k, v in data.items() if k in ARRAYS + OPTIONAL}
-    _check_arrays(path, data)
-    if model_checksum is not None and meta.get("model_checksum") != model_checksum:
-        raise FormatVersionError(path, f"fitted with model {meta.get('model')} checksum "
-                                       f"{meta.get('model_checksum')}, but the loaded model has checksum "
-                                       f"{model_checksum}; refit or point WORKBENCH_MODEL_DIR at that model")
-    data["focal"] = float(data["focal"])
-    return Performance(meta=meta, **data)
+    return PerformanceFile(path, model_checksum=model_checksum).read()
+
+
+def join_performances(parts: list, output: str | os.PathLike, meta: dict) -> None:
+    """Write the Performance of consecutive row files ``parts`` (each a Performance file of the next rows of
+    one fit) to ``output`` atomically, in memory of a few megabytes however long the fit.
+
+    The arrays of the whole video (identity, meshes, camera) and the meta are the first part's, with the
+    entries of ``meta`` put over it (the whole video's ``reasons``, its ``footage``...); the per-frame
+    arrays are copied part by part (:func:`~workbench.core.io.write_npz_joined`).
+    """
+    from workbench.core.io import write_npz_joined
+
+    first = PerformanceFile(parts[0])
+    meta = {**first.meta, **meta, "format": FORMAT, "version": FORMAT_VERSION, "software": __version__}
+    with atomic_path(output, suffix=".npz") as tmp:
+        write_npz_joined(tmp, [str(p) for p in parts], first._per_frame,
+                         dict(first._fixed, meta=np.array(json.dumps(meta))))
 
 
 def check_match(src, perf: Performance, *, force: bool = False) -> int:

@@ -442,15 +442,20 @@ class LandmarkTrack:
         cut = {f: (None if getattr(self, f) is None else getattr(self, f)[a:b]) for f in self._ARRAYS}
         return dataclasses.replace(self, reasons={k - a: v for k, v in self.reasons.items() if a <= k < b}, **cut)
 
-    @classmethod
-    def concatenate(cls, tracks: list) -> "LandmarkTrack":
-        """One track of consecutive chunks' tracks (counts added; the first chunk's face choice)."""
-        offsets = np.cumsum([0] + [len(t.valid) for t in tracks])
-        arrays = {f: (None if any(getattr(t, f) is None for t in tracks)
-                      else np.concatenate([getattr(t, f) for t in tracks])) for f in cls._ARRAYS}
-        reasons = {int(k + o): v for t, o in zip(tracks, offsets) for k, v in t.reasons.items()}
-        return dataclasses.replace(tracks[0], reasons=reasons, n_detections=sum(t.n_detections for t in tracks),
-                                   seconds=sum(t.seconds for t in tracks), **arrays)
+    def stats(self) -> dict:
+        """What a Performance's meta records of the track (:func:`~workbench.fitting.fit_video.track_meta`):
+        ``reasons`` (by frame, as strings), ``detections``, ``reanchors``, ``faces_found``, ``face``."""
+        return {"reasons": {str(k): v for k, v in self.reasons.items()}, "detections": int(self.n_detections),
+                "reanchors": self.n_reanchors, "faces_found": self.faces_found, "face": self.face_rank}
+
+    @staticmethod
+    def join_stats(stats: list, lengths: list) -> dict:
+        """The :meth:`stats` of consecutive chunks' tracks (of ``lengths`` frames) as one track's: counts
+        added, reasons renumbered, the first chunk's face choice."""
+        offsets = np.cumsum([0] + list(lengths))
+        return dict(stats[0], reasons={str(int(k) + int(o)): v for st, o in zip(stats, offsets)
+                                       for k, v in st["reasons"].items()},
+                    detections=sum(st["detections"] for st in stats), reanchors=sum(st["reanchors"] for st in stats))
 
 
 def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None,
