@@ -188,9 +188,10 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     ident = client.submit(_identity, at, keys, size, conf, name, basis, pure=False)
     paths = [str(output.parent / f".{output.stem}.part{i:04d}.npz") for i in range(len(ranges))]
     try:
-        parts = client.gather([client.submit(_fit_part, ident, tr, k, p, a, name, basis, pure=False)
-                               for tr, k, p, (a, _) in zip(tracks, skips, paths, ranges)])
-        del tracks, at, ident  # the tracks and the identity leave the workers' memory
+        parts = [client.submit(_fit_part, ident, tr, k, p, a, name, basis, pure=False)
+                 for tr, k, p, (a, _) in zip(tracks, skips, paths, ranges)]
+        del tracks, at, ident  # each track leaves its worker's memory once its rows are fitted
+        parts = client.gather(parts)
         stats = LandmarkTrack.join_stats([s["stats"] for s in summaries], [len(s["valid"]) for s in summaries])
         join_performances(parts, output, dict(track_meta(src, start, stop, stats, detector=name, face=face),
                                               chunks=[list(r) for r in ranges], chunk_warm_frames=warm))
@@ -212,14 +213,19 @@ def _isomap_part(video: str, perf_path: str, texcoords: np.ndarray, size: int, s
     return accumulate_isomap(open_frames(video), perf.smoothed(sigma), texcoords, size, rows, frames=(a1, b1))
 
 
-def _isomap(parts: list) -> np.ndarray:
-    """(On a worker) the parts added up: the mean isomap, as :func:`~workbench.render.video_render.mean_isomap`
-    makes it in one pass."""
+def _merge(a, b):
+    """(On a worker) two parts of a mean isomap added up, into a new one (Dask's inputs stay as they were,
+    should the task run again)."""
+    from workbench.render.compose import MeanIsomap
+
+    return MeanIsomap(a.size).merge(a).merge(b)
+
+
+def _finish(acc) -> np.ndarray:
+    """(On a worker) the mean isomap of the parts added up, as
+    :func:`~workbench.render.video_render.mean_isomap` makes it in one pass."""
     from workbench.render.video_render import finish_isomap
 
-    acc = parts[0]
-    for part in parts[1:]:
-        acc.merge(part)
     return finish_isomap(acc)[0]
 
 
@@ -304,7 +310,12 @@ def render_chunked(client, video: str | os.PathLike, perf: str | os.PathLike, ed
     texcoords, size = load_model().texcoords, settings.size_for(src.height)
     parts = [client.submit(_isomap_part, video, perf_path, texcoords, size, sigma,
                            {t for t in picked if a <= t < b}, a, b, pure=False) for a, b in ranges]
-    iso = client.submit(_isomap, parts, pure=False)
+    # Added up in pairs, a tree: a merge holds two parts (8 MB each at 720p), never one per chunk, and a
+    # part is freed once merged (no reference to it is kept here).
+    while len(parts) > 1:
+        parts = [client.submit(_merge, *parts[i:i + 2], pure=False) if i + 1 < len(parts) else parts[i]
+                 for i in range(0, len(parts), 2)]
+    iso = client.submit(_finish, parts.pop(), pure=False)
     try:
         futures = [client.submit(render_chunk, video, perf_path, edit_f, str(seg), a, b, iso, warm=warm, mode=mode,
                                  background=background, pure=False) for seg, (a, b) in zip(segments, ranges)]
