@@ -310,12 +310,13 @@ def render_chunked(client, video: str | os.PathLike, perf: str | os.PathLike, ed
     texcoords, size = load_model().texcoords, settings.size_for(src.height)
     parts = [client.submit(_isomap_part, video, perf_path, texcoords, size, sigma,
                            {t for t in picked if a <= t < b}, a, b, pure=False) for a, b in ranges]
-    # Added up in pairs, a tree: a merge holds two parts (8 MB each at 720p), never one per chunk, and a
-    # part is freed once merged (no reference to it is kept here).
+    # Added up in pairs, a tree: a merge holds two parts (8 MB each at 720p) and runs before any further
+    # part (a higher priority; Dask otherwise runs every part first, holding one per chunk), and a part is
+    # freed once merged (no reference to it is kept here).
     while len(parts) > 1:
-        parts = [client.submit(_merge, *parts[i:i + 2], pure=False) if i + 1 < len(parts) else parts[i]
-                 for i in range(0, len(parts), 2)]
-    iso = client.submit(_finish, parts.pop(), pure=False)
+        parts = [client.submit(_merge, *parts[i:i + 2], priority=1, pure=False) if i + 1 < len(parts)
+                 else parts[i] for i in range(0, len(parts), 2)]
+    iso = client.submit(_finish, parts.pop(), priority=1, pure=False)
     try:
         futures = [client.submit(render_chunk, video, perf_path, edit_f, str(seg), a, b, iso, warm=warm, mode=mode,
                                  background=background, pure=False) for seg, (a, b) in zip(segments, ranges)]

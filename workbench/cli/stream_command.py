@@ -10,9 +10,10 @@ def cmd_stream(args) -> int:
     from workbench.stream.runner import stream_edit
 
     settings = StreamSettings(background=args.background, basis=args.basis, detector=args.detector, focal=args.focal,
-                              queue_size=args.queue, report_every=args.report_every)
+                              queue_size=args.queue, report_every=args.report_every, preset=args.preset,
+                              crf=args.crf, tune=None if args.tune == "none" else args.tune)
     summary = stream_edit(args.edit, args.input, args.output, settings=settings, realtime=args.realtime,
-                          preview=args.preview, max_frames=args.max_frames, preset=args.preset)
+                          preview=args.preview, max_frames=args.max_frames)
     if args.output:
         print(f"wrote {args.output}: {summary.frames_out} frames")
     return 0
@@ -20,7 +21,8 @@ def cmd_stream(args) -> int:
 
 def add_stream_command(sub) -> None:
     """Register ``stream`` on the ``workbench`` sub-parser ``sub``."""
-    from workbench.video.encode import PRESETS
+    from workbench.stream.editor import StreamSettings
+    from workbench.video.encode import PRESETS, TUNES
 
     s = sub.add_parser("stream", help="apply an identity edit to a video or camera stream as frames arrive "
                                       "(tracking, fit, render per frame)")
@@ -38,7 +40,13 @@ def add_stream_command(sub) -> None:
                    help="expression basis (the one the edit's video was fitted with)")
     s.add_argument("--max-frames", type=int, help="stop after this many input frames")
     detector_option(s)
-    s.add_argument("--preset", default="veryfast", choices=PRESETS,
-                   help="libx264 preset of the output (default veryfast; ultrafast leaves more CPU to the edit)")
+    d = StreamSettings()
+    s.add_argument("--preset", default=d.preset, choices=PRESETS,
+                   help=f"libx264 preset of the output (default {d.preset}: a third of veryfast's CPU, files about "
+                        f"twice as large; docs/stream.md)")
+    s.add_argument("--crf", type=int, default=d.crf, choices=range(52), metavar="0-51",
+                   help=f"libx264 constant rate factor of the output, lower is better and larger (default {d.crf})")
+    s.add_argument("--tune", default=d.tune or "none", choices=[t or "none" for t in TUNES],
+                   help=f"libx264 tuning of the output (default {d.tune}: each frame written as it comes)")
     s.add_argument("--report-every", type=float, default=1.0, help="seconds between progress lines (0: none)")
     s.set_defaults(func=cmd_stream, io=(("edit", "input"), ("output",)))

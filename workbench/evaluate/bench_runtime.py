@@ -204,7 +204,7 @@ def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: st
     ed = StreamEditor(model, v["edit"], (src.width, src.height),
                       StreamSettings(background=background, focal=focal, report_every=0))
     out = out_dir / f"{clip.stem}_stream_{background}.mp4"
-    with VideoEncoder(out, src.fps, (src.width, src.height)) as enc:
+    with VideoEncoder(out, src.fps, (src.width, src.height), **ed.settings.encoder_options()) as enc:
         s = run_stream(src, ed, enc, report=None)
     wall = max(s.seconds, 1e-9)
     return {"fps": s.fps, "decode_ms": s.ms.get("decode"), "encode_ms": s.ms.get("encode"),

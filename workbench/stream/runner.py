@@ -382,7 +382,7 @@ def run_stream(source: FrameStream, editor: StreamEditor, sink=None, *, settings
 
 def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings = StreamSettings(),
                 realtime: bool = False, preview: bool = False, max_frames: int | None = None, model=None,
-                report=print, preset: str = "veryfast") -> StreamSummary:
+                report=print) -> StreamSummary:
     """``workbench stream``: load the edit, open the input and the output, run the stream.
 
     Parameters
@@ -400,9 +400,8 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
         Show the edited frames in a window (needs an OpenCV build with GUI support).
     max_frames : int, optional
         Stop after this many input frames.
-    preset : str
-        libx264 preset of the output (:class:`workbench.video.encode.VideoEncoder`); "ultrafast"
-        leaves more of the CPU to the pipeline.
+
+    The output's encoding is ``settings``' (:meth:`StreamSettings.encoder_options`).
     """
     from workbench.model.sfm import load_model
     from workbench.stream.sources import open_stream
@@ -421,7 +420,7 @@ def stream_edit(edit_path, input_spec, output=None, *, settings: StreamSettings 
     enc = None
     if output is not None:
         try:
-            enc = VideoEncoder(output, source.fps, (source.width, source.height), preset=preset,
+            enc = VideoEncoder(output, source.fps, (source.width, source.height), **settings.encoder_options(),
                                expected_frames=getattr(source, "expected_frames", None))
         except BaseException:
             source.close()

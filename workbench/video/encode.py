@@ -6,7 +6,8 @@ and as :func:`workbench.video.io.open_frames` reads them back.
 Formats, picked from the output path:
 
 ``.mp4`` / ``.mkv``, lossy (default)
-    H.264 (libx264), ``yuv420p``, ``-crf 18 -preset veryfast``; ``.mp4`` gets
+    H.264 (libx264), ``yuv420p`` (converted here, BT.601 TV range, tagged so),
+    ``-crf 18 -preset veryfast`` by default; ``.mp4`` gets
     ``+faststart`` (index first, so it plays while downloading). 4:2:0 needs an
     even width and height: an odd size is padded by replicating the last
     column / row, so the video is ``(w + w % 2) x (h + h % 2)``
@@ -176,6 +177,9 @@ def _discard(ctx) -> None:
 #: a PNG sequence of natural frames is about half of raw RGB. A margin of about 1.5x is included.
 BYTES_PER_PIXEL = {"h264": 0.02, "lossless": 0.75, "png": 1.5}
 
+#: libx264's tunings (None: none).
+TUNES = (None, "zerolatency", "film", "animation", "grain", "stillimage", "fastdecode")
+
 #: libx264's presets, fastest first.
 PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
 
@@ -243,7 +247,11 @@ class VideoEncoder:
         libx264 constant rate factor for lossy output, 0 (best) to 51.
     preset : str, optional
         libx264's speed/size trade-off (:data:`PRESETS`), default "veryfast". "ultrafast" costs
-        about half the CPU (larger files): for live output on few cores (``workbench stream``).
+        about a third of its CPU, for files two to four times larger: for live output on few cores
+        (``workbench stream``; measured in docs/stream.md, "The encoder").
+    tune : {None, "zerolatency", "film", ...}, optional
+        libx264's ``-tune`` (:data:`TUNES`): "zerolatency" encodes each frame as it comes (no
+        lookahead, sliced threads), for live output.
     expected_frames : int, optional
         How many frames will be written. The output's size is then estimated
         (:data:`BYTES_PER_PIXEL`) and checked against the free space before
@@ -280,7 +288,7 @@ class VideoEncoder:
 
     def __init__(self, path: str | os.PathLike, fps: float | Fraction, size: tuple[int, int], *,
                  lossless: bool = False, audio_from: str | os.PathLike | None = None, crf: int = 18,
-                 preset: str = "veryfast", expected_frames: int | None = None):
+                 preset: str = "veryfast", tune: str | None = None, expected_frames: int | None = None):
         self.path = Path(path)
         self.size = (int(size[0]), int(size[1]))
         if min(self.size) <= 0:
@@ -289,7 +297,9 @@ class VideoEncoder:
             raise ValueError(f"crf must be in 0..51, got {crf!r}")
         if preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
-        self.preset = preset
+        if tune not in TUNES:
+            raise ValueError(f"tune must be one of {', '.join(str(t) for t in TUNES)}, got {tune!r}")
+        self.preset, self.tune = preset, tune
         self.fps = fps_fraction(fps)
         self.lossless = bool(lossless)
         self.crf = int(crf)
@@ -361,12 +371,13 @@ class VideoEncoder:
         else:
             # BT.601 is what swscale converts with by default (and what OpenCV decodes with): tag it so.
             codec = ["-c:v", "libx264", "-crf", str(self.crf), "-preset", self.preset, "-pix_fmt", "yuv420p",
-                     "-colorspace", "smpte170m", "-color_range", "tv"]
+                     "-colorspace", "smpte170m", "-color_range", "tv", *(["-tune", self.tune] if self.tune else [])]
         # With audio, the remux in close() writes the final file and moves the index to the front.
         faststart = ["-movflags", "+faststart"] if self.container == "mp4" and self._audio_codec is None else []
         # -r as a rational (30000/1001, not 29.97): the container's frame rate and timestamps stay exact.
         cmd = [ffmpeg_exe(), "-hide_banner", "-nostats", "-loglevel", "error", "-y",
-               "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{w}x{h}", "-r", str(self.fps), "-i", "pipe:0",
+               "-f", "rawvideo", "-pix_fmt", "bgr24" if self.lossless else "yuv420p", "-s", f"{w}x{h}",
+               "-r", str(self.fps), "-i", "pipe:0",
                "-an", *codec, *faststart, "-f", self.container, str(self._tmp)]
         # subprocess rather than imageio_ffmpeg.write_frames: that one lets ffmpeg's stderr go to the
         # terminal (no stderr lines for our error message), resizes (not pads) odd sizes by default and
@@ -426,6 +437,11 @@ class VideoEncoder:
                 self._pad[h:, :w] = frame[h - 1:h]
                 self._pad[:, w:] = self._pad[:, w - 1:w]
                 frame = self._pad
+            if not self.lossless:
+                # 4:2:0 here (BT.601, TV range, 2x2 means: what the file is tagged with): half the bytes
+                # through the pipe, and OpenCV's SIMD conversion costs 2 ms of a 1080p frame where
+                # ffmpeg's bgr24 -> yuv420p took 7 ms (docs/stream.md, "The encoder").
+                frame = cv2.cvtColor(frame, cv2.COLOR_BGR2YUV_I420)
             try:
                 self._proc.stdin.write(np.ascontiguousarray(frame).data)
             except (BrokenPipeError, OSError, ValueError):
