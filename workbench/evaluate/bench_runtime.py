@@ -64,6 +64,12 @@ TARGETS = {
     1080: {"model fitting": 9, "sketch matching": 1, "deformation transfer": 2, "rendering": 14, "BG opt.": 14,
            "fps": 25, "fps_bg": 16},
 }
+#: ../shared/docs/targets.md, "End to end, live": FPS file in, H.264 out, without / with the background warp,
+#: and what the landed code measured before the work (2-core AMD EPYC, 2026-12-18).
+LIVE_TARGETS = {720: (90, 60), 1080: (45, 30)}
+LIVE_BEFORE = {720: (49.2, 29.9), 1080: (28.7, 20.8)}
+#: The threads of the end-to-end CPU budget (:class:`workbench.stream.runner.StreamRunner`'s split).
+BUDGET = ("decode", "landmarks+fit", "render+bg", "encode", "encoder_process", "other")
 STEPS = ("model fitting", "sketch matching", "deformation transfer", "rendering", "BG opt.")
 PAPER = {"model fitting": PAPER_FIT_MS, "sketch matching": PAPER_SKETCH_MS,
          "deformation transfer": PAPER_TRANSFER_MS, "rendering": PAPER_RENDER_MS, "BG opt.": PAPER_BG_MS}
@@ -178,6 +184,24 @@ def decode_ms(path: Path) -> float:
     return 1000 * float(np.median(times[2:] if len(times) > 4 else times))
 
 
+def encode_ms(frames: list, out_dir: Path) -> float:
+    """CPU ms per frame of the H.264 encoder alone at the stream's shipped settings (our conversion and
+    pipe, and ffmpeg's process), frames from memory: the floor under any output."""
+    import resource
+
+    from workbench.stream.editor import StreamSettings
+    from workbench.video.encode import VideoEncoder
+
+    h, w = frames[0].shape[:2]
+    c0, r0 = time.process_time(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    with VideoEncoder(out_dir / f"encode_only_{h}p.mp4", 30.0, (w, h), **StreamSettings().encoder_options()) as enc:
+        for f in frames:
+            enc.write(f)
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    child = r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
+    return 1000 * (time.process_time() - c0 + child) / len(frames)
+
+
 def remap_ms(frame: np.ndarray, repeats: int = 20) -> float:
     """Median ms of one bilinear ``cv2.remap`` of a whole frame (a dense warp's floor)."""
     h, w = frame.shape[:2]
@@ -208,6 +232,7 @@ def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: st
         s = run_stream(src, ed, enc, report=None)
     wall = max(s.seconds, 1e-9)
     return {"fps": s.fps, "decode_ms": s.ms.get("decode"), "encode_ms": s.ms.get("encode"),
+            "cpu_ms": {k: 1000 * v / max(s.frames_out, 1) for k, v in s.cpu.items()},
             "cpu_s": s.cpu, "cores_busy": (s.cpu.get("total", 0) + s.cpu.get("encoder_process", 0)) / wall,
             "frames": s.frames_out, "dropped": s.dropped, "rss_start_mb": s.rss_mb[0][1], "rss_end_mb": s.rss_mb[-1][1]}
 
@@ -247,6 +272,7 @@ def measure(model, *, heights=HEIGHTS, videos=VIDEOS, n_frames: int = 90, repeat
             clip = _scaled_clip(v, frames, h, out_dir)
             r["decode_ms"] = [decode_ms(clip) for _ in range(repeats)]
             r["remap_ms"] = [remap_ms(frames[0]) for _ in range(repeats)]
+            r["encode_ms"] = [encode_ms(frames, out_dir)]
             r["stream"] = end_to_end(v, clip, h, model, out_dir, "none")
             r["stream_bg"] = end_to_end(v, clip, h, model, out_dir, "warp")
             r["width"] = int(frames[0].shape[1])
@@ -303,7 +329,12 @@ def _summarise(doc: dict, heights) -> None:
                     "cpu_ms_per_frame": pool(h, "cpu_ms")["median"], "cpu_ms_per_frame_bg": pool(h, "cpu_bg_ms")["median"],
                     "load_average": pool(h, "load")["median"],
                     "target": TARGETS.get(h, {}).get("fps"), "target_bg": TARGETS.get(h, {}).get("fps_bg")}
-        floors[res] = {"decode_ms": pool(h, "decode_ms")["median"], "remap_full_frame_ms": pool(h, "remap_ms")["median"]}
+        for key in ("stream", "stream_bg"):
+            fps[res][key + "_cpu_ms"] = {k: float(np.median([v["heights"][str(h)][key]["cpu_ms"].get(k, 0.0)
+                                                             for v in vids])) for k in BUDGET + ("total",)}
+        fps[res]["live_target"], fps[res]["live_before"] = LIVE_TARGETS.get(h), LIVE_BEFORE.get(h)
+        floors[res] = {"decode_ms": pool(h, "decode_ms")["median"], "remap_full_frame_ms": pool(h, "remap_ms")["median"],
+                       "encode_ms": pool(h, "encode_ms")["median"]}
         peers[res] = {"eos_fit_ms": pool(h, "eos_ms")["median"],
                       "eos_nme": _spread([v["heights"][str(h)].get("eos_nme", np.nan) for v in vids])["median"],
                       "ours_nme": _spread([v["heights"][str(h)]["ours_nme"] for v in vids])["median"],
@@ -318,7 +349,20 @@ def format_table(doc: dict) -> str:
     heights = [int(h) for h in doc["settings"]["heights"]]
     res = [f"{h}p" for h in heights]
     W = 27
-    lines = [f"{'ms per frame, ours (paper, ours/paper)':38s}" + "".join(f"{r:>{W}s}" for r in res)]
+    lines = [f"{'end to end, file in, H.264 out (FPS)':38s}" + "".join(f"{r:>{W}s}" for r in res)]
+    for key, i, label in (("stream_end_to_end", 0, "  ours"), ("stream_end_to_end_bg", 1, "  ours w/ BG")):
+        cells = []
+        for r in res:
+            f = doc["fps"][r]
+            t, b = f.get("live_target"), f.get("live_before")
+            extra = f" (>= {t[i]}, before {b[i]})" if t else ""
+            cells.append(f"{f[key]:.1f}{extra}")
+        lines.append(f"{label:38s}" + "".join(f"{c:>{W}s}" for c in cells))
+    for key, label in (("stream_cpu_ms", "  CPU ms/frame by thread"), ("stream_bg_cpu_ms", "  CPU ms/frame by thread w/ BG")):
+        lines.append(label)
+        for part in BUDGET + ("total",):
+            lines.append(f"{'    ' + part:38s}" + "".join(f"{doc['fps'][r][key][part]:>{W}.1f}" for r in res))
+    lines.append(f"{'ms per frame, ours (paper, ours/paper)':38s}" + "".join(f"{r:>{W}s}" for r in res))
     by = {(r["step"], r["resolution"]): r for r in doc["rows"]}
     for step in STEPS:
         cells = []
@@ -348,6 +392,7 @@ def format_table(doc: dict) -> str:
     lines.append("floors and peers (ms per frame)")
     for key, label, src in (("decode_ms", "  H.264 decode only", "floors"),
                             ("remap_full_frame_ms", "  cv2.remap, full frame", "floors"),
+                            ("encode_ms", "  H.264 encode only (CPU, as shipped)", "floors"),
                             ("eos_fit_ms", "  eos fit_shape_and_pose", "peers"),
                             ("mls_2d_warp_ms", "  2D MLS baseline warp", "peers"),
                             ("offline_render_ms", "  offline renderer: render", "peers"),
@@ -367,6 +412,19 @@ def format_table(doc: dict) -> str:
             t.append(f"{h}p FPS {f['ours']:.1f} (target >= {f['target']}, {ok}), w/ BG {f['ours_bg']:.1f} "
                      f"(target >= {f['target_bg']}, {okb})")
     lines.append("targets: " + "; ".join(t))
+    live = []
+    for h, (t0, t1) in LIVE_TARGETS.items():
+        if f"{h}p" in doc["fps"]:
+            f = doc["fps"][f"{h}p"]
+            for val, t, what, key in ((f["stream_end_to_end"], t0, "", "stream_cpu_ms"),
+                                      (f["stream_end_to_end_bg"], t1, " w/ BG", "stream_bg_cpu_ms")):
+                if val >= t:
+                    live.append(f"{h}p{what} {val:.1f} met")
+                else:
+                    top = max(BUDGET, key=lambda k: f[key][k])
+                    live.append(f"{h}p{what} {val:.1f} MISSED by {t - val:.1f} FPS ({100 * (t / val - 1):.0f} % more "
+                                f"needed; largest CPU share: {top}, {f[key][top]:.1f} ms)")
+    lines.append("end-to-end targets: " + "; ".join(live))
     m = doc["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average_start'][0]:.1f} at "
                  f"start, {m['load_average_end'][0]:.1f} at the end (a shared machine: other jobs inflate times)")
