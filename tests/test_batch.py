@@ -194,7 +194,7 @@ def test_a_chunked_fit_agrees_with_the_single_process_fit(client, tmp_path):
     d = np.linalg.norm(parts - ref, axis=2)
     assert np.nanmean(d) < 0.1 and np.nanmax(d) < 0.5
     # The tracker is recursive: started afresh on a chunk it follows a path of its own, at the tracker's own
-    # noise level (measured 1.47 px mean against the one-process track; d13's outer-eye-corner distance is
+    # noise level (measured 1.70 px mean against the one-process track; d13's outer-eye-corner distance is
     # about 240 px).
     dt = np.linalg.norm(chunked.fitted_landmarks - whole.fitted_landmarks, axis=2)
     assert np.nanmean(dt) < 2.5
