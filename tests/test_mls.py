@@ -195,7 +195,11 @@ def test_inverse_map_and_remap_time_300px():
 
         times[k] = median_ms(run)
         print(f"inverse_map + remap, 300x300 region, grid 8, {k} control points: {times[k]:.2f} ms")
-    assert times[84] < 3.0
+    # Against a yardstick timed in the same run (a shared machine's speed varies by 2x between runs): a
+    # Gaussian blur (sigma 2) of the whole 480x480 image. 2.5 ms against 4.3 ms (0.58x) on a 2-core AMD EPYC.
+    blur = median_ms(lambda: cv2.GaussianBlur(img, (0, 0), 2.0))
+    print(f"GaussianBlur sigma 2 of 480x480: {blur:.2f} ms")
+    assert times[84] < 1.2 * blur
 
 
 # -- background -----------------------------------------------------------------------------------
@@ -260,6 +264,7 @@ def test_anchors_split_static_and_dynamic_on_synthetic_motion(k):
         frames.append(f)
     A = BackgroundAnchors(frames[0], face, max_points=150)
     assert (A.flow_scale, A.ref_scale) == {1: (1.0, 1.0), 3: (0.5, 0.5), 5: (0.5, 0.5)}[k]
+    assert A.detect_scale == {1: 1.0, 3: 0.5, 5: 0.3}[k]  # SIFT on at most 360 lines
     ref = {i: r for i, r in zip(A.ids, A.reference)}
     assert len(A) >= 40
     for t in range(1, 12):

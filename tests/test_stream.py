@@ -115,6 +115,32 @@ def test_live_source_faster_than_pipeline_drops_and_counts(model, d18_edit):
     assert got[6].face
 
 
+def test_live_latency_counts_capture_to_output_in_frames(model, d18_edit):
+    """A camera at 10 fps into a sink that takes 50 ms a frame: latency is that half frame plus the pipeline."""
+    import time
+
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.report import final_report
+    from workbench.stream.runner import run_stream
+    from workbench.stream.sources import ArrayStream
+
+    class SlowSink:
+        def write(self, frame):
+            time.sleep(0.05)
+
+    edit, _ = d18_edit
+    src = ArrayStream(_frames(D18, 8), count=30, fps=10, live=True)
+    ed = StreamEditor(model, edit, (480, 480), StreamSettings(report_every=0))
+    s = run_stream(src, ed, SlowSink(), report=None)
+    assert s.dropped == 0 and s.frames_out == 30
+    med, p95 = s.latency_frames
+    pipeline = s.ms["pipeline"] / 100  # in frames of 100 ms
+    assert 0.5 <= med <= 0.5 + pipeline + 0.3, (med, pipeline)
+    assert med <= p95 < 1.5
+    assert s.ms["latency"] >= 50
+    assert "capture to output" in final_report(s)
+
+
 def test_memory_flat_on_looped_source(model, d18_edit, tmp_path):
     """Resident memory after N frames and after 2N frames of a looped real source, encoded to H.264."""
     from workbench.stream.editor import StreamEditor, StreamSettings

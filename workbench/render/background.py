@@ -141,6 +141,13 @@ class BackgroundAnchors:
         tracks then share the one resized frame). Halving only: ``cv2.resize``
         by exactly one half is cheap, while 0.75 at 720p cost more in resizing
         than it saved in tracking. 1.0: full resolution.
+    detect_scale : float, optional
+        Scale of the image SIFT detects new points on. OpenCV's SIFT doubles its input and builds a
+        float pyramid over it: on a full 1080p frame one detection took 1.1 s and 490 MB, at 720p
+        0.5 s and 220 MB (2-core AMD EPYC), a stall of a live stream and the peak of a render worker.
+        Default: at most 360 lines (``360 / min(h, w)`` from 720 lines, 1.0 below), where it takes
+        0.1-0.2 s and a ninth to a quarter of the memory. The points keep sub-pixel positions at full
+        resolution, which LK then tracks at ``flow_scale``.
 
     Attributes
     ----------
@@ -160,12 +167,14 @@ class BackgroundAnchors:
                  margin_px: float | None = None, min_distance: float | None = None, static_px: float = 0.5,
                  fb_max: float = 0.5, min_points: int | None = None, contrast_threshold: float = 0.02,
                  win_size: int = 21, levels: int = 3, flow_scale: float | None = None,
-                 ref_scale: float | None = None):
+                 ref_scale: float | None = None, detect_scale: float | None = None):
         first_gray = self._check(first_gray, face_mask)
         h, w = first_gray.shape
         self.shape = (h, w)
         self.flow_scale = float(flow_scale if flow_scale is not None else (0.5 if min(h, w) >= 720 else 1.0))
         self.ref_scale = float(ref_scale if ref_scale is not None else (0.5 if min(h, w) >= 720 else 1.0))
+        self.detect_scale = float(detect_scale if detect_scale is not None
+                                  else (360 / min(h, w) if min(h, w) >= 720 else 1.0))
         self.max_points = int(max_points)
         if margin_px is None:
             box = _mask_bbox(face_mask)
@@ -210,18 +219,22 @@ class BackgroundAnchors:
     # -- detection -----------------------------------------------------------------------------
 
     def _detect(self, gray: np.ndarray, face_mask: np.ndarray, existing: np.ndarray, room: int) -> np.ndarray:
+        s = self.detect_scale
+        if s != 1.0:  # margins and borders are in full-resolution pixels: scaled with the image
+            gray = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+            face_mask = cv2.resize(face_mask.astype(np.uint8), gray.shape[::-1], interpolation=cv2.INTER_NEAREST) > 0
         h, w = gray.shape
         allowed = np.ones((h, w), np.uint8)
         if face_mask.any():
             free = (~face_mask).astype(np.uint8)
             allowed = (cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-                       > self.margin_px).astype(np.uint8)
-        b = max(4, self._lk["winSize"][0] // 4)
+                       > self.margin_px * s).astype(np.uint8)
+        b = max(2, int(np.ceil(max(4, self._lk["winSize"][0] // 4) * s)))
         allowed[:b], allowed[-b:], allowed[:, :b], allowed[:, -b:] = 0, 0, 0, 0
         kps = self._sift.detect(gray, allowed * 255)
         if not kps or room <= 0:
             return np.zeros((0, 2), np.float32)
-        pts = np.array([k.pt for k in kps], np.float32)
+        pts = (np.array([k.pt for k in kps], np.float32) + 0.5) / s - 0.5  # pixel centres at integers
         resp = np.array([k.response for k in kps])
         order = np.argsort(-resp, kind="stable")
         buf = np.empty((len(existing) + room, 2), np.float32)

@@ -42,6 +42,10 @@ class StreamSummary:
         frame rate can exceed 1000 / pipeline), ``decode`` and ``encode``).
     ms_p90 : dict
         Same keys, 90th percentiles.
+    latency_frames : (float, float)
+        Median and 95th percentile of the capture-to-output latency after ``warmup``, in frames of the
+        source's frame rate: from the source delivering a frame to the sink having taken it (``ms["latency"]``
+        in milliseconds). NaN when no frame got that far.
     cpu : dict
         CPU seconds: ``decode`` (reader thread), ``landmarks+fit`` (stage-1 thread), ``render+bg``
         (the calling thread), ``encode`` (writer thread), ``encoder_process`` (ffmpeg),
@@ -63,6 +67,7 @@ class StreamSummary:
     fps: float = 0.0
     ms: dict = field(default_factory=dict)
     ms_p90: dict = field(default_factory=dict)
+    latency_frames: tuple = (float("nan"), float("nan"))
     cpu: dict = field(default_factory=dict)
     rss_mb: list = field(default_factory=list)
     peak_rss_mb: float = 0.0
@@ -125,7 +130,8 @@ def final_report(s: StreamSummary) -> str:
             f"{s.passed_through - s.low_confidence} without a face, {s.low_confidence} with low landmark confidence "
             f"(unedited); {s.fps:.1f} FPS over {s.seconds:.1f} s\n"
             f"  median ms per frame: {steps}; decode {ms.get('decode', float('nan')):.2f} and encode "
-            f"{ms.get('encode', float('nan')):.2f} in their own threads\n"
+            f"{ms.get('encode', float('nan')):.2f} in their own threads; capture to output "
+            f"{s.latency_frames[0]:.1f} frames (median), {s.latency_frames[1]:.1f} (p95)\n"
             f"  CPU: {split} (process + encoder {busy:.1f}s over {s.seconds:.1f}s wall = "
             f"{busy / max(s.seconds, 1e-9):.2f} cores)\n"
             f"  memory: RSS {s.rss_mb[0][1]:.0f} MiB at start, {s.rss_mb[-1][1]:.0f} MiB at the end, "

@@ -46,7 +46,8 @@ class StreamRunner:
         Capacity (frames) of ``q_in`` and ``q_out``.
     q_in, q_mid, q_out : queue.Queue
         Decode -> pipeline frames ``(h, w, 3) uint8``; stage 1 -> stage 2 :class:`FrameAnalysis`
-        (2 at most); pipeline -> encode frames.
+        (2 at most); pipeline -> encode frames. Each item travels as ``(t_capture, item)``, the
+        ``time.perf_counter()`` seconds at which the source delivered its frame.
     frames_in, dropped, frames_out : int
         Frames read from the source, dropped at ``q_in`` (live sources), given to the sink.
     error : BaseException or None
@@ -56,8 +57,8 @@ class StreamRunner:
     t_last : float or None
         ``time.perf_counter()`` seconds when the last frame was written.
     times : dict of str to _Reservoir
-        Milliseconds per frame after ``warmup``: the steps of :data:`STEPS`, ``pipeline``, ``decode``
-        and ``encode``.
+        Milliseconds per frame after ``warmup``: the steps of :data:`STEPS`, ``pipeline``, ``decode``,
+        ``encode`` and ``latency`` (from the source delivering a frame to the sink having taken it).
     tids : dict of str to int
         Native thread ids (``render``, ``decode``, ``fit``, ``encode``), for the progress lines' CPU split.
     cpu_end : dict of str to float
@@ -81,7 +82,7 @@ class StreamRunner:
         self.q_out: queue.Queue = queue.Queue(maxsize=self.qsize)
         self.q_mid: queue.Queue = queue.Queue(maxsize=2)
         self.summary = StreamSummary()
-        self.times = {k: _Reservoir() for k in (*STEPS, "pipeline", "decode", "encode")}
+        self.times = {k: _Reservoir() for k in (*STEPS, "pipeline", "decode", "encode", "latency")}
         self.lock = threading.Lock()
         self.frames_in = self.dropped = self.frames_out = 0
         self.error: BaseException | None = None
@@ -126,25 +127,26 @@ class StreamRunner:
                 dt = time.perf_counter() - t0 - getattr(self.source, "last_wait", 0.0)  # pacing is not decoding
                 if frame is None:
                     break
+                item = (time.perf_counter(), frame)  # delivered: a camera's frame exists from here on
                 with self.lock:
                     self.frames_in += 1
                     if self.frames_in > self.warmup:
                         self.times["decode"].add(1000 * dt)
                 if self.source.live:
-                    self._put_dropping_oldest(frame)
+                    self._put_dropping_oldest(item)
                 else:
-                    self._put_waiting(frame)
+                    self._put_waiting(item)
         except BaseException as exc:  # noqa: BLE001 - handed to the main thread
             self._fail(exc)
         finally:
             self.cpu_end["decode"] = time.thread_time()
             self.q_in.put(_END)  # never dropped: the pipeline drains the queue
 
-    def _put_dropping_oldest(self, frame: np.ndarray) -> None:
+    def _put_dropping_oldest(self, item: tuple) -> None:
         """A live source never waits: while ``q_in`` is full its oldest frame is dropped (and counted)."""
         while True:
             try:
-                self.q_in.put_nowait(frame)
+                self.q_in.put_nowait(item)
                 return
             except queue.Full:
                 try:
@@ -154,11 +156,11 @@ class StreamRunner:
                 except queue.Empty:
                     pass
 
-    def _put_waiting(self, frame: np.ndarray) -> None:
+    def _put_waiting(self, item: tuple) -> None:
         """Any other source waits until the pipeline takes the frame (or the run stops)."""
         while not self.stop.is_set():
             try:
-                self.q_in.put(frame, timeout=0.1)
+                self.q_in.put(item, timeout=0.1)
                 return
             except queue.Full:
                 continue
@@ -174,7 +176,8 @@ class StreamRunner:
                 if item is _END:
                     break
                 if self.error is None and not self.stop.is_set():
-                    self.q_mid.put(self.editor.analyse(item))
+                    t_cap, frame = item
+                    self.q_mid.put((t_cap, self.editor.analyse(frame)))
         except BaseException as exc:  # noqa: BLE001
             # Stop, but do not drain q_in here: the shutdown drains it until the reader has ended, and a
             # drain here could lose the reader's end marker to the shutdown's and wait for ever.
@@ -192,12 +195,13 @@ class StreamRunner:
             item = q_work.get()
             if item is _END or self.error is not None:
                 break
-            res = self.editor.compose(item) if self.overlap else self.editor.process(item)
+            t_cap, work = item
+            res = self.editor.compose(work) if self.overlap else self.editor.process(work)
             index += 1
             self._count_edited(index, res)
             if self.on_frame is not None:
                 self.on_frame(index - 1, res)
-            self.q_out.put(res.image)
+            self.q_out.put((t_cap, res.image))
             self._report_progress()
 
     def _count_edited(self, index: int, res: FrameResult) -> None:
@@ -238,20 +242,20 @@ class StreamRunner:
                 item = self.q_out.get()
                 if item is _END:
                     break
+                t_cap, image = item
+                t0 = time.perf_counter()
                 if self.sink is not None and self.error is None:
-                    t0 = time.perf_counter()
-                    self.sink.write(item)
-                    dt = time.perf_counter() - t0
-                else:
-                    dt = 0.0
-                self._count_written(dt)
+                    self.sink.write(image)
+                t1 = time.perf_counter()
+                self._count_written(t1 - t0, t1 - t_cap)
         except BaseException as exc:  # noqa: BLE001
             self._fail(exc, drain=self.q_out)  # unblock the pipeline
         finally:
             self.cpu_end["encode"] = time.thread_time()
 
-    def _count_written(self, dt: float) -> None:
-        """Count one frame out that took ``dt`` seconds to write; note the time of the warmup-th and the last."""
+    def _count_written(self, dt: float, latency: float) -> None:
+        """Count one frame out that took ``dt`` seconds to write, ``latency`` seconds after its capture; note
+        the time of the warmup-th and the last."""
         with self.lock:
             self.frames_out += 1
             n = self.frames_out
@@ -261,6 +265,7 @@ class StreamRunner:
                 self.t_warm, self.n_warm = now, n
             if n > self.warmup:
                 self.times["encode"].add(1000 * dt)
+                self.times["latency"].add(1000 * latency)
 
     # ------------------------------------------------------------------------------ start and end
 
@@ -326,6 +331,10 @@ class StreamRunner:
                 v = np.fromiter(r.values, float)
                 s.ms[k] = float(np.median(v))
                 s.ms_p90[k] = float(np.percentile(v, 90))
+        lat = np.fromiter(self.times["latency"].values, float)
+        if lat.size:  # in frames of the source's clock: what a viewer of a live feed sees
+            s.latency_frames = (float(np.median(lat)) * self.source.fps / 1000,
+                                float(np.percentile(lat, 95)) * self.source.fps / 1000)
         s.cpu = self._cpu_split()
         s.rss_mb.append((t_end - self.t_start, rss_mb()))
         s.peak_rss_mb = peak_rss_mb()

@@ -1,0 +1,213 @@
+"""The quality of the live stream as shipped: what a speed-up of ``workbench stream`` must not lower.
+
+``workbench bench runtime --quality`` streams a clip file in, H.264 out, with the shipped settings
+(:class:`workbench.stream.editor.StreamSettings`, its encoder included), and measures the output
+against the input it was made from:
+
+* **round trip**: no edit (the identity re-rendered as it was fitted), no background warp; the PSNR
+  (dB) and mean CIEDE2000 (colour-science) over the face (the hull of the fitted mesh in each frame):
+  what re-rendering and the encoder cost;
+* with the bench edit and the background warp:
+
+  - **flow jump**: across the outline of the rendered face, the jump of the dense optical flow (DIS,
+    output -> input) between 4 px inside and 4 px outside (px; mean and 95th percentile over every
+    ``step``-th frame): 0 for one continuous warp, large at a seam (:func:`seam_jumps`);
+  - **stability**: the frame-to-frame change of the output over the face and its surroundings (the
+    edited mesh's hull grown by a fifth), against the input's over the same pixels, in dB: what the
+    re-rendering adds as flicker (0 dB: as steady as the input);
+  - **content distance** (paper sec. 9.3): the mean distance of each frame's dlib face descriptor to
+    the first frame's (:mod:`workbench.evaluate.content`);
+
+* **NME**: the stream's fitted landmarks against its tracked ones (inner points, by the eye distance).
+
+The measures take only the stream's public pieces (a source, the editor, ``run_stream``'s per-frame
+callback and a sink), so the same module measures an older checkout of the code: the "before" of a
+speed-up (docs/stream.md says how).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def seam_jumps(original: np.ndarray, rendered: np.ndarray, mask: np.ndarray, min_length: int = 40) -> list:
+    """Per outline of ``mask``: the jump of the dense optical flow across it, px.
+
+    Parameters
+    ----------
+    original, rendered : (h, w, 3) uint8
+        The input frame and the output made from it.
+    mask : (h, w) bool
+        The rendered face; each of its outlines (outer and holes, such as an open mouth) longer than
+        ``min_length`` px is measured.
+
+    Returns
+    -------
+    list of (n,) float
+        For each outline, at each of its points, ``|flow(outside) - flow(inside)|`` with the flow from
+        ``rendered`` to ``original`` (where each output pixel samples from) taken 4 px either side.
+    """
+    g = lambda x: cv2.cvtColor(x, cv2.COLOR_BGR2GRAY)  # noqa: E731
+    flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(g(rendered), g(original), None)
+    h, w = mask.shape
+    m8 = mask.astype(np.uint8)
+    out = []
+    for c in cv2.findContours(m8, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]:
+        if len(c) < min_length:
+            continue
+        c = c.reshape(-1, 2).astype(float)
+        tangent = np.roll(c, -3, 0) - np.roll(c, 3, 0)
+        n = np.stack([tangent[:, 1], -tangent[:, 0]], 1)
+        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-9
+        a = np.rint(c - 4 * n).astype(int).clip(0, [w - 1, h - 1])
+        b = np.rint(c + 4 * n).astype(int).clip(0, [w - 1, h - 1])
+        swap = m8[a[:, 1], a[:, 0]] == 0  # a inside the face, b outside
+        a[swap], b[swap] = b[swap].copy(), a[swap].copy()
+        ok = (m8[a[:, 1], a[:, 0]] > 0) & (m8[b[:, 1], b[:, 0]] == 0)
+        out.append(np.linalg.norm(flow[b[ok, 1], b[ok, 0]] - flow[a[ok, 1], a[ok, 0]], axis=1))
+    return out
+
+
+def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, keep) -> float:
+    """Stream ``clip`` through the editor as shipped into ``out``; ``keep(i, editor, result)`` sees each frame."""
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
+    from workbench.stream.sources import FileStream
+    from workbench.video.encode import VideoEncoder
+
+    src = FileStream(clip)
+    settings = StreamSettings(background=background, focal=focal, report_every=0)
+    ed = StreamEditor(model, edit, (src.width, src.height), settings)
+    options = settings.encoder_options() if hasattr(settings, "encoder_options") else {}  # older checkouts
+    with VideoEncoder(out, src.fps, (src.width, src.height), **options) as enc:
+        s = run_stream(src, ed, enc, report=None, on_frame=lambda i, r: keep(i, ed, r))
+    return s.fps
+
+
+def _hull(ed, X: np.ndarray, shape: tuple, grow: float = 0.0) -> np.ndarray:
+    """(h, w) bool: the convex hull of the projected mesh ``X``, grown by ``grow`` of its size."""
+    uv = ed._project(X)
+    if grow:
+        c = uv.mean(0)
+        uv = c + (uv - c) * (1 + grow)
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillConvexPoly(mask, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
+    return mask.astype(bool)
+
+
+def _face_pixels(ed, X: np.ndarray, shape: tuple) -> np.ndarray:
+    """(h, w) bool: the pixels the mesh ``X`` covers (front faces), as the renderer draws it."""
+    from workbench.render.raster import rasterize
+
+    uv = ed._project(X)
+    r = rasterize(uv, X[:, 2], ed.F, shape[1], shape[0], bbox="mesh", cull_backfaces=True)
+    mask = np.zeros(shape, bool)
+    mask[r.slices] = r.mask
+    return mask
+
+
+def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, step: int = 10,
+                   content: bool = True) -> dict:
+    """The quality measures of the module docstring for one clip.
+
+    Parameters
+    ----------
+    model : SFMModel
+    v : dict
+        :func:`workbench.evaluate.bench_transfer.edited_video`'s: ``edit`` (the bench edit).
+    clip : path
+        The H.264 clip streamed (its decoded frames are the reference).
+    focal : float
+        The clip's focal length, px.
+    step : int
+        Every ``step``-th frame is measured for the flow jump.
+    content : bool
+        Also the content distance (dlib descriptors, about 40 ms a frame).
+
+    Returns
+    -------
+    dict
+        ``round_trip_psnr_db``, ``round_trip_ciede2000``, ``flow_jump_px`` (mean), ``flow_jump_p95_px``,
+        ``stability_db``, ``content_distance``, ``nme``, ``frames``, ``seconds``.
+    """
+    import colour
+
+    from workbench.model.landmarks import normalised_error
+    from workbench.video.io import open_frames
+
+    t_start = time.perf_counter()
+    ref = [f for _, f in open_frames(clip).frames()]
+    shape = ref[0].shape[:2]
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    # Round trip: the fitted identity rendered unchanged, no background warp.
+    noop = copy.copy(v["edit"])
+    noop.edited_identity_vertices = noop.identity_vertices
+    noop.edited_expression_basis = None
+    hulls, nme = {}, []
+
+    def keep_rt(i, ed, r):
+        if r.face:
+            X, _ = ed.meshes(r.fit)
+            hulls[i] = _hull(ed, X, shape)
+            nme.append(normalised_error(r.fit.fitted_landmarks[None], r.landmarks[None], model.inner_landmarks)[0])
+
+    path = out_dir / f"{clip.stem}_quality_roundtrip.mp4"
+    _stream(model, noop, clip, focal, "none", path, keep_rt)
+    psnr, de = [], []
+    for i, (_, a) in enumerate(open_frames(path).frames()):
+        if i not in hulls:
+            continue
+        m = hulls[i]
+        d = a[m].astype(float) - ref[i][m]
+        psnr.append(10 * np.log10(255**2 / max(np.mean(d**2), 1e-12)))
+        if i % step == 0:
+            la, lb = (colour.XYZ_to_Lab(colour.sRGB_to_XYZ(x[m][:, ::-1] / 255.0)) for x in (a, ref[i]))
+            de.append(float(colour.delta_E(la, lb, method="CIE 2000").mean()))
+    path.unlink()
+
+    # The bench edit with the background warp.
+    faces, around, marks = {}, {}, {}
+
+    def keep_edit(i, ed, r):
+        if r.face:
+            _, Xh = ed.meshes(r.fit)
+            around[i] = _hull(ed, Xh, shape, grow=0.2)
+            marks[i] = r.landmarks.copy()
+            if i % step == 0:
+                faces[i] = _face_pixels(ed, Xh, shape)
+
+    path = out_dir / f"{clip.stem}_quality_edit.mp4"
+    _stream(model, v["edit"], clip, focal, "warp", path, keep_edit)
+    outs = [f for _, f in open_frames(path).frames()]
+    path.unlink()
+    jumps = []
+    for i, m in faces.items():
+        per = seam_jumps(ref[i], outs[i], m)
+        if per:
+            jumps.append(max(per, key=len))  # the outer outline: the longest
+    jumps = np.concatenate(jumps) if jumps else np.zeros(0)
+    ratio = []
+    for i in range(1, len(outs)):
+        if i in around and i - 1 in around:
+            m = around[i] | around[i - 1]
+            d_out = np.mean((outs[i][m].astype(float) - outs[i - 1][m]) ** 2)
+            d_in = np.mean((ref[i][m].astype(float) - ref[i - 1][m]) ** 2)
+            ratio.append((d_out + 1e-6) / (d_in + 1e-6))
+    cd = float("nan")
+    if content:
+        from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames
+
+        L = [marks.get(i) for i in range(len(outs))]
+        cd = float(np.nanmean(distance_curve(embed_frames(outs, embedder=FaceEmbedder(), landmarks=L))[1:]))
+    return {"round_trip_psnr_db": float(np.mean(psnr)), "round_trip_ciede2000": float(np.mean(de)),
+            "flow_jump_px": float(jumps.mean()) if jumps.size else float("nan"),
+            "flow_jump_p95_px": float(np.percentile(jumps, 95)) if jumps.size else float("nan"),
+            "stability_db": float(10 * np.log10(np.mean(ratio))) if ratio else float("nan"),
+            "content_distance": cd, "nme": float(np.mean(nme)), "frames": len(ref),
+            "seconds": time.perf_counter() - t_start}
