@@ -182,38 +182,12 @@ def test_edit_follows_into_other_frames(tmp_path, d18, model, d18_edit):
     assert np.linalg.norm(want, axis=1).mean() > 4.0 and err < 3.0
 
 
-def _seam_jumps(original, rendered, mask):
-    """Per outline of ``mask`` (outer and holes, longer than 40 px): the jump of the dense optical flow
-    (rendered -> original, i.e. where each pixel samples from) between 4 px inside and 4 px outside the
-    outline, px (n,). A continuous warp has small jumps; a seam between face and background large ones."""
-    import cv2
-
-    g = lambda x: cv2.cvtColor(x, cv2.COLOR_BGR2GRAY)  # noqa: E731
-    flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(g(rendered), g(original), None)
-    h, w = mask.shape
-    m8 = mask.astype(np.uint8)
-    out = []
-    for c in cv2.findContours(m8, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]:
-        if len(c) < 40:
-            continue
-        c = c.reshape(-1, 2).astype(float)
-        tangent = np.roll(c, -3, 0) - np.roll(c, 3, 0)
-        n = np.stack([tangent[:, 1], -tangent[:, 0]], 1)
-        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-9
-        a = np.rint(c - 4 * n).astype(int).clip(0, [w - 1, h - 1])
-        b = np.rint(c + 4 * n).astype(int).clip(0, [w - 1, h - 1])
-        swap = m8[a[:, 1], a[:, 0]] == 0  # a inside the face, b outside
-        a[swap], b[swap] = b[swap].copy(), a[swap].copy()
-        ok = (m8[a[:, 1], a[:, 0]] > 0) & (m8[b[:, 1], b[:, 0]] == 0)
-        out.append(np.linalg.norm(flow[b[ok, 1], b[ok, 0]] - flow[a[ok, 1], a[ok, 0]], axis=1))
-    return out
-
-
 def test_background_moves_with_the_outline_and_the_open_mouth(tmp_path, d18, model, d18_edit):
     """Frame 140 (mouth wide open), the bench edit (wider jaw, bigger mouth): the frame is one continuous
     warp across the face's outline and across the open mouth's (the mesh has a hole there, through which
     the frame's mouth interior shows). Before the background took its handles from these outlines the
     flow jumped by 0.83 px (mean; 3.05 px 95th percentile) across the outline and 4.4 px across the mouth."""
+    from workbench.evaluate.stream_quality import seam_jumps
     from workbench.render.raster import rasterize
 
     _, frames = _render(tmp_path, d18, model, "seam.mp4", edit=d18_edit, background="warp", frames=(140, 141))
@@ -222,7 +196,7 @@ def test_background_moves_with_the_outline_and_the_open_mouth(tmp_path, d18, mod
     r = rasterize(p.project(Xh), Xh[:, 2], p.triangles, 480, 480, bbox="mesh", cull_backfaces=True)
     mask = np.zeros((480, 480), bool)
     mask[r.slices] = r.mask
-    jumps = sorted(_seam_jumps(open_frames(D18).read(140), frames[0], mask), key=len)
+    jumps = sorted(seam_jumps(open_frames(D18).read(140), frames[0], mask), key=len)
     mouth, outline = jumps[0], jumps[-1]
     print(f"frame 140: flow jump across the outline {outline.mean():.2f} px (95th percentile "
           f"{np.percentile(outline, 95):.2f}), across the open mouth {mouth.mean():.2f} px")

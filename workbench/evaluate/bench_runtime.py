@@ -237,6 +237,106 @@ def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: st
             "frames": s.frames_out, "dropped": s.dropped, "rss_start_mb": s.rss_mb[0][1], "rss_end_mb": s.rss_mb[-1][1]}
 
 
+#: ../shared/docs/targets.md, live: at 1080p30 with the background, no frame dropped and p95 latency <= 3 frames.
+LIVE_LATENCY_TARGET = {"dropped": 0, "p95_frames": 3.0}
+
+
+def live_run(v: dict, clip: Path, h: int, model, out_dir: Path, background: str, frames: int) -> dict:
+    """The clip (30 fps) played as a camera (``--realtime``): capture-to-output latency and drops.
+
+    The clip is looped to ``frames`` frames; the output is H.264 as shipped. Latency runs from the source
+    delivering a frame to the encoder having taken it (:attr:`StreamSummary.latency_frames`).
+    """
+    from workbench.stream.editor import StreamEditor, StreamSettings
+    from workbench.stream.runner import run_stream
+    from workbench.stream.sources import FileStream
+    from workbench.video.encode import VideoEncoder
+
+    focal = v["perf"].focal * h / int(v["perf"].image_size[1])
+    src = FileStream(clip, realtime=True, loops=None, max_frames=frames)
+    ed = StreamEditor(model, v["edit"], (src.width, src.height),
+                      StreamSettings(background=background, focal=focal, report_every=1.0))
+    out = out_dir / f"{clip.stem}_live_{background}.mp4"
+    with VideoEncoder(out, src.fps, (src.width, src.height), **ed.settings.encoder_options()) as enc:
+        s = run_stream(src, ed, enc, report=lambda line: None)
+    rss = [r for _, r in s.rss_mb]
+    return {"fps_in": src.fps, "frames_in": s.frames_in, "frames_out": s.frames_out, "dropped": s.dropped,
+            "latency_median_frames": s.latency_frames[0], "latency_p95_frames": s.latency_frames[1],
+            "latency_median_ms": s.ms.get("latency"), "fps": s.fps,
+            "rss_start_mb": rss[0], "rss_max_mb": max(rss), "rss_end_mb": rss[-1]}
+
+
+def live(model, heights=(720, 1080), videos=VIDEOS[:1], n_frames: int = 90, frames: int = 600,
+         out_dir: Path = Path("out/bench_runtime"), log=print) -> dict:
+    """:func:`live_run` for each video and height, without and with the background warp."""
+    from workbench.evaluate.bench_render import scaled_frame
+    from workbench.video.io import open_frames
+
+    doc = {}
+    for name in videos:
+        v = edited_video(name, model)
+        raw = [f for _, f in open_frames(v["video"]).frames(0, n_frames)]
+        for h in heights:
+            clip = _scaled_clip(v, [scaled_frame(f, h) for f in raw], h, out_dir)
+            for bg in ("none", "warp"):
+                r = live_run(v, clip, h, model, out_dir, bg, frames)
+                doc[f"{name} {h}p {bg}"] = r
+                log(f"  live {name} {h}p bg {bg}: {r['frames_in']} frames in at {r['fps_in']:g} fps, "
+                    f"{r['dropped']} dropped, latency {r['latency_median_frames']:.2f} frames median, "
+                    f"{r['latency_p95_frames']:.2f} p95")
+    return doc
+
+
+def format_live(doc: dict) -> str:
+    """The live table: per clip, height and background, drops and latency against the 1080p30 targets."""
+    lines = [f"{'live (--realtime), 30 fps in, H.264 out':44s}{'in':>6s}{'dropped':>9s}{'latency median':>16s}"
+             f"{'p95 (frames)':>14s}{'RSS start/max/end MiB':>24s}"]
+    for key, r in doc.items():
+        ok = ""
+        if "1080p warp" in key:
+            met = r["dropped"] <= LIVE_LATENCY_TARGET["dropped"] and \
+                r["latency_p95_frames"] <= LIVE_LATENCY_TARGET["p95_frames"]
+            ok = "  target 0 dropped, p95 <= 3: " + ("met" if met else "MISSED")
+        lines.append(f"  {key:42s}{r['frames_in']:6d}{r['dropped']:9d}{r['latency_median_frames']:16.2f}"
+                     f"{r['latency_p95_frames']:14.2f}{r['rss_start_mb']:10.0f}/{r['rss_max_mb']:.0f}/{r['rss_end_mb']:.0f}"
+                     f"{ok}")
+    return "\n".join(lines)
+
+
+def quality(model, out_dir: Path, frames: int = 120, log=print) -> dict:
+    """:func:`workbench.evaluate.stream_quality.stream_quality` on d18 (480x480, every frame) and on d13
+    scaled to 1080p (``frames`` frames): lossless clips in, the stream as shipped."""
+    from workbench.evaluate.bench_render import scaled_frame
+    from workbench.evaluate.stream_quality import stream_quality
+    from workbench.video.encode import VideoEncoder
+    from workbench.video.io import open_frames
+
+    doc = {}
+    for name, h, n in (("liveportrait_d18.mp4", None, None), ("liveportrait_d13.mp4", 1080, frames)):
+        v = edited_video(name, model)
+        perf = v["perf"]
+        clip = out_dir / f"{Path(name).stem}_{h or 'native'}_lossless.mp4"
+        if not clip.exists():
+            src = [f if h is None else scaled_frame(f, h) for _, f in open_frames(v["video"]).frames(0, n)]
+            with VideoEncoder(clip, 30.0, src[0].shape[1::-1], lossless=True) as enc:
+                for f in src:
+                    enc.write(f)
+        focal = perf.focal * (h or int(perf.image_size[1])) / int(perf.image_size[1])
+        doc[f"{name} {h or 'native'}"] = r = stream_quality(model, v, clip, focal, out_dir)
+        log(f"  quality {name} {h or 'native'}: " + ", ".join(f"{k} {x:.4g}" for k, x in r.items()))
+    return doc
+
+
+def format_quality(doc: dict) -> str:
+    """The stream-quality table (:mod:`workbench.evaluate.stream_quality`)."""
+    keys = ("round_trip_psnr_db", "round_trip_ciede2000", "flow_jump_px", "flow_jump_p95_px", "flicker_rms",
+            "content_distance", "nme")
+    lines = [f"{'stream quality, as shipped':36s}" + "".join(f"{k:>21s}" for k in keys)]
+    for name, r in doc.items():
+        lines.append(f"  {name:34s}" + "".join(f"{r[k]:21.4f}" for k in keys))
+    return "\n".join(lines)
+
+
 def measure(model, *, heights=HEIGHTS, videos=VIDEOS, n_frames: int = 90, repeats: int = 3, peer=None,
             out_dir: Path = Path("out/bench_runtime"), log=print) -> dict:
     """All measurements of the runtime table (see the module docstring); the JSON document."""
@@ -555,10 +655,21 @@ def run(args) -> int:
     if args.long_minutes:
         print(f"long stream: {args.long_minutes} min of 1080p")
         doc["memory"] = long_run(model, args.long_minutes, out_dir)
+    if args.realtime:
+        print(f"live: {args.live_frames} frames at 30 fps per run")
+        doc["live"] = live(model, tuple(args.heights), tuple(args.videos[:1]), args.frames, args.live_frames,
+                           out_dir)
+    if args.quality:
+        print("stream quality: d18 and d13 at 1080p")
+        doc["quality"] = quality(model, out_dir)
     doc["seconds"] = time.perf_counter() - t_start
     print("\n== runtime per frame (paper's Table 2), d13 and d18 scaled and padded to 16:9; ours [min-max] "
           "(paper, ours/paper) ==")
     print(format_table(doc))
+    if "live" in doc:
+        print(format_live(doc["live"]))
+    if "quality" in doc:
+        print(format_quality(doc["quality"]))
     json_path = Path(args.json) if args.json else out_dir / "runtime.json"
     with open(json_path, "w") as fh:
         json.dump(doc, fh, indent=1, default=float)

@@ -119,6 +119,13 @@ def add_commands(sub) -> None:
     rt.add_argument("--no-eos", action="store_true", help="leave the eos-py peer out")
     rt.add_argument("--long-minutes", type=float, default=0,
                     help="also stream this many minutes of 1080p (d13 looped) and report resident memory")
+    rt.add_argument("--realtime", action="store_true",
+                    help="also play the first video's clips as a 30 fps camera at each height, without and with "
+                         "the background: dropped frames and capture-to-output latency")
+    rt.add_argument("--live-frames", type=int, default=600, help="frames of each --realtime run (default 600)")
+    rt.add_argument("--quality", action="store_true",
+                    help="also the stream's quality as shipped on d18 and d13 at 1080p: round trip, flow jump, "
+                         "flicker, content distance, NME")
     rt.add_argument("--memory-only", action="store_true",
                     help="only the long stream (--long-minutes, default 10): OUTPUT/memory.json")
     rt.set_defaults(func=_bench_runtime, io=((), ("output", "json")))

@@ -12,9 +12,12 @@ against the input it was made from:
   - **flow jump**: across the outline of the rendered face, the jump of the dense optical flow (DIS,
     output -> input) between 4 px inside and 4 px outside (px; mean and 95th percentile over every
     ``step``-th frame): 0 for one continuous warp, large at a seam (:func:`seam_jumps`);
-  - **stability**: the frame-to-frame change of the output over the face and its surroundings (the
-    edited mesh's hull grown by a fifth), against the input's over the same pixels, in dB: what the
-    re-rendering adds as flicker (0 dB: as steady as the input);
+  - **flicker**: how much the change that the stream makes to a frame (output minus input) itself
+    changes from one frame to the next, over the face and its surroundings (the edited mesh's hull
+    grown by a fifth): RMS grey levels (0: the edit moves with the face and the encoder adds no
+    noise that varies). A ratio of the output's frame-to-frame change to the input's was tried first
+    and rejected: an encoder that drops motion (libx264 veryfast at crf 23 on d13 at 1080p) made the
+    output "steadier than the input" (-0.75 dB) while its PSNR fell by 2 dB;
   - **content distance** (paper sec. 9.3): the mean distance of each frame's dlib face descriptor to
     the first frame's (:mod:`workbench.evaluate.content`);
 
@@ -133,7 +136,7 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
     -------
     dict
         ``round_trip_psnr_db``, ``round_trip_ciede2000``, ``flow_jump_px`` (mean), ``flow_jump_p95_px``,
-        ``stability_db``, ``content_distance``, ``nme``, ``frames``, ``seconds``.
+        ``flicker_rms`` (grey levels), ``content_distance``, ``nme``, ``frames``, ``seconds``.
     """
     import colour
 
@@ -192,13 +195,12 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
         if per:
             jumps.append(max(per, key=len))  # the outer outline: the longest
     jumps = np.concatenate(jumps) if jumps else np.zeros(0)
-    ratio = []
+    flicker = []
     for i in range(1, len(outs)):
         if i in around and i - 1 in around:
             m = around[i] | around[i - 1]
-            d_out = np.mean((outs[i][m].astype(float) - outs[i - 1][m]) ** 2)
-            d_in = np.mean((ref[i][m].astype(float) - ref[i - 1][m]) ** 2)
-            ratio.append((d_out + 1e-6) / (d_in + 1e-6))
+            change = (outs[i][m].astype(float) - ref[i][m]) - (outs[i - 1][m].astype(float) - ref[i - 1][m])
+            flicker.append(np.mean(change ** 2))
     cd = float("nan")
     if content:
         from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames
@@ -208,6 +210,6 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
     return {"round_trip_psnr_db": float(np.mean(psnr)), "round_trip_ciede2000": float(np.mean(de)),
             "flow_jump_px": float(jumps.mean()) if jumps.size else float("nan"),
             "flow_jump_p95_px": float(np.percentile(jumps, 95)) if jumps.size else float("nan"),
-            "stability_db": float(10 * np.log10(np.mean(ratio))) if ratio else float("nan"),
+            "flicker_rms": float(np.sqrt(np.mean(flicker))) if flicker else float("nan"),
             "content_distance": cd, "nme": float(np.mean(nme)), "frames": len(ref),
             "seconds": time.perf_counter() - t_start}

@@ -74,9 +74,10 @@ class StreamSettings:
         Seconds between progress reports (0: none).
     preset, crf, tune
         libx264's settings for an H.264 output (:class:`workbench.video.encode.VideoEncoder`). The
-        defaults cost a third of the CPU of the offline renderer's ``veryfast`` / crf 18 at 1080p (11
-        against 30 ms a frame here), with a PSNR at least as high and files about twice as large;
-        ``zerolatency`` writes each frame as it comes (docs/stream.md, "The encoder").
+        defaults cost under half the CPU of the offline renderer's ``veryfast`` / crf 18 at 1080p, with
+        a PSNR at least as high, no more flicker, and files about four times as large; crf 23 was
+        cheaper still but added flicker (docs/stream.md, "The encoder"). ``zerolatency`` writes each
+        frame as it comes.
     """
 
     background: str = "none"
@@ -88,7 +89,7 @@ class StreamSettings:
     queue_size: int = 4
     report_every: float = 1.0
     preset: str = "ultrafast"
-    crf: int = 23
+    crf: int = 18
     tune: str | None = "zerolatency"
 
     def encoder_options(self) -> dict:
