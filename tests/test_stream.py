@@ -321,3 +321,38 @@ def test_an_editor_error_ends_the_stream_with_that_error(overlap):
         t.join(timeout=20)
         assert not t.is_alive(), "run_stream hung after an editor error"
         assert outcome == ["the fit failed on frame 3"]
+
+
+def test_flicker_is_zero_for_a_constant_change_and_grows_with_noise():
+    from workbench.evaluate.stream_quality import flicker_rms
+
+    rng = np.random.default_rng(0)
+    inputs = [rng.integers(0, 200, (40, 50, 3)).astype(np.uint8) for _ in range(6)]
+    masks = {i: np.ones((40, 50), bool) for i in range(6)}
+    assert flicker_rms(inputs, inputs, masks) == 0.0
+    shifted = [f + 10 for f in inputs]  # the same change in every frame: steady
+    assert flicker_rms(shifted, inputs, masks) == 0.0
+    noisy = [np.clip(f + rng.normal(0, 2, f.shape), 0, 255).astype(np.uint8) for f in inputs]
+    # independent noise of sd 2 per frame: the difference of two has sd 2 sqrt(2), less the rounding
+    assert 2.4 < flicker_rms(noisy, inputs, masks) < 3.0
+    assert np.isnan(flicker_rms(noisy, inputs, {0: masks[0]}))
+
+
+def test_stream_quality_of_the_shipped_stream_on_d18(tmp_path, model):
+    """The measures of ``bench runtime --quality`` on 40 frames of d18 (lossless in), with their bounds."""
+    from workbench.evaluate.bench_transfer import edited_video
+    from workbench.evaluate.stream_quality import stream_quality
+    from workbench.video.encode import VideoEncoder
+
+    v = edited_video("liveportrait_d18.mp4", model)
+    clip = tmp_path / "d18_40.mp4"
+    with VideoEncoder(clip, 30.0, (480, 480), lossless=True) as enc:
+        for f in _frames(D18, 40):
+            enc.write(f)
+    r = stream_quality(model, v, clip, v["perf"].focal, tmp_path, content=False)
+    print(r)
+    assert r["frames"] == 40
+    assert r["round_trip_psnr_db"] > 38 and r["round_trip_ciede2000"] < 1.6
+    assert r["flow_jump_px"] < 0.8 and r["flow_jump_p95_px"] < 2.5
+    assert 0 < r["flicker_rms"] < 4.0
+    assert r["nme"] < 0.025

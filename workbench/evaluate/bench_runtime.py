@@ -75,6 +75,18 @@ PAPER = {"model fitting": PAPER_FIT_MS, "sketch matching": PAPER_SKETCH_MS,
          "deformation transfer": PAPER_TRANSFER_MS, "rendering": PAPER_RENDER_MS, "BG opt.": PAPER_BG_MS}
 
 
+#: The output encoder's settings for the streams of this run (``--preset``, ``--crf``, ``--tune``; empty:
+#: as shipped, :class:`workbench.stream.editor.StreamSettings`'s defaults).
+ENCODER: dict = {}
+
+
+def _settings(**kw):
+    """The stream's settings for a run of this bench: ``kw`` and the encoder of :data:`ENCODER`."""
+    from workbench.stream.editor import StreamSettings
+
+    return StreamSettings(**{**ENCODER, **kw})
+
+
 def machine() -> dict:
     """What the numbers were measured on."""
     model_name = platform.processor() or ""
@@ -194,7 +206,7 @@ def encode_ms(frames: list, out_dir: Path) -> float:
 
     h, w = frames[0].shape[:2]
     c0, r0 = time.process_time(), resource.getrusage(resource.RUSAGE_CHILDREN)
-    with VideoEncoder(out_dir / f"encode_only_{h}p.mp4", 30.0, (w, h), **StreamSettings().encoder_options()) as enc:
+    with VideoEncoder(out_dir / f"encode_only_{h}p.mp4", 30.0, (w, h), **_settings().encoder_options()) as enc:
         for f in frames:
             enc.write(f)
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -226,7 +238,7 @@ def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: st
     focal = perf.focal * h / int(perf.image_size[1])
     src = FileStream(clip)
     ed = StreamEditor(model, v["edit"], (src.width, src.height),
-                      StreamSettings(background=background, focal=focal, report_every=0))
+                      _settings(background=background, focal=focal, report_every=0))
     out = out_dir / f"{clip.stem}_stream_{background}.mp4"
     with VideoEncoder(out, src.fps, (src.width, src.height), **ed.settings.encoder_options()) as enc:
         s = run_stream(src, ed, enc, report=None)
@@ -255,7 +267,7 @@ def live_run(v: dict, clip: Path, h: int, model, out_dir: Path, background: str,
     focal = v["perf"].focal * h / int(v["perf"].image_size[1])
     src = FileStream(clip, realtime=True, loops=None, max_frames=frames)
     ed = StreamEditor(model, v["edit"], (src.width, src.height),
-                      StreamSettings(background=background, focal=focal, report_every=1.0))
+                      _settings(background=background, focal=focal, report_every=1.0))
     out = out_dir / f"{clip.stem}_live_{background}.mp4"
     with VideoEncoder(out, src.fps, (src.width, src.height), **ed.settings.encoder_options()) as enc:
         s = run_stream(src, ed, enc, report=lambda line: None)
@@ -634,6 +646,10 @@ def run(args) -> int:
     from workbench.model.sfm import load_model
 
     t_start = time.perf_counter()
+    ENCODER.clear()
+    ENCODER.update({k: getattr(args, k) for k in ("preset", "crf", "tune") if getattr(args, k, None) is not None})
+    if ENCODER:
+        print(f"encoder: {ENCODER} (not as shipped)")
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     model = load_model()

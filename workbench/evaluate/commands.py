@@ -126,6 +126,11 @@ def add_commands(sub) -> None:
     rt.add_argument("--quality", action="store_true",
                     help="also the stream's quality as shipped on d18 and d13 at 1080p: round trip, flow jump, "
                          "flicker, content distance, NME")
+    from workbench.video.encode import PRESETS, TUNES
+
+    rt.add_argument("--preset", choices=PRESETS, help="the streams' libx264 preset (default: as shipped)")
+    rt.add_argument("--crf", type=int, choices=range(52), metavar="0-51", help="the streams' crf (default: as shipped)")
+    rt.add_argument("--tune", choices=[t for t in TUNES if t], help="the streams' libx264 tune (default: as shipped)")
     rt.add_argument("--memory-only", action="store_true",
                     help="only the long stream (--long-minutes, default 10): OUTPUT/memory.json")
     rt.set_defaults(func=_bench_runtime, io=((), ("output", "json")))

@@ -76,6 +76,31 @@ def seam_jumps(original: np.ndarray, rendered: np.ndarray, mask: np.ndarray, min
     return out
 
 
+def flicker_rms(outputs, inputs, masks: dict) -> float:
+    """How much a change made to a video itself changes from frame to frame, RMS grey levels.
+
+    Parameters
+    ----------
+    outputs, inputs : sequences of (h, w, 3) uint8
+        The frames made and the frames they were made from.
+    masks : dict of int to (h, w) bool
+        The pixels measured in frame ``i``; a pair of frames counts where both have a mask (the union).
+
+    Returns
+    -------
+    float
+        ``sqrt(mean((out_t - in_t) - (out_t-1 - in_t-1))^2)`` over the masked pixels of every counted
+        pair; 0 when the change is the same in every frame (or there is none); NaN without a pair.
+    """
+    sq = []
+    for i in range(1, min(len(outputs), len(inputs))):
+        if i in masks and i - 1 in masks:
+            m = masks[i] | masks[i - 1]
+            change = (outputs[i][m].astype(float) - inputs[i][m]) - (outputs[i - 1][m].astype(float) - inputs[i - 1][m])
+            sq.append(np.mean(change ** 2))
+    return float(np.sqrt(np.mean(sq))) if sq else float("nan")
+
+
 def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, keep) -> float:
     """Stream ``clip`` through the editor as shipped into ``out``; ``keep(i, editor, result)`` sees each frame."""
     from workbench.stream.editor import StreamEditor, StreamSettings
@@ -195,12 +220,7 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
         if per:
             jumps.append(max(per, key=len))  # the outer outline: the longest
     jumps = np.concatenate(jumps) if jumps else np.zeros(0)
-    flicker = []
-    for i in range(1, len(outs)):
-        if i in around and i - 1 in around:
-            m = around[i] | around[i - 1]
-            change = (outs[i][m].astype(float) - ref[i][m]) - (outs[i - 1][m].astype(float) - ref[i - 1][m])
-            flicker.append(np.mean(change ** 2))
+    flicker = flicker_rms(outs, ref, around)
     cd = float("nan")
     if content:
         from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames
@@ -210,6 +230,6 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
     return {"round_trip_psnr_db": float(np.mean(psnr)), "round_trip_ciede2000": float(np.mean(de)),
             "flow_jump_px": float(jumps.mean()) if jumps.size else float("nan"),
             "flow_jump_p95_px": float(np.percentile(jumps, 95)) if jumps.size else float("nan"),
-            "flicker_rms": float(np.sqrt(np.mean(flicker))) if flicker else float("nan"),
+            "flicker_rms": flicker,
             "content_distance": cd, "nme": float(np.mean(nme)), "frames": len(ref),
             "seconds": time.perf_counter() - t_start}

@@ -74,10 +74,11 @@ class StreamSettings:
         Seconds between progress reports (0: none).
     preset, crf, tune
         libx264's settings for an H.264 output (:class:`workbench.video.encode.VideoEncoder`). The
-        defaults cost under half the CPU of the offline renderer's ``veryfast`` / crf 18 at 1080p, with
-        a PSNR at least as high, no more flicker, and files about four times as large; crf 23 was
-        cheaper still but added flicker (docs/stream.md, "The encoder"). ``zerolatency`` writes each
-        frame as it comes.
+        defaults are the offline renderer's, ``veryfast`` / crf 18: every faster setting measured
+        (``ultrafast`` at crf 14-23, ``superfast``, ``zerolatency``) made the stream's output flicker
+        more (docs/stream.md, "The encoder"). ``--preset ultrafast --tune zerolatency`` takes a third of
+        the encoder's CPU at 1080p, for 5 % more flicker on d18; ``zerolatency`` writes each frame
+        as it comes.
     """
 
     background: str = "none"
@@ -88,9 +89,9 @@ class StreamSettings:
     mean_frames: int = 12
     queue_size: int = 4
     report_every: float = 1.0
-    preset: str = "ultrafast"
+    preset: str = "veryfast"
     crf: int = 18
-    tune: str | None = "zerolatency"
+    tune: str | None = None
 
     def encoder_options(self) -> dict:
         """The keyword arguments of :class:`~workbench.video.encode.VideoEncoder` for the output."""
