@@ -280,6 +280,29 @@ def test_anchors_split_static_and_dynamic_on_synthetic_motion(k):
         assert (distance_to_mask(a, face, A.margin_px) >= 0.5 * A.margin_px).all()
 
 
+def test_distance_to_mask_equals_the_distance_transform():
+    """Against OpenCV's exact distance transform of the whole frame: masks with a hole, touching the frame's
+    edges, a single pixel; points on, near, far from the mask and outside the frame."""
+    rng = np.random.default_rng(5)
+    h, w = 120, 160
+    ring = np.zeros((h, w), np.uint8)
+    cv2.circle(ring, (60, 50), 30, 1, -1)
+    cv2.circle(ring, (60, 50), 12, 0, -1)  # a hole, like an open mouth
+    edge = np.zeros((h, w), np.uint8)
+    edge[:40, 100:] = 1  # touches the top and right edges
+    dot = np.zeros((h, w), np.uint8)
+    dot[90, 20] = 1
+    pts = np.concatenate([rng.uniform([-10, -10], [w + 10, h + 10], (400, 2)), [[60, 50], [100, 0], [20, 90]]])
+    for m in (ring, edge, dot):
+        dist = cv2.distanceTransform(1 - m, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        ij = np.rint(pts).astype(int)
+        on = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        got = distance_to_mask(pts, m.astype(bool), 25.0)
+        assert np.allclose(got[on], np.minimum(dist[ij[on, 1], ij[on, 0]], 25.0), atol=1e-3)
+        assert (got[~on] <= 25.0).all() and (got >= 0).all()
+    assert (distance_to_mask(pts, np.zeros((h, w), bool), 25.0) == 25.0).all()
+
+
 def test_anchors_drop_points_in_the_face_and_redetect():
     f = _textured(240, 320, seed=3)
     face = np.zeros((240, 320), bool)
