@@ -42,11 +42,12 @@ def add_stream_command(sub) -> None:
     detector_option(s)
     d = StreamSettings()
     s.add_argument("--preset", default=d.preset, choices=PRESETS,
-                   help=f"libx264 preset of the output (default {d.preset}: a third of veryfast's CPU, files about "
-                        f"twice as large; docs/stream.md)")
+                   help=f"libx264 preset of the output (default {d.preset}; ultrafast takes a third of its CPU, "
+                        f"with 5 %% more flicker and files 4x as large; docs/stream.md)")
     s.add_argument("--crf", type=int, default=d.crf, choices=range(52), metavar="0-51",
                    help=f"libx264 constant rate factor of the output, lower is better and larger (default {d.crf})")
     s.add_argument("--tune", default=d.tune or "none", choices=[t or "none" for t in TUNES],
-                   help=f"libx264 tuning of the output (default {d.tune}: each frame written as it comes)")
+                   help=f"libx264 tuning of the output (default {d.tune or 'none'}; zerolatency writes each frame "
+                        f"as it comes)")
     s.add_argument("--report-every", type=float, default=1.0, help="seconds between progress lines (0: none)")
     s.set_defaults(func=cmd_stream, io=(("edit", "input"), ("output",)))
