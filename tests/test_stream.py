@@ -182,6 +182,13 @@ def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "FPS" in text and "dropped" in text and "decode" in text and "encode" in text
     assert open_frames(out).frame_count == 12
+    # The encoder as shipped, and as asked for: libx264 writes its settings into the stream (an SEI).
+    sei = lambda p: out.read_bytes()[:200000].split(b"options: ")[1].split(b"\x00")[0].decode()  # noqa: E731
+    assert "crf=18.0" in sei(out) and "bframes=3" in sei(out) and "subme=2" in sei(out)  # veryfast
+    assert main(["stream", "--edit", str(path), "--input", str(D13), "-o", str(out), "--max-frames", "12",
+                 "--preset", "ultrafast", "--crf", "30", "--tune", "zerolatency"]) == 0
+    assert "crf=30.0" in sei(out) and "subme=0" in sei(out) and "sliced_threads=1" in sei(out)
+    assert "capture to output" in capsys.readouterr().out
     # An input that cannot be opened, an edit from another model, no camera: errors naming the culprit.
     with pytest.raises(InputFileError, match="nothere.mp4"):
         stream_edit(path, tmp_path / "nothere.mp4", None)
