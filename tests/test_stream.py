@@ -363,3 +363,12 @@ def test_stream_quality_of_the_shipped_stream_on_d18(tmp_path, model):
     assert r["flow_jump_px"] < 0.8 and r["flow_jump_p95_px"] < 2.5
     assert 0 < r["flicker_rms"] < 4.0
     assert r["nme"] < 0.025
+
+
+def test_bench_before_refuses_a_revision_that_is_not_one(capsys):
+    """``bench runtime --before REV`` checks the revision out with git: a wrong one is a clear error (exit 2)."""
+    from workbench.cli import main
+
+    rc = main(["bench", "runtime", "--heights", "360", "--frames", "5", "--no-eos", "--before", "no-such-rev-0000"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--before no-such-rev-0000" in err and "Traceback" not in err

@@ -253,6 +253,56 @@ def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: st
 LIVE_LATENCY_TARGET = {"dropped": 0, "p95_frames": 3.0}
 
 
+def before_run(rev: str, args, log=print) -> dict:
+    """The end-to-end rates of the code at git revision ``rev`` of this checkout, measured now.
+
+    The revision is checked out into a temporary git worktree, and its own ``workbench bench runtime``
+    runs there (a subprocess with that tree first on ``PYTHONPATH``, from this working directory, so
+    that it reads the same ``../shared``) on the same videos, heights and frames, once, without eos.
+
+    Returns
+    -------
+    dict
+        ``"720p"`` etc. -> ``(fps, fps_bg)`` end to end, and ``"rev"``.
+
+    Raises
+    ------
+    WorkbenchError
+        This package is not a git checkout, or ``rev`` is not a revision of it.
+    """
+    import shutil
+    import sys
+    import tempfile
+
+    from workbench.core.errors import WorkbenchError
+
+    root = Path(__file__).resolve().parents[2]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        raise WorkbenchError(f"--before needs git and a git checkout of the workbench ({root} is not one)")
+    with tempfile.TemporaryDirectory(prefix="wb-before-") as tmp:
+        tree = Path(tmp) / "tree"
+        made = subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", "-f", str(tree), rev],
+                              capture_output=True, text=True)
+        if made.returncode:
+            raise WorkbenchError(f"--before {rev}: {made.stderr.strip() or 'git worktree add failed'}")
+        try:
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(tree / "plugins")]))
+            cmd = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())",
+                   "bench", "runtime", "--heights", *map(str, args.heights), "--videos", *args.videos,
+                   "--frames", str(args.frames), "--repeats", "1", "--no-eos", "-o", str(Path(tmp) / "out"),
+                   "--json", str(Path(tmp) / "before.json")]
+            log(f"before: {rev}'s own bench in {tree}")
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+            doc = json.loads((Path(tmp) / "before.json").read_text())
+            log(f"  ({time.perf_counter() - t0:.0f} s)")
+        finally:
+            subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    out = {res: (f["stream_end_to_end"], f["stream_end_to_end_bg"]) for res, f in doc["fps"].items()}
+    out["rev"] = rev
+    return out
+
+
 def live_run(v: dict, clip: Path, h: int, model, out_dir: Path, background: str, frames: int) -> dict:
     """The clip (30 fps) played as a camera (``--realtime``): capture-to-output latency and drops.
 
@@ -467,9 +517,13 @@ def format_table(doc: dict) -> str:
         for r in res:
             f = doc["fps"][r]
             t, b = f.get("live_target"), f.get("live_before")
-            extra = f" (>= {t[i]}, before {b[i]})" if t else ""
+            extra = f" (>= {t[i]}, issue: {b[i]})" if t else ""
             cells.append(f"{f[key]:.1f}{extra}")
         lines.append(f"{label:38s}" + "".join(f"{c:>{W}s}" for c in cells))
+        if "before" in doc:  # the landed code, rerun in this bench run
+            rev = doc["before"]["rev"]
+            lines.append(f"{'    before (' + rev[:10] + ', this run)':38s}" + "".join(
+                f"{doc['before'][r][i]:>{W}.1f}" if r in doc["before"] else f"{'-':>{W}s}" for r in res))
     for key, label in (("stream_cpu_ms", "  CPU ms/frame by thread"), ("stream_bg_cpu_ms", "  CPU ms/frame by thread w/ BG")):
         lines.append(label)
         for part in BUDGET + ("total",):
@@ -664,6 +718,7 @@ def run(args) -> int:
             json.dump(mem, fh, indent=1, default=float)
         print(f"wrote {path}")
         return 0
+    before = before_run(args.before, args) if args.before else None
     print(f"measuring: {', '.join(args.videos)} at {', '.join(f'{h}p' for h in args.heights)}, "
           f"{args.frames} frames, {args.repeats} repeats")
     doc = measure(model, heights=tuple(args.heights), videos=tuple(args.videos), n_frames=args.frames,
@@ -671,6 +726,8 @@ def run(args) -> int:
     if args.long_minutes:
         print(f"long stream: {args.long_minutes} min of 1080p")
         doc["memory"] = long_run(model, args.long_minutes, out_dir)
+    if before is not None:
+        doc["before"] = before
     if args.realtime:
         print(f"live: {args.live_frames} frames at 30 fps per run")
         doc["live"] = live(model, tuple(args.heights), tuple(args.videos[:1]), args.frames, args.live_frames,
