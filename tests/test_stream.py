@@ -372,3 +372,17 @@ def test_bench_before_refuses_a_revision_that_is_not_one(capsys):
     rc = main(["bench", "runtime", "--heights", "360", "--frames", "5", "--no-eos", "--before", "no-such-rev-0000"])
     err = capsys.readouterr().err
     assert rc == 2 and "--before no-such-rev-0000" in err and "Traceback" not in err
+
+
+def test_a_paced_source_counts_the_periods_its_reader_was_late_for():
+    import time
+
+    from workbench.stream.sources import ArrayStream
+
+    src = ArrayStream([np.zeros((8, 8, 3), np.uint8)], count=5, fps=100, live=True)  # a frame every 10 ms
+    src.read()
+    src.read()  # on time: it waits
+    assert src.late == 0 and src.last_wait > 0
+    time.sleep(0.045)  # the reader comes 3.5 periods after the frame was due
+    src.read()
+    assert 3 <= src.late <= 4 and src.last_wait == 0

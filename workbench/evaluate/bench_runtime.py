@@ -307,7 +307,9 @@ def live_run(v: dict, clip: Path, h: int, model, out_dir: Path, background: str,
     """The clip (30 fps) played as a camera (``--realtime``): capture-to-output latency and drops.
 
     The clip is looped to ``frames`` frames; the output is H.264 as shipped. Latency runs from the source
-    delivering a frame to the encoder having taken it (:attr:`StreamSummary.latency_frames`).
+    delivering a frame to the encoder having taken it (:attr:`StreamSummary.latency_frames`). Frames count
+    as lost when the input queue drops them and when the reader itself was too late for a frame's period
+    (``source_late``: a camera would have dropped those).
     """
     from workbench.stream.editor import StreamEditor, StreamSettings
     from workbench.stream.runner import run_stream
@@ -323,6 +325,7 @@ def live_run(v: dict, clip: Path, h: int, model, out_dir: Path, background: str,
         s = run_stream(src, ed, enc, report=lambda line: None)
     rss = [r for _, r in s.rss_mb]
     return {"fps_in": src.fps, "frames_in": s.frames_in, "frames_out": s.frames_out, "dropped": s.dropped,
+            "source_late": s.source_late,
             "latency_median_frames": s.latency_frames[0], "latency_p95_frames": s.latency_frames[1],
             "latency_median_ms": s.ms.get("latency"), "fps": s.fps,
             "rss_start_mb": rss[0], "rss_max_mb": max(rss), "rss_end_mb": rss[-1]}
@@ -344,22 +347,23 @@ def live(model, heights=(720, 1080), videos=VIDEOS[:1], n_frames: int = 90, fram
                 r = live_run(v, clip, h, model, out_dir, bg, frames)
                 doc[f"{name} {h}p {bg}"] = r
                 log(f"  live {name} {h}p bg {bg}: {r['frames_in']} frames in at {r['fps_in']:g} fps, "
-                    f"{r['dropped']} dropped, latency {r['latency_median_frames']:.2f} frames median, "
+                    f"{r['dropped']} dropped, {r['source_late']} periods late at the source, latency {r['latency_median_frames']:.2f} frames median, "
                     f"{r['latency_p95_frames']:.2f} p95")
     return doc
 
 
 def format_live(doc: dict) -> str:
     """The live table: per clip, height and background, drops and latency against the 1080p30 targets."""
-    lines = [f"{'live (--realtime), 30 fps in, H.264 out':44s}{'in':>6s}{'dropped':>9s}{'latency median':>16s}"
+    lines = [f"{'live (--realtime), 30 fps in, H.264 out':44s}{'in':>6s}{'dropped':>9s}{'late':>6s}{'latency median':>16s}"
              f"{'p95 (frames)':>14s}{'RSS start/max/end MiB':>24s}"]
     for key, r in doc.items():
         ok = ""
         if "1080p warp" in key:
-            met = r["dropped"] <= LIVE_LATENCY_TARGET["dropped"] and \
+            met = r["dropped"] + r.get("source_late", 0) <= LIVE_LATENCY_TARGET["dropped"] and \
                 r["latency_p95_frames"] <= LIVE_LATENCY_TARGET["p95_frames"]
             ok = "  target 0 dropped, p95 <= 3: " + ("met" if met else "MISSED")
-        lines.append(f"  {key:42s}{r['frames_in']:6d}{r['dropped']:9d}{r['latency_median_frames']:16.2f}"
+        lines.append(f"  {key:42s}{r['frames_in']:6d}{r['dropped']:9d}{r.get('source_late', 0):6d}"
+                     f"{r['latency_median_frames']:16.2f}"
                      f"{r['latency_p95_frames']:14.2f}{r['rss_start_mb']:10.0f}/{r['rss_max_mb']:.0f}/{r['rss_end_mb']:.0f}"
                      f"{ok}")
     return "\n".join(lines)

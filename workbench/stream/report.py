@@ -26,6 +26,9 @@ class StreamSummary:
         Frames written to the sink (``frames_in - dropped``).
     dropped : int
         Frames dropped at the input queue (live source faster than the pipeline).
+    source_late : int
+        Frame periods of a paced source in which its reader was too late to deliver a frame (a
+        camera would have dropped them; 0 for other sources).
     edited : int
         Frames with a face, re-rendered.
     passed_through : int
@@ -60,6 +63,7 @@ class StreamSummary:
     frames_in: int = 0
     frames_out: int = 0
     dropped: int = 0
+    source_late: int = 0
     edited: int = 0
     passed_through: int = 0
     low_confidence: int = 0
@@ -126,7 +130,8 @@ def final_report(s: StreamSummary) -> str:
     cpu = s.cpu
     busy = cpu.get("total", 0.0) + cpu.get("encoder_process", 0.0)
     split = ", ".join(f"{k} {v:.1f}s" for k, v in cpu.items() if k != "total")
-    return (f"stream: {s.frames_in} frames in, {s.frames_out} out, {s.dropped} dropped, {s.edited} edited, "
+    late = f" (and {s.source_late} frame periods the reader was late for)" if s.source_late else ""
+    return (f"stream: {s.frames_in} frames in, {s.frames_out} out, {s.dropped} dropped{late}, {s.edited} edited, "
             f"{s.passed_through - s.low_confidence} without a face, {s.low_confidence} with low landmark confidence "
             f"(unedited); {s.fps:.1f} FPS over {s.seconds:.1f} s\n"
             f"  median ms per frame: {steps}; decode {ms.get('decode', float('nan')):.2f} and encode "

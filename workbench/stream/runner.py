@@ -321,6 +321,7 @@ class StreamRunner:
         t_end = time.perf_counter()
         s = self.summary
         s.frames_in, s.dropped, s.frames_out = self.frames_in, self.dropped, self.frames_out
+        s.source_late = int(getattr(self.source, "late", 0))
         s.seconds = (self.t_last or t_end) - self.t_start
         if self.t_warm is not None and self.frames_out > self.n_warm:
             s.fps = (self.frames_out - self.n_warm) / max(self.t_last - self.t_warm, 1e-9)

@@ -61,6 +61,7 @@ class _Pacer:
         self.period = 1.0 / fps if fps else 0.0
         self.due = None
         self.slept = 0.0  # seconds slept in the last wait
+        self.late = 0  # frame periods that passed with no frame delivered: a camera would have dropped them
 
     def wait(self) -> None:
         self.slept = 0.0
@@ -72,6 +73,8 @@ class _Pacer:
         elif now < self.due:
             self.slept = self.due - now
             time.sleep(self.slept)
+        else:
+            self.late += int((now - self.due) / self.period)
         # A late frame does not make the next ones come faster (no catch-up burst).
         self.due = max(self.due, now) + self.period
 
@@ -83,6 +86,12 @@ class _Paced:
     def last_wait(self) -> float:
         """Seconds the last ``read`` slept to keep the frame rate (not decoding time)."""
         return self._pacer.slept
+
+    @property
+    def late(self) -> int:
+        """Frame periods so far in which the reader was too late to deliver a frame (a paced source whose
+        reader did not keep up: a camera would have dropped these frames)."""
+        return self._pacer.late
 
 
 class FileStream(_Paced):
