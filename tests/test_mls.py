@@ -51,7 +51,12 @@ def random_field(k=30, scale=8.0):
 
 
 def median_ms(fn, n=30):
+    # Warm up for 0.2 s, not one call: in a fresh process on a shared VM the first tens of calls ran at
+    # 2-3x the settled time (4.5 against 1.5-2 ms for the 300 px warp below).
+    t_end = time.perf_counter() + 0.2
     fn()
+    while time.perf_counter() < t_end:
+        fn()
     ts = []
     for _ in range(n):
         t0 = time.perf_counter()
@@ -195,11 +200,7 @@ def test_inverse_map_and_remap_time_300px():
 
         times[k] = median_ms(run)
         print(f"inverse_map + remap, 300x300 region, grid 8, {k} control points: {times[k]:.2f} ms")
-    # Against a yardstick timed in the same run (a shared machine's speed varies by 2x between runs): a
-    # Gaussian blur (sigma 2) of the whole 480x480 image. 2.5 ms against 4.3 ms (0.58x) on a 2-core AMD EPYC.
-    blur = median_ms(lambda: cv2.GaussianBlur(img, (0, 0), 2.0))
-    print(f"GaussianBlur sigma 2 of 480x480: {blur:.2f} ms")
-    assert times[84] < 1.2 * blur
+    assert times[84] < 3.0
 
 
 # -- background -----------------------------------------------------------------------------------

@@ -57,8 +57,7 @@ def scaled_frame(frame: np.ndarray, height: int) -> np.ndarray:
 
 def round_trip(perf, video, model, out_dir: Path) -> dict:
     """Face-region PSNR and mean CIEDE2000 of a no-edit round trip, per mode (lossless, no background warp)."""
-    import colour
-
+    from workbench.evaluate.stream_quality import face_ciede2000, face_psnr
     from workbench.render.compose import RenderSettings
     from workbench.render.background import face_hull_mask
     from workbench.render.video_render import render_video
@@ -72,11 +71,9 @@ def round_trip(perf, video, model, out_dir: Path) -> dict:
         psnr, de = [], []
         for (t, a), (_, b) in zip(open_frames(path).frames(), open_frames(video).frames()):
             m = face_hull_mask(perf.project(perf.camera_vertices(t)), a.shape)
-            d = a[m].astype(float) - b[m]
-            psnr.append(10 * np.log10(255**2 / max(np.mean(d**2), 1e-12)))
+            psnr.append(face_psnr(a, b, m))
             if t % 20 == 0:
-                la, lb = (colour.XYZ_to_Lab(colour.sRGB_to_XYZ(x[m][:, ::-1] / 255.0)) for x in (a, b))
-                de.append(colour.delta_E(la, lb, method="CIE 2000").mean())
+                de.append(face_ciede2000(a, b, m))
         out[mode] = (float(np.mean(psnr)), float(np.mean(de)))
     return out
 

@@ -201,7 +201,6 @@ def encode_ms(frames: list, out_dir: Path) -> float:
     pipe, and ffmpeg's process), frames from memory: the floor under any output."""
     import resource
 
-    from workbench.stream.editor import StreamSettings
     from workbench.video.encode import VideoEncoder
 
     h, w = frames[0].shape[:2]
@@ -227,21 +226,29 @@ def remap_ms(frame: np.ndarray, repeats: int = 20) -> float:
     return 1000 * float(np.median(times))
 
 
-def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: str) -> dict:
-    """H.264 in, H.264 out: the whole stream with decode and encode in their own threads."""
-    from workbench.stream.editor import StreamEditor, StreamSettings
+def _file_stream(v: dict, clip: Path, h: int, model, out: Path, background: str, *, realtime: bool = False,
+                 frames: int | None = None, report_every: float = 0.0):
+    """Stream ``clip`` (scaled to ``h`` lines) with the bench edit into the H.264 file ``out`` (the encoder of
+    :data:`ENCODER`); ``realtime``: played as a camera, looped to ``frames``.
+
+    Returns ``(summary, fps)``: the :class:`~workbench.stream.report.StreamSummary` and the source's frame rate.
+    """
+    from workbench.stream.editor import StreamEditor
     from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
 
-    perf = v["perf"]
-    focal = perf.focal * h / int(perf.image_size[1])
-    src = FileStream(clip)
+    focal = v["perf"].focal * h / int(v["perf"].image_size[1])
+    src = FileStream(clip, realtime=True, loops=None, max_frames=frames) if realtime else FileStream(clip)
     ed = StreamEditor(model, v["edit"], (src.width, src.height),
-                      _settings(background=background, focal=focal, report_every=0))
-    out = out_dir / f"{clip.stem}_stream_{background}.mp4"
+                      _settings(background=background, focal=focal, report_every=report_every))
     with VideoEncoder(out, src.fps, (src.width, src.height), **ed.settings.encoder_options()) as enc:
-        s = run_stream(src, ed, enc, report=None)
+        return run_stream(src, ed, enc, report=(lambda line: None) if report_every else None), src.fps
+
+
+def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: str) -> dict:
+    """H.264 in, H.264 out: the whole stream with decode and encode in their own threads."""
+    s, _ = _file_stream(v, clip, h, model, out_dir / f"{clip.stem}_stream_{background}.mp4", background)
     wall = max(s.seconds, 1e-9)
     return {"fps": s.fps, "decode_ms": s.ms.get("decode"), "encode_ms": s.ms.get("encode"),
             "cpu_ms": {k: 1000 * v / max(s.frames_out, 1) for k, v in s.cpu.items()},
@@ -311,20 +318,11 @@ def live_run(v: dict, clip: Path, h: int, model, out_dir: Path, background: str,
     as lost when the input queue drops them and when the reader itself was too late for a frame's period
     (``source_late``: a camera would have dropped those).
     """
-    from workbench.stream.editor import StreamEditor, StreamSettings
-    from workbench.stream.runner import run_stream
-    from workbench.stream.sources import FileStream
-    from workbench.video.encode import VideoEncoder
-
-    focal = v["perf"].focal * h / int(v["perf"].image_size[1])
-    src = FileStream(clip, realtime=True, loops=None, max_frames=frames)
-    ed = StreamEditor(model, v["edit"], (src.width, src.height),
-                      _settings(background=background, focal=focal, report_every=1.0))
-    out = out_dir / f"{clip.stem}_live_{background}.mp4"
-    with VideoEncoder(out, src.fps, (src.width, src.height), **ed.settings.encoder_options()) as enc:
-        s = run_stream(src, ed, enc, report=lambda line: None)
+    # Reports once a second (not printed): each one samples the resident memory.
+    s, fps = _file_stream(v, clip, h, model, out_dir / f"{clip.stem}_live_{background}.mp4", background,
+                          realtime=True, frames=frames, report_every=1.0)
     rss = [r for _, r in s.rss_mb]
-    return {"fps_in": src.fps, "frames_in": s.frames_in, "frames_out": s.frames_out, "dropped": s.dropped,
+    return {"fps_in": fps, "frames_in": s.frames_in, "frames_out": s.frames_out, "dropped": s.dropped,
             "source_late": s.source_late,
             "latency_median_frames": s.latency_frames[0], "latency_p95_frames": s.latency_frames[1],
             "latency_median_ms": s.ms.get("latency"), "fps": s.fps,
@@ -347,7 +345,8 @@ def live(model, heights=(720, 1080), videos=VIDEOS[:1], n_frames: int = 90, fram
                 r = live_run(v, clip, h, model, out_dir, bg, frames)
                 doc[f"{name} {h}p {bg}"] = r
                 log(f"  live {name} {h}p bg {bg}: {r['frames_in']} frames in at {r['fps_in']:g} fps, "
-                    f"{r['dropped']} dropped, {r['source_late']} periods late at the source, latency {r['latency_median_frames']:.2f} frames median, "
+                    f"{r['dropped']} dropped, {r['source_late']} periods late at the source, "
+                    f"latency {r['latency_median_frames']:.2f} frames median, "
                     f"{r['latency_p95_frames']:.2f} p95")
     return doc
 

@@ -126,11 +126,11 @@ def add_commands(sub) -> None:
     rt.add_argument("--quality", action="store_true",
                     help="also the stream's quality as shipped on d18 and d13 at 1080p: round trip, flow jump, "
                          "flicker, content distance, NME")
-    from workbench.video.encode import PRESETS, TUNES
-
     rt.add_argument("--before", metavar="REV",
                     help="also run the end-to-end streams of git revision REV of this checkout (its own bench, "
                          "in a temporary worktree) in this run, and print them beside")
+    from workbench.video.encode import PRESETS, TUNES
+
     rt.add_argument("--preset", choices=PRESETS, help="the streams' libx264 preset (default: as shipped)")
     rt.add_argument("--crf", type=int, choices=range(52), metavar="0-51", help="the streams' crf (default: as shipped)")
     rt.add_argument("--tune", choices=[t for t in TUNES if t], help="the streams' libx264 tune (default: as shipped)")

@@ -101,7 +101,7 @@ def flicker_rms(outputs, inputs, masks: dict) -> float:
     return float(np.sqrt(np.mean(sq))) if sq else float("nan")
 
 
-def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, keep) -> float:
+def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, keep) -> None:
     """Stream ``clip`` through the editor as shipped into ``out``; ``keep(i, editor, result)`` sees each frame."""
     from workbench.stream.editor import StreamEditor, StreamSettings
     from workbench.stream.runner import run_stream
@@ -113,19 +113,32 @@ def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, k
     ed = StreamEditor(model, edit, (src.width, src.height), settings)
     options = settings.encoder_options() if hasattr(settings, "encoder_options") else {}  # older checkouts
     with VideoEncoder(out, src.fps, (src.width, src.height), **options) as enc:
-        s = run_stream(src, ed, enc, report=None, on_frame=lambda i, r: keep(i, ed, r))
-    return s.fps
+        run_stream(src, ed, enc, report=None, on_frame=lambda i, r: keep(i, ed, r))
 
 
 def _hull(ed, X: np.ndarray, shape: tuple, grow: float = 0.0) -> np.ndarray:
     """(h, w) bool: the convex hull of the projected mesh ``X``, grown by ``grow`` of its size."""
+    from workbench.render.background import face_hull_mask
+
     uv = ed._project(X)
     if grow:
         c = uv.mean(0)
         uv = c + (uv - c) * (1 + grow)
-    mask = np.zeros(shape, np.uint8)
-    cv2.fillConvexPoly(mask, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
-    return mask.astype(bool)
+    return face_hull_mask(uv, shape)
+
+
+def face_psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    """PSNR (dB) of frame ``a`` against ``b`` (both (h, w, 3) uint8) over the pixels of ``mask``."""
+    d = a[mask].astype(float) - b[mask]
+    return float(10 * np.log10(255**2 / max(np.mean(d**2), 1e-12)))
+
+
+def face_ciede2000(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    """Mean CIEDE2000 (colour-science) of BGR frame ``a`` against ``b`` over the pixels of ``mask``."""
+    import colour
+
+    la, lb = (colour.XYZ_to_Lab(colour.sRGB_to_XYZ(x[mask][:, ::-1] / 255.0)) for x in (a, b))
+    return float(colour.delta_E(la, lb, method="CIE 2000").mean())
 
 
 def _face_pixels(ed, X: np.ndarray, shape: tuple) -> np.ndarray:
@@ -163,8 +176,6 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
         ``round_trip_psnr_db``, ``round_trip_ciede2000``, ``flow_jump_px`` (mean), ``flow_jump_p95_px``,
         ``flicker_rms`` (grey levels), ``content_distance``, ``nme``, ``frames``, ``seconds``.
     """
-    import colour
-
     from workbench.model.landmarks import normalised_error
     from workbench.video.io import open_frames
 
@@ -191,12 +202,9 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
     for i, (_, a) in enumerate(open_frames(path).frames()):
         if i not in hulls:
             continue
-        m = hulls[i]
-        d = a[m].astype(float) - ref[i][m]
-        psnr.append(10 * np.log10(255**2 / max(np.mean(d**2), 1e-12)))
+        psnr.append(face_psnr(a, ref[i], hulls[i]))
         if i % step == 0:
-            la, lb = (colour.XYZ_to_Lab(colour.sRGB_to_XYZ(x[m][:, ::-1] / 255.0)) for x in (a, ref[i]))
-            de.append(float(colour.delta_E(la, lb, method="CIE 2000").mean()))
+            de.append(face_ciede2000(a, ref[i], hulls[i]))
     path.unlink()
 
     # The bench edit with the background warp.
