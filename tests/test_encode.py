@@ -102,6 +102,34 @@ def test_preset_ultrafast_and_bad_preset(tmp_path):
     assert not (tmp_path / "x.mp4").exists()
 
 
+def _x264_options(path) -> str:
+    """The settings libx264 wrote into its stream (an SEI message)."""
+    return Path(path).read_bytes()[:200000].split(b"options: ")[1].split(b"\x00")[0].decode()
+
+
+def test_x264_params_reach_libx264_and_bad_ones_are_refused(tmp_path):
+    frames = [gradient(i) for i in range(20)]
+    out = tmp_path / "tuned.mp4"
+    with VideoEncoder(out, 30, (320, 240), preset="superfast", crf=17,
+                      x264_params="mbtree=1:rc-lookahead=10:deblock=2,2:partitions=i8x8") as enc:
+        for f in frames:
+            enc.write(f)
+    opts = _x264_options(out)
+    # superfast alone has no mbtree and no lookahead; the params are over it.
+    assert "mbtree=1" in opts and "rc_lookahead=10" in opts and "deblock=1:2:2" in opts and "analyse=0x3:0x2" in opts  # P/B: 8x8 intra only
+    assert "subme=1" in opts and "crf=17.0" in opts
+    _, got = read_all(out)
+    assert len(got) == 20 and min(psnr(a, b) for a, b in zip(frames, got)) > 35
+    for bad in ("mbtree", "a=1;rm", "deblock=1:2", ""):
+        with pytest.raises(ValueError, match="x264_params must be key=value"):
+            VideoEncoder(tmp_path / "x.mp4", 30, (320, 240), x264_params=bad)
+    # An option libx264 does not know (it would only warn and encode without it): libx264's own message.
+    for bad in ("warp9=1", "deblock=2,2:me=warp"):
+        with pytest.raises(ValueError, match="libx264 does not take .*Error parsing option"):
+            VideoEncoder(tmp_path / "x.mp4", 30, (320, 240), x264_params=bad)
+    assert not (tmp_path / "x.mp4").exists()
+
+
 @pytest.mark.parametrize("suffix", [".mp4", ".mkv"])
 def test_lossless_round_trip_bit_exact(tmp_path, suffix):
     out = tmp_path / f"exact{suffix}"

@@ -183,12 +183,21 @@ def test_cli_stream_and_errors(model, d18_edit, tmp_path, capsys):
     assert "FPS" in text and "dropped" in text and "decode" in text and "encode" in text
     assert open_frames(out).frame_count == 12
     # The encoder as shipped, and as asked for: libx264 writes its settings into the stream (an SEI).
-    sei = lambda p: out.read_bytes()[:200000].split(b"options: ")[1].split(b"\x00")[0].decode()  # noqa: E731
-    assert "crf=18.0" in sei(out) and "bframes=3" in sei(out) and "subme=2" in sei(out)  # veryfast
+    from test_encode import _x264_options as sei
+
+    # superfast with the live params over it (docs/stream.md, "The encoder").
+    assert "crf=17.0" in sei(out) and "subme=1" in sei(out) and "mbtree=1" in sei(out)
+    assert "rc_lookahead=10" in sei(out) and "deblock=1:2:2" in sei(out)
+    # A preset asked for is libx264's own: ultrafast has no lookahead, and zerolatency none either.
     assert main(["stream", "--edit", str(path), "--input", str(D13), "-o", str(out), "--max-frames", "12",
                  "--preset", "ultrafast", "--crf", "30", "--tune", "zerolatency"]) == 0
     assert "crf=30.0" in sei(out) and "subme=0" in sei(out) and "sliced_threads=1" in sei(out)
+    assert "mbtree=0" in sei(out) and "deblock=0" in sei(out)
     assert "capture to output" in capsys.readouterr().out
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:  # an option libx264 does not know: exit 2, its message, no traceback
+        main(["stream", "--edit", str(path), "--input", str(D13), "-o", str(out), "--x264-params", "me=warp"])
+    assert stop.value.code == 2 and "Error parsing option 'me = warp'" in capsys.readouterr().err
     # An input that cannot be opened, an edit from another model, no camera: errors naming the culprit.
     with pytest.raises(InputFileError, match="nothere.mp4"):
         stream_edit(path, tmp_path / "nothere.mp4", None)

@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from workbench.cli.options import detector_option
+from workbench.cli.options import detector_option, encoder_options
 
 
 def cmd_stream(args) -> int:
-    from workbench.stream.editor import StreamSettings
+    from workbench.stream.editor import StreamSettings, encoder_choice
     from workbench.stream.runner import stream_edit
 
     settings = StreamSettings(background=args.background, basis=args.basis, detector=args.detector, focal=args.focal,
-                              queue_size=args.queue, report_every=args.report_every, preset=args.preset,
-                              crf=args.crf, tune=None if args.tune == "none" else args.tune)
+                              queue_size=args.queue, report_every=args.report_every,
+                              **encoder_choice(args.preset, args.crf, args.tune, args.x264_params))
     summary = stream_edit(args.edit, args.input, args.output, settings=settings, realtime=args.realtime,
                           preview=args.preview, max_frames=args.max_frames)
     if args.output:
@@ -21,9 +21,6 @@ def cmd_stream(args) -> int:
 
 def add_stream_command(sub) -> None:
     """Register ``stream`` on the ``workbench`` sub-parser ``sub``."""
-    from workbench.stream.editor import StreamSettings
-    from workbench.video.encode import PRESETS, TUNES
-
     s = sub.add_parser("stream", help="apply an identity edit to a video or camera stream as frames arrive "
                                       "(tracking, fit, render per frame)")
     s.add_argument("--edit", required=True, help="identity-edit file (.npz) from `workbench edit`")
@@ -40,14 +37,6 @@ def add_stream_command(sub) -> None:
                    help="expression basis (the one the edit's video was fitted with)")
     s.add_argument("--max-frames", type=int, help="stop after this many input frames")
     detector_option(s)
-    d = StreamSettings()
-    s.add_argument("--preset", default=d.preset, choices=PRESETS,
-                   help=f"libx264 preset of the output (default {d.preset}; ultrafast takes a third of its CPU, "
-                        f"with 5 %% more flicker and files 4x as large; docs/stream.md)")
-    s.add_argument("--crf", type=int, default=d.crf, choices=range(52), metavar="0-51",
-                   help=f"libx264 constant rate factor of the output, lower is better and larger (default {d.crf})")
-    s.add_argument("--tune", default=d.tune or "none", choices=[t or "none" for t in TUNES],
-                   help=f"libx264 tuning of the output (default {d.tune or 'none'}; zerolatency writes each frame "
-                        f"as it comes)")
+    encoder_options(s)
     s.add_argument("--report-every", type=float, default=1.0, help="seconds between progress lines (0: none)")
     s.set_defaults(func=cmd_stream, io=(("edit", "input"), ("output",)))

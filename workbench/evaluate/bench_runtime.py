@@ -704,7 +704,9 @@ def run(args) -> int:
 
     t_start = time.perf_counter()
     ENCODER.clear()
-    ENCODER.update({k: getattr(args, k) for k in ("preset", "crf", "tune") if getattr(args, k, None) is not None})
+    from workbench.stream.editor import encoder_choice
+
+    ENCODER.update(encoder_choice(*(getattr(args, k, None) for k in ("preset", "crf", "tune", "x264_params"))))
     if ENCODER:
         print(f"encoder: {ENCODER} (not as shipped)")
     out_dir = Path(args.output)

@@ -129,11 +129,9 @@ def add_commands(sub) -> None:
     rt.add_argument("--before", metavar="REV",
                     help="also run the end-to-end streams of git revision REV of this checkout (its own bench, "
                          "in a temporary worktree) in this run, and print them beside")
-    from workbench.video.encode import PRESETS, TUNES
+    from workbench.cli.options import encoder_options
 
-    rt.add_argument("--preset", choices=PRESETS, help="the streams' libx264 preset (default: as shipped)")
-    rt.add_argument("--crf", type=int, choices=range(52), metavar="0-51", help="the streams' crf (default: as shipped)")
-    rt.add_argument("--tune", choices=[t for t in TUNES if t], help="the streams' libx264 tune (default: as shipped)")
+    encoder_options(rt, "the streams")
     rt.add_argument("--memory-only", action="store_true",
                     help="only the long stream (--long-minutes, default 10): OUTPUT/memory.json")
     rt.set_defaults(func=_bench_runtime, io=((), ("output", "json")))

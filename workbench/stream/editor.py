@@ -45,6 +45,13 @@ from workbench.core.camera import project, transform
 from workbench.core.errors import InputFileError
 from workbench.fitting.performance import LOW_CONFIDENCE
 
+#: libx264 options over the ``superfast`` preset for a live output: the macroblock tree over a
+#: 10-frame lookahead (veryfast's; it keeps the static background steady, the largest cut in
+#: flicker measured), stronger deblocking (less flicker) and 8x8 intra partitions only (less CPU).
+#: Chosen on d18 and d13 at 1080p so that every quality figure is at least veryfast / crf 18's
+#: (docs/stream.md, "The encoder").
+LIVE_X264_PARAMS = "mbtree=1:rc-lookahead=10:deblock=2,2:partitions=i8x8"
+
 #: The per-frame steps: the keys of :attr:`FrameResult.ms` (milliseconds).
 STEPS = ("landmarks", "fit", "background", "render", "mean_isomap")
 
@@ -72,13 +79,14 @@ class StreamSettings:
         Frames the decode -> pipeline and pipeline -> encode queues hold at most.
     report_every : float
         Seconds between progress reports (0: none).
-    preset, crf, tune
+    preset, crf, tune, x264_params
         libx264's settings for an H.264 output (:class:`workbench.video.encode.VideoEncoder`). The
-        defaults are the offline renderer's, ``veryfast`` / crf 18: every faster setting measured
-        (``ultrafast`` at crf 14-23, ``superfast``, ``zerolatency``) made the stream's output flicker
-        more (docs/stream.md, "The encoder"). ``--preset ultrafast --tune zerolatency`` takes a third of
-        the encoder's CPU at 1080p, for 5 % more flicker on d18; ``zerolatency`` writes each frame
-        as it comes.
+        defaults, ``superfast`` / crf 17 with :data:`LIVE_X264_PARAMS`, take 0.65x the CPU of the
+        offline renderer's ``veryfast`` / crf 18 at 1080p, with a higher round-trip PSNR and less
+        flicker on d18 and on d13 at 1080p, for files 1.25-1.35x as large (docs/stream.md, "The
+        encoder"). ``--preset ultrafast --tune zerolatency`` takes 0.4x, for 5 % more flicker;
+        ``zerolatency`` writes each frame as it comes. :func:`encoder_choice` says what a preset
+        or tune asked for gets.
     """
 
     background: str = "none"
@@ -89,13 +97,44 @@ class StreamSettings:
     mean_frames: int = 12
     queue_size: int = 4
     report_every: float = 1.0
-    preset: str = "veryfast"
-    crf: int = 18
+    preset: str = "superfast"
+    crf: int = 17
     tune: str | None = None
+    x264_params: str | None = LIVE_X264_PARAMS
 
     def encoder_options(self) -> dict:
         """The keyword arguments of :class:`~workbench.video.encode.VideoEncoder` for the output."""
-        return {"preset": self.preset, "crf": self.crf, "tune": self.tune}
+        return {"preset": self.preset, "crf": self.crf, "tune": self.tune, "x264_params": self.x264_params}
+
+
+def encoder_choice(preset: str | None = None, crf: int | None = None, tune: str | None = None,
+                   x264_params: str | None = None) -> dict:
+    """The encoder fields of :class:`StreamSettings` that a user's choice changes (None: not chosen).
+
+    :data:`LIVE_X264_PARAMS` tune the shipped preset: a preset or tune asked for without
+    ``x264_params`` is libx264's own (no params over it), so ``ultrafast`` / ``zerolatency``
+    mean what libx264 says. ``x264_params="none"`` asks for no params over the shipped preset.
+
+    Returns
+    -------
+    dict
+        Keyword arguments for :class:`StreamSettings` (only those chosen, or implied by a choice).
+
+    Examples
+    --------
+    >>> encoder_choice(preset="ultrafast")
+    {'preset': 'ultrafast', 'x264_params': None}
+    >>> encoder_choice(crf=20)
+    {'crf': 20}
+    """
+    out = {k: v for k, v in (("preset", preset), ("crf", crf), ("tune", tune)) if v is not None}
+    if x264_params is not None:
+        out["x264_params"] = None if x264_params == "none" else x264_params
+    elif preset is not None or tune is not None:
+        out["x264_params"] = None
+    if out.get("tune") == "none":
+        out["tune"] = None
+    return out
 
 
 @dataclass

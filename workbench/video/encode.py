@@ -180,8 +180,33 @@ BYTES_PER_PIXEL = {"h264": 0.02, "lossless": 0.75, "png": 1.5}
 #: libx264's tunings (None: none).
 TUNES = (None, "zerolatency", "film", "animation", "grain", "stillimage", "fastdecode")
 
+#: ``key=value`` pairs joined by ``:``, as libx264's ``-x264-params`` takes them (a value may hold ``,``).
+_X264_PARAMS = re.compile(r"[a-z0-9][a-z0-9_-]*=[\w.,+/-]+(:[a-z0-9][a-z0-9_-]*=[\w.,+/-]+)*")
+
 #: libx264's presets, fastest first.
 PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
+
+
+def check_x264_params(params: str) -> None:
+    """Refuse ``params`` that are not ``key=value`` pairs, or that libx264 does not take.
+
+    libx264 only warns about an option it does not know and encodes without it; a one-frame encode
+    of a blank picture (about 0.1 s) reads its warnings first, so a typo fails before any work.
+
+    Raises
+    ------
+    ValueError
+        With libx264's message.
+    """
+    if not _X264_PARAMS.fullmatch(params):
+        raise ValueError(f"x264_params must be key=value pairs joined by ':', got {params!r}")
+    run = subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-loglevel", "warning", "-f", "lavfi",
+                          "-i", "color=size=64x64", "-frames:v", "1", "-c:v", "libx264", "-x264-params", params,
+                          "-f", "null", "-"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    bad = [ln.split("] ", 1)[-1] for ln in run.stderr.splitlines() if "Error" in ln or "error" in ln]
+    if bad or run.returncode:
+        raise ValueError(f"libx264 does not take x264_params {params!r}: " + ("; ".join(bad) or run.stderr[-300:]))
 
 
 def _is_sequence(path: Path) -> bool:
@@ -252,6 +277,10 @@ class VideoEncoder:
     tune : {None, "zerolatency", "film", ...}, optional
         libx264's ``-tune`` (:data:`TUNES`): "zerolatency" encodes each frame as it comes (no
         lookahead, sliced threads), for live output.
+    x264_params : str, optional
+        libx264 options over the preset and tune, ``key=value`` pairs joined by ``:`` (ffmpeg's
+        ``-x264-params``), e.g. the live stream's :data:`workbench.stream.editor.LIVE_X264_PARAMS`.
+        An option libx264 does not know makes :meth:`write` fail with libx264's message.
     expected_frames : int, optional
         How many frames will be written. The output's size is then estimated
         (:data:`BYTES_PER_PIXEL`) and checked against the free space before
@@ -288,7 +317,8 @@ class VideoEncoder:
 
     def __init__(self, path: str | os.PathLike, fps: float | Fraction, size: tuple[int, int], *,
                  lossless: bool = False, audio_from: str | os.PathLike | None = None, crf: int = 18,
-                 preset: str = "veryfast", tune: str | None = None, expected_frames: int | None = None):
+                 preset: str = "veryfast", tune: str | None = None, x264_params: str | None = None,
+                 expected_frames: int | None = None):
         self.path = Path(path)
         self.size = (int(size[0]), int(size[1]))
         if min(self.size) <= 0:
@@ -299,7 +329,9 @@ class VideoEncoder:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
         if tune not in TUNES:
             raise ValueError(f"tune must be one of {', '.join(str(t) for t in TUNES)}, got {tune!r}")
-        self.preset, self.tune = preset, tune
+        if x264_params is not None:
+            check_x264_params(x264_params)
+        self.preset, self.tune, self.x264_params = preset, tune, x264_params
         self.fps = fps_fraction(fps)
         self.lossless = bool(lossless)
         self.crf = int(crf)
@@ -371,7 +403,8 @@ class VideoEncoder:
         else:
             # BT.601 is what swscale converts with by default (and what OpenCV decodes with): tag it so.
             codec = ["-c:v", "libx264", "-crf", str(self.crf), "-preset", self.preset, "-pix_fmt", "yuv420p",
-                     "-colorspace", "smpte170m", "-color_range", "tv", *(["-tune", self.tune] if self.tune else [])]
+                     "-colorspace", "smpte170m", "-color_range", "tv", *(["-tune", self.tune] if self.tune else []),
+                     *(["-x264-params", self.x264_params] if self.x264_params else [])]
         # With audio, the remux in close() writes the final file and moves the index to the front.
         faststart = ["-movflags", "+faststart"] if self.container == "mp4" and self._audio_codec is None else []
         # -r as a rational (30000/1001, not 29.97): the container's frame rate and timestamps stay exact.
