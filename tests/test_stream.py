@@ -372,6 +372,12 @@ def test_stream_quality_of_the_shipped_stream_on_d18(tmp_path, model):
     assert r["flow_jump_px"] < 0.8 and r["flow_jump_p95_px"] < 2.5
     assert 0 < r["flicker_rms"] < 4.0
     assert r["nme"] < 0.025
+    # Before the encoder: the pipeline alone, a lossless copy of the same frames.
+    exact = r["lossless"]
+    assert exact["round_trip_psnr_db"] > r["round_trip_psnr_db"] + 5 and exact["round_trip_psnr_db"] > 45
+    assert exact["flicker_rms"] < r["flicker_rms"]
+    assert abs(exact["flow_jump_px"] - r["flow_jump_px"]) < 0.1
+    assert list(tmp_path.glob("*quality*")) == []  # the measured streams are removed
 
 
 def test_bench_before_refuses_a_revision_that_is_not_one(capsys):

@@ -388,17 +388,22 @@ def quality(model, out_dir: Path, frames: int = 120, log=print) -> dict:
                     enc.write(f)
         focal = perf.focal * (h or int(perf.image_size[1])) / int(perf.image_size[1])
         doc[f"{name} {h or 'native'}"] = r = stream_quality(model, v, clip, focal, out_dir)
-        log(f"  quality {name} {h or 'native'}: " + ", ".join(f"{k} {x:.4g}" for k, x in r.items()))
+        log(f"  quality {name} {h or 'native'}: "
+            + ", ".join(f"{k} {x:.4g}" for k, x in r.items() if not isinstance(x, dict)))
     return doc
 
 
 def format_quality(doc: dict) -> str:
-    """The stream-quality table (:mod:`workbench.evaluate.stream_quality`)."""
+    """The stream-quality table (:mod:`workbench.evaluate.stream_quality`): each clip as shipped, and its
+    stream's frames before the encoder (lossless) beneath."""
     keys = ("round_trip_psnr_db", "round_trip_ciede2000", "flow_jump_px", "flow_jump_p95_px", "flicker_rms",
             "content_distance", "nme")
     lines = [f"{'stream quality, as shipped':36s}" + "".join(f"{k:>21s}" for k in keys)]
     for name, r in doc.items():
         lines.append(f"  {name:34s}" + "".join(f"{r[k]:21.4f}" for k in keys))
+        if "lossless" in r:
+            lines.append(f"    {'before the encoder (lossless)':32s}"
+                         + "".join(f"{r['lossless'][k]:21.4f}" if k in r["lossless"] else f"{'':21s}" for k in keys))
     return "\n".join(lines)
 
 

@@ -23,6 +23,13 @@ against the input it was made from:
 
 * **NME**: the stream's fitted landmarks against its tracked ones (inner points, by the eye distance).
 
+Each stream's frames also go, before the encoder, to a lossless file, and every figure is measured
+on it too (``lossless``): the pipeline alone. An encoder moves the flow jump and the content distance
+either way: on d13 at 1080p, veryfast / crf 18 gave a flow jump 0.014 px *lower* and a content
+distance 0.0023 lower than the lossless output of the same stream (95 % intervals of a paired
+bootstrap over frames exclude 0). So an encoder is judged by how far it moves a figure from the
+pipeline's own, not by whether it moves it down (docs/stream.md, "The encoder").
+
 The measures take only the stream's public pieces (a source, the editor, ``run_stream``'s per-frame
 callback and a sink), so the same module measures an older checkout of the code: the "before" of a
 speed-up (docs/stream.md says how).
@@ -101,8 +108,20 @@ def flicker_rms(outputs, inputs, masks: dict) -> float:
     return float(np.sqrt(np.mean(sq))) if sq else float("nan")
 
 
+class _Both:
+    """A sink writing each frame to two encoders (the stream's and a lossless one)."""
+
+    def __init__(self, *sinks):
+        self.sinks = sinks
+
+    def write(self, frame: np.ndarray) -> None:
+        for s in self.sinks:
+            s.write(frame)
+
+
 def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, keep) -> None:
-    """Stream ``clip`` through the editor as shipped into ``out``; ``keep(i, editor, result)`` sees each frame."""
+    """Stream ``clip`` through the editor as shipped into ``out``, and its frames before the encoder into
+    ``out``'s ``.lossless.mkv`` sibling; ``keep(i, editor, result)`` sees each frame."""
     from workbench.stream.editor import StreamEditor, StreamSettings
     from workbench.stream.runner import run_stream
     from workbench.stream.sources import FileStream
@@ -112,8 +131,13 @@ def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, k
     settings = StreamSettings(background=background, focal=focal, report_every=0)
     ed = StreamEditor(model, edit, (src.width, src.height), settings)
     options = settings.encoder_options() if hasattr(settings, "encoder_options") else {}  # older checkouts
-    with VideoEncoder(out, src.fps, (src.width, src.height), **options) as enc:
-        run_stream(src, ed, enc, report=None, on_frame=lambda i, r: keep(i, ed, r))
+    with VideoEncoder(out, src.fps, (src.width, src.height), **options) as enc, \
+            VideoEncoder(_lossless(out), src.fps, (src.width, src.height), lossless=True) as exact:
+        run_stream(src, ed, _Both(enc, exact), report=None, on_frame=lambda i, r: keep(i, ed, r))
+
+
+def _lossless(out: Path) -> Path:
+    return out.with_suffix(".lossless.mkv")
 
 
 def _hull(ed, X: np.ndarray, shape: tuple, grow: float = 0.0) -> np.ndarray:
@@ -174,7 +198,8 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
     -------
     dict
         ``round_trip_psnr_db``, ``round_trip_ciede2000``, ``flow_jump_px`` (mean), ``flow_jump_p95_px``,
-        ``flicker_rms`` (grey levels), ``content_distance``, ``nme``, ``frames``, ``seconds``.
+        ``flicker_rms`` (grey levels), ``content_distance``, ``nme``, ``frames``, ``seconds``, and
+        ``lossless``: the same figures (but ``nme``) of the stream's frames before the encoder.
     """
     from workbench.model.landmarks import normalised_error
     from workbench.video.io import open_frames
@@ -196,16 +221,18 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
             hulls[i] = _hull(ed, X, shape)
             nme.append(normalised_error(r.fit.fitted_landmarks[None], r.landmarks[None], model.inner_landmarks)[0])
 
+    def round_trip(path: Path) -> dict:
+        psnr, de = [], []
+        for i, (_, a) in enumerate(open_frames(path).frames()):
+            if i in hulls:
+                psnr.append(face_psnr(a, ref[i], hulls[i]))
+                if i % step == 0:
+                    de.append(face_ciede2000(a, ref[i], hulls[i]))
+        return {"round_trip_psnr_db": float(np.mean(psnr)), "round_trip_ciede2000": float(np.mean(de))}
+
     path = out_dir / f"{clip.stem}_quality_roundtrip.mp4"
     _stream(model, noop, clip, focal, "none", path, keep_rt)
-    psnr, de = [], []
-    for i, (_, a) in enumerate(open_frames(path).frames()):
-        if i not in hulls:
-            continue
-        psnr.append(face_psnr(a, ref[i], hulls[i]))
-        if i % step == 0:
-            de.append(face_ciede2000(a, ref[i], hulls[i]))
-    path.unlink()
+    result, exact = round_trip(path), round_trip(_lossless(path))
 
     # The bench edit with the background warp.
     faces, around, marks = {}, {}, {}
@@ -218,26 +245,32 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
             if i % step == 0:
                 faces[i] = _face_pixels(ed, Xh, shape)
 
-    path = out_dir / f"{clip.stem}_quality_edit.mp4"
-    _stream(model, v["edit"], clip, focal, "warp", path, keep_edit)
-    outs = [f for _, f in open_frames(path).frames()]
-    path.unlink()
-    jumps = []
-    for i, m in faces.items():
-        per = seam_jumps(ref[i], outs[i], m)
-        if per:
-            jumps.append(max(per, key=len))  # the outer outline: the longest
-    jumps = np.concatenate(jumps) if jumps else np.zeros(0)
-    flicker = flicker_rms(outs, ref, around)
-    cd = float("nan")
-    if content:
-        from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames
+    def edited(path: Path) -> dict:
+        outs = [f for _, f in open_frames(path).frames()]
+        jumps = []
+        for i, m in faces.items():
+            per = seam_jumps(ref[i], outs[i], m)
+            if per:
+                jumps.append(max(per, key=len))  # the outer outline: the longest
+        jumps = np.concatenate(jumps) if jumps else np.zeros(0)
+        cd = float("nan")
+        if content:
+            from workbench.evaluate.content import FaceEmbedder, distance_curve, embed_frames
 
-        L = [marks.get(i) for i in range(len(outs))]
-        cd = float(np.nanmean(distance_curve(embed_frames(outs, embedder=FaceEmbedder(), landmarks=L))[1:]))
-    return {"round_trip_psnr_db": float(np.mean(psnr)), "round_trip_ciede2000": float(np.mean(de)),
-            "flow_jump_px": float(jumps.mean()) if jumps.size else float("nan"),
-            "flow_jump_p95_px": float(np.percentile(jumps, 95)) if jumps.size else float("nan"),
-            "flicker_rms": flicker,
-            "content_distance": cd, "nme": float(np.mean(nme)), "frames": len(ref),
+            L = [marks.get(i) for i in range(len(outs))]
+            cd = float(np.nanmean(distance_curve(embed_frames(outs, embedder=FaceEmbedder(), landmarks=L))[1:]))
+        return {"flow_jump_px": float(jumps.mean()) if jumps.size else float("nan"),
+                "flow_jump_p95_px": float(np.percentile(jumps, 95)) if jumps.size else float("nan"),
+                "flicker_rms": flicker_rms(outs, ref, around), "content_distance": cd}
+
+    path = out_dir / f"{clip.stem}_quality_edit.mp4"
+    try:
+        _stream(model, v["edit"], clip, focal, "warp", path, keep_edit)
+        result.update(edited(path))
+        exact.update(edited(_lossless(path)))
+    finally:
+        for p in (path, _lossless(path), out_dir / f"{clip.stem}_quality_roundtrip.mp4",
+                  _lossless(out_dir / f"{clip.stem}_quality_roundtrip.mp4")):
+            p.unlink(missing_ok=True)
+    return {**result, "nme": float(np.mean(nme)), "lossless": exact, "frames": len(ref),
             "seconds": time.perf_counter() - t_start}
