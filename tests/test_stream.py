@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -378,6 +379,27 @@ def test_stream_quality_of_the_shipped_stream_on_d18(tmp_path, model):
     assert exact["flicker_rms"] < r["flicker_rms"]
     assert abs(exact["flow_jump_px"] - r["flow_jump_px"]) < 0.1
     assert list(tmp_path.glob("*quality*")) == []  # the measured streams are removed
+
+
+def test_bench_before_runs_the_revisions_own_code(tmp_path):
+    """``--before``'s streams import the workbench of the revision's worktree, not of this checkout (whose
+    ``workbench/`` in the working directory would come first without ``-P``)."""
+    import subprocess
+
+    from workbench.evaluate.bench_runtime import tree_python
+
+    root = Path(__file__).resolve().parents[1]
+    tree = tmp_path / "tree"
+    subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", "-f", str(tree), "HEAD"], check=True,
+                   capture_output=True)
+    try:
+        py, env = tree_python(tree)
+        got = subprocess.run([*py, "-c", "import workbench, workbench_plugins; print(workbench.__file__); "
+                              "print(workbench_plugins.__file__)"], cwd=root, env=env, capture_output=True,
+                             text=True, check=True).stdout.split()
+        assert all(Path(p).resolve().is_relative_to(tree.resolve()) for p in got), got
+    finally:
+        subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
 
 
 def test_bench_before_refuses_a_revision_that_is_not_one(capsys):

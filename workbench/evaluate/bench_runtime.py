@@ -260,17 +260,49 @@ def end_to_end(v: dict, clip: Path, h: int, model, out_dir: Path, background: st
 LIVE_LATENCY_TARGET = {"dropped": 0, "p95_frames": 3.0}
 
 
-def before_run(rev: str, args, log=print) -> dict:
-    """The end-to-end rates of the code at git revision ``rev`` of this checkout, measured now.
+#: Runs one stream of a revision's code, in a subprocess with that revision first on ``PYTHONPATH``: the
+#: same few public names in every revision since the stream had settings (``stream_edit``, ``StreamSettings``).
+_AB_DRIVER = """
+import json, sys
+from workbench.stream.editor import StreamSettings
+from workbench.stream.runner import stream_edit
+edit, clip, out, focal, bg, enc = sys.argv[1:7]
+s = stream_edit(edit, clip, out, settings=StreamSettings(background=bg, focal=float(focal), report_every=0,
+                                                         **json.loads(enc)), report=None)
+print(json.dumps({"fps": s.fps, "cpu_ms": 1000 * (s.cpu["total"] + s.cpu.get("encoder_process", 0)) / s.frames_out,
+                  "code": __import__("workbench").__file__}))
+"""
 
-    The revision is checked out into a temporary git worktree, and its own ``workbench bench runtime``
-    runs there (a subprocess with that tree first on ``PYTHONPATH``, from this working directory, so
-    that it reads the same ``../shared``) on the same videos, heights and frames, once, without eos.
+
+def tree_python(tree: Path) -> tuple[list, dict]:
+    """The command prefix and environment of a Python that imports ``workbench`` (and its plugins) from
+    the source tree ``tree``: ``-P`` keeps the working directory off ``sys.path``, where a checkout's own
+    ``workbench/`` would otherwise come before ``PYTHONPATH`` (and an editable install after it)."""
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(tree / "plugins")]))
+    return [sys.executable, "-P"], env
+
+
+#: Rounds of ``--before``: each runs the revision's stream and ours once per height and background setting.
+AB_ROUNDS = 3
+
+
+def before_run(rev: str, args, model, out_dir: Path, rounds: int = AB_ROUNDS, log=print) -> dict:
+    """The end-to-end stream of git revision ``rev`` of this checkout against ours, in interleaved rounds.
+
+    The revision is checked out into a temporary git worktree. For each height and each background
+    setting, its stream and ours (each a subprocess, with its tree first on ``PYTHONPATH``: the same
+    start-up for both) run ``rounds`` times in turn, in the order before, ours, ours, before, ...,
+    on the scaled clip of the first video with the bench edit, file in and H.264 out. This machine's
+    speed drifts by up to 2x within minutes; a ratio within a round, and its median over the rounds,
+    holds where the two benches' absolute rates, minutes apart, did not.
 
     Returns
     -------
     dict
-        ``"720p"`` etc. -> ``(fps, fps_bg)`` end to end, and ``"rev"``.
+        ``"rev"``, and ``"720p"`` etc. -> ``{"none" | "warp": {"before": [fps...], "ours": [fps...],
+        "before_cpu_ms": [...], "ours_cpu_ms": [...]}}`` (CPU of all threads and the encoder, per frame).
 
     Raises
     ------
@@ -278,7 +310,6 @@ def before_run(rev: str, args, log=print) -> dict:
         This package is not a git checkout, or ``rev`` is not a revision of it.
     """
     import shutil
-    import sys
     import tempfile
 
     from workbench.core.errors import WorkbenchError
@@ -286,6 +317,11 @@ def before_run(rev: str, args, log=print) -> dict:
     root = Path(__file__).resolve().parents[2]
     if shutil.which("git") is None or not (root / ".git").exists():
         raise WorkbenchError(f"--before needs git and a git checkout of the workbench ({root} is not one)")
+    name = args.videos[0]
+    v = edited_video(name, model)
+    edit_path = out_dir / "ab_edit.npz"
+    v["edit"].save(edit_path)
+    out = {"rev": rev, "video": name, "rounds": rounds}
     with tempfile.TemporaryDirectory(prefix="wb-before-") as tmp:
         tree = Path(tmp) / "tree"
         made = subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", "-f", str(tree), rev],
@@ -293,20 +329,34 @@ def before_run(rev: str, args, log=print) -> dict:
         if made.returncode:
             raise WorkbenchError(f"--before {rev}: {made.stderr.strip() or 'git worktree add failed'}")
         try:
-            env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(tree / "plugins")]))
-            cmd = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())",
-                   "bench", "runtime", "--heights", *map(str, args.heights), "--videos", *args.videos,
-                   "--frames", str(args.frames), "--repeats", "1", "--no-eos", "-o", str(Path(tmp) / "out"),
-                   "--json", str(Path(tmp) / "before.json")]
-            log(f"before: {rev}'s own bench in {tree}")
-            t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
-            doc = json.loads((Path(tmp) / "before.json").read_text())
-            log(f"  ({time.perf_counter() - t0:.0f} s)")
+            trees = {"before": tree, "ours": root}
+            for h in args.heights:
+                clip = out_dir / f"{Path(name).stem}_{h}p.mp4"
+                focal = v["perf"].focal * h / int(v["perf"].image_size[1])
+                cell = out[f"{h}p"] = {}
+                for bg in ("none", "warp"):
+                    r = cell[bg] = {"before": [], "ours": [], "before_cpu_ms": [], "ours_cpu_ms": []}
+                    for k in range(rounds):
+                        for who in (("before", "ours") if k % 2 == 0 else ("ours", "before")):
+                            py, env = tree_python(trees[who])
+                            enc = json.dumps(ENCODER if who == "ours" else {})
+                            run = subprocess.run([*py, "-c", _AB_DRIVER, str(edit_path), str(clip),
+                                                  str(Path(tmp) / f"{who}.mp4"), str(focal), bg, enc],
+                                                 env=env, capture_output=True, text=True)
+                            if run.returncode:
+                                raise WorkbenchError(f"--before {rev}: the {who} stream failed: "
+                                                     + (run.stderr.strip().splitlines() or ["?"])[-1])
+                            got = json.loads(run.stdout.strip().splitlines()[-1])
+                            if not Path(got["code"]).resolve().is_relative_to(trees[who].resolve()):
+                                raise WorkbenchError(f"--before {rev}: the {who} stream ran {got['code']}, "
+                                                     f"not the code in {trees[who]}")
+                            r[who].append(got["fps"])
+                            r[who + "_cpu_ms"].append(got["cpu_ms"])
+                    ratio = np.array(r["ours"]) / np.array(r["before"])
+                    log(f"  {h}p {bg}: before {np.median(r['before']):.1f}, ours {np.median(r['ours']):.1f} FPS "
+                        f"(ours/before per round {', '.join(f'{x:.2f}' for x in ratio)})")
         finally:
             subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
-    out = {res: (f["stream_end_to_end"], f["stream_end_to_end_bg"]) for res, f in doc["fps"].items()}
-    out["rev"] = rev
     return out
 
 
@@ -514,6 +564,12 @@ def _summarise(doc: dict, heights) -> None:
     doc["rows"], doc["fps"], doc["floors"], doc["peers"] = rows, fps, floors, peers
 
 
+def _ab_cell(r: dict) -> str:
+    """``before | ours (x ratio)``: median FPS of the interleaved rounds, and the median per-round ratio."""
+    ratio = np.median(np.array(r["ours"]) / np.array(r["before"]))
+    return f"{np.median(r['before']):.1f} | {np.median(r['ours']):.1f} (x{ratio:.2f})"
+
+
 def format_table(doc: dict) -> str:
     """The printed table: each cell ours (paper, ratio ours/paper), then floors, peers, memory."""
     heights = [int(h) for h in doc["settings"]["heights"]]
@@ -528,10 +584,10 @@ def format_table(doc: dict) -> str:
             extra = f" (>= {t[i]}, issue: {b[i]})" if t else ""
             cells.append(f"{f[key]:.1f}{extra}")
         lines.append(f"{label:38s}" + "".join(f"{c:>{W}s}" for c in cells))
-        if "before" in doc:  # the landed code, rerun in this bench run
-            rev = doc["before"]["rev"]
-            lines.append(f"{'    before (' + rev[:10] + ', this run)':38s}" + "".join(
-                f"{doc['before'][r][i]:>{W}.1f}" if r in doc["before"] else f"{'-':>{W}s}" for r in res))
+        if "before" in doc:  # the landed code and ours in turn, in this bench run
+            b = doc["before"]
+            lines.append(f"{'    before (' + b['rev'][:10] + ') | ours, in turn':38s}" + "".join(
+                f"{_ab_cell(b[r]['warp' if i else 'none']):>{W}s}" if r in b else f"{'-':>{W}s}" for r in res))
     for key, label in (("stream_cpu_ms", "  CPU ms/frame by thread"), ("stream_bg_cpu_ms", "  CPU ms/frame by thread w/ BG")):
         lines.append(label)
         for part in BUDGET + ("total",):
@@ -728,7 +784,13 @@ def run(args) -> int:
             json.dump(mem, fh, indent=1, default=float)
         print(f"wrote {path}")
         return 0
-    before = before_run(args.before, args) if args.before else None
+    if args.before:  # a wrong revision fails before the measuring
+        from workbench.core.errors import WorkbenchError
+
+        root = Path(__file__).resolve().parents[2]
+        if subprocess.run(["git", "-C", str(root), "rev-parse", "--verify", "--quiet", args.before + "^{commit}"],
+                  capture_output=True).returncode:
+            raise WorkbenchError(f"--before {args.before}: not a revision of {root}")
     print(f"measuring: {', '.join(args.videos)} at {', '.join(f'{h}p' for h in args.heights)}, "
           f"{args.frames} frames, {args.repeats} repeats")
     doc = measure(model, heights=tuple(args.heights), videos=tuple(args.videos), n_frames=args.frames,
@@ -736,8 +798,9 @@ def run(args) -> int:
     if args.long_minutes:
         print(f"long stream: {args.long_minutes} min of 1080p")
         doc["memory"] = long_run(model, args.long_minutes, out_dir)
-    if before is not None:
-        doc["before"] = before
+    if args.before:
+        print(f"before: {args.before} and ours in turn, {AB_ROUNDS} rounds")
+        doc["before"] = before_run(args.before, args, model, out_dir, AB_ROUNDS)
     if args.realtime:
         print(f"live: {args.live_frames} frames at 30 fps per run")
         doc["live"] = live(model, tuple(args.heights), tuple(args.videos[:1]), args.frames, args.live_frames,
