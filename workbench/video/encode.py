@@ -271,9 +271,10 @@ class VideoEncoder:
     crf : int, optional
         libx264 constant rate factor for lossy output, 0 (best) to 51.
     preset : str, optional
-        libx264's speed/size trade-off (:data:`PRESETS`), default "veryfast". "ultrafast" costs
-        about a third of its CPU, for files two to four times larger: for live output on few cores
-        (``workbench stream``; measured in docs/stream.md, "The encoder").
+        libx264's speed/size trade-off (:data:`PRESETS`), default "veryfast". ``workbench stream``
+        uses "superfast" at crf 17 with its ``x264_params``: 0.65x the CPU, as steady an output
+        (measured in docs/stream.md, "The encoder"); "ultrafast" costs 0.4x, for files two to four
+        times larger and more flicker.
     tune : {None, "zerolatency", "film", ...}, optional
         libx264's ``-tune`` (:data:`TUNES`): "zerolatency" encodes each frame as it comes (no
         lookahead, sliced threads), for live output.
