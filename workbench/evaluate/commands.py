@@ -127,8 +127,8 @@ def add_commands(sub) -> None:
                     help="also the stream's quality as shipped on d18 and d13 at 1080p: round trip, flow jump, "
                          "flicker, content distance, NME")
     rt.add_argument("--before", metavar="REV",
-                    help="also run the end-to-end streams of git revision REV of this checkout (its own bench, "
-                         "in a temporary worktree) in this run, and print them beside")
+                    help="also run the end-to-end stream of git revision REV of this checkout (from a temporary "
+                         "worktree) and ours in interleaved rounds, and print their rates and ratio")
     from workbench.cli.options import encoder_options
 
     encoder_options(rt, "the streams")
