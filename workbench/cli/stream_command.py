@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from workbench.cli.options import detector_option, encoder_options
+from workbench.cli.options import detector_option
+from workbench.stream.options import encoder_options
 
 
 def cmd_stream(args) -> int:

@@ -129,7 +129,7 @@ def add_commands(sub) -> None:
     rt.add_argument("--before", metavar="REV",
                     help="also run the end-to-end stream of git revision REV of this checkout (from a temporary "
                          "worktree) and ours in interleaved rounds, and print their rates and ratio")
-    from workbench.cli.options import encoder_options
+    from workbench.stream.options import encoder_options
 
     encoder_options(rt, "the streams")
     rt.add_argument("--memory-only", action="store_true",
