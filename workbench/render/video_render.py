@@ -175,10 +175,10 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
         The caller has checked that ``src`` is the Performance's footage (:func:`check_match` reads 8
         frames, seconds on a long video: a chunked render checks once, not in every chunk).
     """
-    first = perf.first_frame if footage_checked else check_match(src, perf, force=force)
     start, stop = (0, perf.n_frames) if frames is None else (frames[0], min(frames[1], perf.n_frames))
-    if not src.is_image:  # before the mean isomap's work, not when the disk fills
+    if not src.is_image:  # before any work (even the footage check's seeks), not when the disk fills
         check_room(output, (src.width, src.height), stop - start, lossless=lossless)
+    first = perf.first_frame if footage_checked else check_match(src, perf, force=force)
     perf = perf.smoothed(settings.stabilise_sigma)
     summary = RenderSummary()
     f, c = perf.focal, perf.principal_point
