@@ -12,6 +12,7 @@ import doctest
 import importlib
 import inspect
 
+import numpy as np
 import pytest
 
 from test_public_api import STAGES
@@ -53,7 +54,9 @@ def test_stage_doctests_pass(stage):
     failures = []
     for test in public_doctests(f"workbench.{stage}"):
         out = []
-        result = runner.run(test, out=out.append, clear_globs=True)
+        # numpy's own printing: importing colour-science (another test's) sets legacy="1.13" for the process.
+        with np.printoptions(legacy=False):
+            result = runner.run(test, out=out.append, clear_globs=True)
         if result.failed:
             failures.append(f"{test.name}:\n{''.join(out)}")
     assert not failures, "\n".join(failures)
