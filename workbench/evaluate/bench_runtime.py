@@ -87,6 +87,12 @@ def _settings(**kw):
     return StreamSettings(**{**ENCODER, **kw})
 
 
+def scaled_focal(perf, h: int | None) -> float:
+    """The focal length (px) of ``perf``'s camera for its frames scaled to ``h`` lines (None: as they are)."""
+    native = int(perf.image_size[1])
+    return perf.focal * (h or native) / native
+
+
 def machine() -> dict:
     """What the numbers were measured on."""
     model_name = platform.processor() or ""
@@ -121,7 +127,7 @@ def _pipeline_runs(v: dict, frames: list, h: int, model, repeats: int, peer) -> 
     from workbench.stream.sources import ArrayStream
 
     perf, edit = v["perf"], v["edit"]
-    focal = perf.focal * h / int(perf.image_size[1])  # the video's camera, scaled with the frames
+    focal = scaled_focal(perf, h)  # the video's camera, scaled with the frames
     size = frames[0].shape[1::-1]
     out = {"fit_ms": [], "landmarks_ms": [], "solve_ms": [], "render_ms": [], "bg_ms": [], "fps": [], "fps_bg": [],
            "fps_serial": [], "fps_bg_serial": [], "pipeline_ms": [], "pipeline_bg_ms": [], "cpu_ms": [],
@@ -238,7 +244,7 @@ def _file_stream(v: dict, clip: Path, h: int, model, out: Path, background: str,
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
 
-    focal = v["perf"].focal * h / int(v["perf"].image_size[1])
+    focal = scaled_focal(v["perf"], h)
     src = FileStream(clip, realtime=True, loops=None, max_frames=frames) if realtime else FileStream(clip)
     ed = StreamEditor(model, v["edit"], (src.width, src.height),
                       _settings(background=background, focal=focal, report_every=report_every))
@@ -284,6 +290,27 @@ def tree_python(tree: Path) -> tuple[list, dict]:
     return [sys.executable, "-P"], env
 
 
+def _checkout(rev: str) -> Path:
+    """The root of this git checkout of the workbench, where ``rev`` is a commit.
+
+    Raises
+    ------
+    WorkbenchError
+        There is no git, this package is not a git checkout, or ``rev`` is not a commit of it.
+    """
+    import shutil
+
+    from workbench.core.errors import WorkbenchError
+
+    root = Path(__file__).resolve().parents[2]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        raise WorkbenchError(f"--before needs git and a git checkout of the workbench ({root} is not one)")
+    if subprocess.run(["git", "-C", str(root), "rev-parse", "--verify", "--quiet", rev + "^{commit}"],
+                      capture_output=True).returncode:
+        raise WorkbenchError(f"--before {rev}: not a revision of {root}")
+    return root
+
+
 #: Rounds of ``--before``: each runs the revision's stream and ours once per height and background setting.
 AB_ROUNDS = 3
 
@@ -309,14 +336,11 @@ def before_run(rev: str, args, model, out_dir: Path, rounds: int = AB_ROUNDS, lo
     WorkbenchError
         This package is not a git checkout, or ``rev`` is not a revision of it.
     """
-    import shutil
     import tempfile
 
     from workbench.core.errors import WorkbenchError
 
-    root = Path(__file__).resolve().parents[2]
-    if shutil.which("git") is None or not (root / ".git").exists():
-        raise WorkbenchError(f"--before needs git and a git checkout of the workbench ({root} is not one)")
+    root = _checkout(rev)
     name = args.videos[0]
     v = edited_video(name, model)
     edit_path = out_dir / "ab_edit.npz"
@@ -332,7 +356,7 @@ def before_run(rev: str, args, model, out_dir: Path, rounds: int = AB_ROUNDS, lo
             trees = {"before": tree, "ours": root}
             for h in args.heights:
                 clip = out_dir / f"{Path(name).stem}_{h}p.mp4"
-                focal = v["perf"].focal * h / int(v["perf"].image_size[1])
+                focal = scaled_focal(v["perf"], h)
                 cell = out[f"{h}p"] = {}
                 for bg in ("none", "warp"):
                     r = cell[bg] = {"before": [], "ours": [], "before_cpu_ms": [], "ours_cpu_ms": []}
@@ -436,7 +460,7 @@ def quality(model, out_dir: Path, frames: int = 120, log=print) -> dict:
             with VideoEncoder(clip, 30.0, src[0].shape[1::-1], lossless=True) as enc:
                 for f in src:
                     enc.write(f)
-        focal = perf.focal * (h or int(perf.image_size[1])) / int(perf.image_size[1])
+        focal = scaled_focal(perf, h)
         doc[f"{name} {h or 'native'}"] = r = stream_quality(model, v, clip, focal, out_dir)
         log(f"  quality {name} {h or 'native'}: "
             + ", ".join(f"{k} {x:.4g}" for k, x in r.items() if not isinstance(x, dict)))
@@ -744,7 +768,7 @@ def long_run(model, minutes: float, out_dir: Path, log=print) -> dict:
         tmp.rename(src_path)
         log(f"  made {src_path} in {time.perf_counter() - t0:.0f} s")
     src = FileStream(src_path)
-    focal = v["perf"].focal * 1080 / int(v["perf"].image_size[1])
+    focal = scaled_focal(v["perf"], 1080)
     ed = StreamEditor(model, v["edit"], (src.width, src.height), StreamSettings(focal=focal, report_every=10.0))
     with VideoEncoder(out_dir / "long_1080p_edited.mp4", src.fps, (src.width, src.height)) as enc:
         s = run_stream(src, ed, enc, report=lambda line: log("  " + line.splitlines()[0]))
@@ -785,12 +809,7 @@ def run(args) -> int:
         print(f"wrote {path}")
         return 0
     if args.before:  # a wrong revision fails before the measuring
-        from workbench.core.errors import WorkbenchError
-
-        root = Path(__file__).resolve().parents[2]
-        if subprocess.run(["git", "-C", str(root), "rev-parse", "--verify", "--quiet", args.before + "^{commit}"],
-                  capture_output=True).returncode:
-            raise WorkbenchError(f"--before {args.before}: not a revision of {root}")
+        _checkout(args.before)
     print(f"measuring: {', '.join(args.videos)} at {', '.join(f'{h}p' for h in args.heights)}, "
           f"{args.frames} frames, {args.repeats} repeats")
     doc = measure(model, heights=tuple(args.heights), videos=tuple(args.videos), n_frames=args.frames,

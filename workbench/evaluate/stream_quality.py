@@ -108,22 +108,12 @@ def flicker_rms(outputs, inputs, masks: dict) -> float:
     return float(np.sqrt(np.mean(sq))) if sq else float("nan")
 
 
-class _Both:
-    """A sink writing each frame to two encoders (the stream's and a lossless one)."""
-
-    def __init__(self, *sinks):
-        self.sinks = sinks
-
-    def write(self, frame: np.ndarray) -> None:
-        for s in self.sinks:
-            s.write(frame)
-
-
 def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, keep) -> None:
     """Stream ``clip`` through the editor as shipped into ``out``, and its frames before the encoder into
     ``out``'s ``.lossless.mkv`` sibling; ``keep(i, editor, result)`` sees each frame."""
     from workbench.stream.editor import StreamEditor, StreamSettings
     from workbench.stream.runner import run_stream
+    from workbench.stream.sinks import _Tee
     from workbench.stream.sources import FileStream
     from workbench.video.encode import VideoEncoder
 
@@ -133,7 +123,7 @@ def _stream(model, edit, clip: Path, focal: float, background: str, out: Path, k
     options = settings.encoder_options() if hasattr(settings, "encoder_options") else {}  # older checkouts
     with VideoEncoder(out, src.fps, (src.width, src.height), **options) as enc, \
             VideoEncoder(_lossless(out), src.fps, (src.width, src.height), lossless=True) as exact:
-        run_stream(src, ed, _Both(enc, exact), report=None, on_frame=lambda i, r: keep(i, ed, r))
+        run_stream(src, ed, _Tee([enc, exact]), report=None, on_frame=lambda i, r: keep(i, ed, r))
 
 
 def _lossless(out: Path) -> Path:
@@ -230,9 +220,6 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
                     de.append(face_ciede2000(a, ref[i], hulls[i]))
         return {"round_trip_psnr_db": float(np.mean(psnr)), "round_trip_ciede2000": float(np.mean(de))}
 
-    path = out_dir / f"{clip.stem}_quality_roundtrip.mp4"
-    _stream(model, noop, clip, focal, "none", path, keep_rt)
-    result, exact = round_trip(path), round_trip(_lossless(path))
 
     # The bench edit with the background warp.
     faces, around, marks = {}, {}, {}
@@ -263,14 +250,15 @@ def stream_quality(model, v: dict, clip: Path, focal: float, out_dir: Path, *, s
                 "flow_jump_p95_px": float(np.percentile(jumps, 95)) if jumps.size else float("nan"),
                 "flicker_rms": flicker_rms(outs, ref, around), "content_distance": cd}
 
-    path = out_dir / f"{clip.stem}_quality_edit.mp4"
+    rt_path, edit_path = out_dir / f"{clip.stem}_quality_roundtrip.mp4", out_dir / f"{clip.stem}_quality_edit.mp4"
     try:
-        _stream(model, v["edit"], clip, focal, "warp", path, keep_edit)
-        result.update(edited(path))
-        exact.update(edited(_lossless(path)))
+        _stream(model, noop, clip, focal, "none", rt_path, keep_rt)
+        result, exact = round_trip(rt_path), round_trip(_lossless(rt_path))
+        _stream(model, v["edit"], clip, focal, "warp", edit_path, keep_edit)
+        result.update(edited(edit_path))
+        exact.update(edited(_lossless(edit_path)))
     finally:
-        for p in (path, _lossless(path), out_dir / f"{clip.stem}_quality_roundtrip.mp4",
-                  _lossless(out_dir / f"{clip.stem}_quality_roundtrip.mp4")):
+        for p in (rt_path, _lossless(rt_path), edit_path, _lossless(edit_path)):
             p.unlink(missing_ok=True)
     return {**result, "nme": float(np.mean(nme)), "lossless": exact, "frames": len(ref),
             "seconds": time.perf_counter() - t_start}

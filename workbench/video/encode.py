@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import functools
 import os
 import re
 import shutil
@@ -187,11 +188,13 @@ _X264_PARAMS = re.compile(r"[a-z0-9][a-z0-9_-]*=[\w.,+/-]+(:[a-z0-9][a-z0-9_-]*=
 PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
 
 
+@functools.lru_cache(maxsize=32)
 def check_x264_params(params: str) -> None:
     """Refuse ``params`` that are not ``key=value`` pairs, or that libx264 does not take.
 
     libx264 only warns about an option it does not know and encodes without it; a one-frame encode
-    of a blank picture (about 0.1 s) reads its warnings first, so a typo fails before any work.
+    of a blank picture (about 0.1 s) reads its warnings first, so a typo fails before any work. Once
+    per process for params that pass (every stream's default has params); a refusal is not cached.
 
     Raises
     ------
