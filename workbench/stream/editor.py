@@ -293,27 +293,36 @@ class StreamEditor:
             self._worker = None
 
     def analyse(self, frame: np.ndarray) -> "FrameAnalysis":
-        """Stage 1 of a frame: landmarks and the fit (tracker and fitter state; one thread at a time)."""
+        """Stage 1 of a frame: landmarks, the fit and the background anchors (tracker, fitter and anchor
+        state; one thread at a time).
+
+        The anchors are tracked here rather than in :meth:`compose`: their optical flow needs only the
+        frame and the fitted face, and stage 2 (the renderer) is the stream's critical path.
+        """
         if frame.shape[:2] != (self.height, self.width):
             raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]}, the stream is {self.width}x{self.height}")
         self.frames += 1
         ms = {}
         t0 = time.perf_counter()
         tr = self.tracker.update(frame)
-        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
         conf = self._confidence(tr)
         t1 = time.perf_counter()
         ms["landmarks"] = 1000 * (t1 - t0)
         if tr.points is None:
             self.fitter.reset()
-            return FrameAnalysis(frame, gray, None, None, None, None, ms, tr.reason)
+            return FrameAnalysis(frame, None, None, None, None, ms, tr.reason)
         if conf < LOW_CONFIDENCE:  # passed through unedited, as an offline render would
-            return FrameAnalysis(frame, gray, None, None, None, None, ms,
+            return FrameAnalysis(frame, None, None, None, None, ms,
                                  f"landmark confidence {conf:.2f} is below {LOW_CONFIDENCE:.2f}", conf)
         fit = self.fitter.fit(tr.points)
         X, X_hat = self.meshes(fit)
-        ms["fit"] = 1000 * (time.perf_counter() - t1)
-        return FrameAnalysis(frame, gray, tr.points, fit, X, X_hat, ms, confidence=conf)
+        t2 = time.perf_counter()
+        ms["fit"] = 1000 * (t2 - t1)
+        anchors = None
+        if self.settings.background == "warp":
+            anchors = self.anchors.update(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY), self._project(X))
+            ms["background"] = 1000 * (time.perf_counter() - t2)
+        return FrameAnalysis(frame, tr.points, fit, X, X_hat, ms, confidence=conf, anchors=anchors)
 
     def _confidence(self, tr) -> float:
         """Causal landmark confidence of a :class:`TrackResult` against the last frame's (0 without a face)."""
@@ -328,7 +337,7 @@ class StreamEditor:
                                      causal=True))
 
     def compose(self, a: "FrameAnalysis") -> FrameResult:
-        """Stage 2 of a frame: mean isomap upkeep, background warp, rendering (renderer and anchor state)."""
+        """Stage 2 of a frame: mean isomap upkeep, the background warp's map, rendering (renderer state)."""
         ms = dict(a.ms)
         if a.fit is None:
             return FrameResult(a.frame, False, ms, a.reason)
@@ -339,15 +348,9 @@ class StreamEditor:
             t3 = time.perf_counter()
             ms["mean_isomap"] = 1000 * (t3 - t2)
             t2 = t3
-        pts = None
-        if self.settings.background == "warp":
-            pts = self.anchors.update(a.gray, self._project(X))
-            t3 = time.perf_counter()
-            ms["background"] = 1000 * (t3 - t2)
-            t2 = t3
-        res = self.renderer.render(frame, X, X_hat, self.focal, self.c, anchors=pts)
+        res = self.renderer.render(frame, X, X_hat, self.focal, self.c, anchors=a.anchors)
         ms["render"] = 1000 * (time.perf_counter() - t2) - res.background_ms
-        if pts is not None:
+        if a.anchors is not None:  # the anchors' tracking (stage 1) and the warp's map (here)
             ms["background"] += res.background_ms
         self.edited += 1
         return FrameResult(res.image, True, ms, fit=a.fit, landmarks=a.landmarks)
@@ -364,22 +367,23 @@ class FrameAnalysis:
     Attributes
     ----------
     frame : (h, w, 3) uint8
-    gray : (h, w) uint8
     landmarks : (68, 2) float or None
         Tracked landmarks; None without a face.
     fit : FrameFit or None
     X, X_hat : (N, 3) float or None
         Camera-space original and edited meshes.
     ms : dict
-        ``landmarks`` and ``fit`` milliseconds.
+        ``landmarks``, ``fit`` and (with the background warp) ``background`` milliseconds.
     reason : str
         Why there is no face, or why it is not trusted.
     confidence : float
         Causal landmark confidence (:func:`workbench.fitting.confidence.confidence_from`).
+    anchors : (k, 2) float or None
+        The background warp's anchors in this frame (:class:`workbench.render.background.VideoAnchors`);
+        None without the warp or without a face.
     """
 
     frame: np.ndarray
-    gray: np.ndarray
     landmarks: np.ndarray | None
     fit: object
     X: np.ndarray | None
@@ -387,7 +391,7 @@ class FrameAnalysis:
     ms: dict
     reason: str = ""
     confidence: float = 0.0
-
+    anchors: np.ndarray | None = None
 
 
 def edit_from_strokes(perf, strokes, model, *, frame: int | None = None):
