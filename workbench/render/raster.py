@@ -149,15 +149,19 @@ def _rasterize_kernel(uv, depth, F, x0, y0, cull, depth_test, tri_out, bary_out,
         tl_ab = _top_left(bx - ax, by - ay)
         iza, izb, izc = 1.0 / az, 1.0 / bz, 1.0 / cz
         inv_area = 1.0 / area
+        # Each edge's x per row of y (its inverse slope, once per triangle: a division per row and
+        # edge took about half the kernel's time on a face's small triangles).
+        s_bc = (cx - bx) / (cy - by) if cy != by else 0.0
+        s_ca = (ax - cx) / (ay - cy) if ay != cy else 0.0
+        s_ab = (bx - ax) / (by - ay) if by != ay else 0.0
         for y in range(ya, yb + 1):
             py = float(y)
             # The row's span inside all three edges, widened by a pixel against rounding: only the
             # pixels of the box that can be inside are tested (exactly) below.
             lo, hi = float(xa), float(xb)
-            for ex0, ey0, ex1, ey1 in ((bx, by, cx, cy), (cx, cy, ax, ay), (ax, ay, bx, by)):
-                dy = ey1 - ey0
+            for ex0, ey0, dy, slope in ((bx, by, cy - by, s_bc), (cx, cy, ay - cy, s_ca), (ax, ay, by - ay, s_ab)):
                 if dy != 0.0:
-                    root = ex0 + (ex1 - ex0) * (py - ey0) / dy
+                    root = ex0 + slope * (py - ey0)
                     if dy < 0.0:  # inside is x >= root
                         lo = max(lo, root - 1.0)
                     else:
