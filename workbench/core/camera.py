@@ -17,6 +17,7 @@ radians) and :func:`head_rotation` (yaw, pitch, roll in degrees).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,12 +133,14 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
     >>> bool(np.allclose(rotation_vector(rodrigues(w)), w))
     True
     """
-    cos = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
-    theta = np.arccos(cos)
+    # Scalar math (the per-frame fit calls this 18 times a frame; numpy's trace and clip cost more than the
+    # arithmetic).
+    cos = min(max((float(R[0, 0]) + float(R[1, 1]) + float(R[2, 2]) - 1) / 2, -1.0), 1.0)
+    theta = math.acos(cos)
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
     if theta < 1e-8:
         return w
-    return w * theta / np.sin(theta)
+    return w * theta / math.sin(theta)
 
 
 def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:

@@ -24,9 +24,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
-from workbench.core.camera import project, project_jacobian, rodrigues, rotation_vector, skew, transform
+from workbench.core.camera import project, rodrigues, rotation_vector, transform
 from workbench.model.expressions import ExpressionBasis
 from workbench.model.landmarks import JAW_LEFT, JAW_RIGHT
 from workbench.model.sfm import FaceModel
@@ -192,9 +193,9 @@ class FrameState:
         return FrameState(self.R.copy(), self.t.copy(), self.e.copy(), self.lm_index.copy(), self.lm_normal.copy())
 
 
-# Stays whole (about 195 lines): one Levenberg-Marquardt loop over residual and Jacobian blocks that share
-# the same per-iteration arrays (projections, landmark vertices, priors); numba-free and hot, so it avoids
-# passing a dozen arrays between helpers on every iteration.
+# Stays whole (about 180 lines): one Levenberg-Marquardt loop over residual and Jacobian blocks that share
+# the same per-iteration arrays (correspondences, priors); each frame's block is one numba kernel
+# (:func:`_frame_block`), the rest is small dense algebra.
 def levenberg_marquardt(
     lmodel: LandmarkModel,
     landmarks: list,
@@ -270,13 +271,13 @@ def levenberg_marquardt(
         n_ = s.lm_normal[sel]
         across = np.any(n_ != 0, axis=1)
         Pm = np.where(across[:, None, None], n_[:, :, None] * n_[:, None, :], np.eye(2))
-        data = (sel, ci, np.sqrt(lm_w[sel])[:, None], Pm, l_sel(i, sel), lmodel.exp_basis[:, ci],
-                lmodel.id_basis[:K, ci] if K else None)
+        data = (sel, ci, np.sqrt(lm_w[sel]), np.ascontiguousarray(Pm), l_sel(i, sel), lmodel.exp_basis[:, ci],
+                lmodel.id_basis[:K, ci] if K else np.zeros((0, sel.size, 3)))
         corr[i] = (s.lm_index, s.lm_normal, data)
         return data
 
     def l_sel(i, sel):
-        return landmarks[i][sel]
+        return np.ascontiguousarray(landmarks[i][sel], dtype=np.float64)
 
     def residuals(sts, uu, f, linearise):
         """Stacked residual vector; and Jacobian blocks if ``linearise``."""
@@ -284,11 +285,11 @@ def levenberg_marquardt(
         total = 0.0
         for i, s in enumerate(sts):
             sel, ci, sqrt_w, Pm, l_s, exp_b, id_b = correspondence(i, s)
-            X = (lmodel.identity_positions(uu)[ci] + np.einsum("e,eij->ij", s.e, exp_b)) @ s.R.T + s.t
-            scale = f / _median(X[:, 2])  # px per mm at the face
-            w = sqrt_w / scale
-            # Jaw points count only across the outline: residual and Jacobian projected on n n^T.
-            r = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - l_s) * w).ravel()
+            m = sel.size
+            r = np.empty(2 * m)
+            J = np.empty((2 * m, npf + Ks)) if linearise else _NO_JACOBIAN
+            _frame_block(lmodel.identity_positions(uu)[ci], exp_b, id_b, s.e, s.R, s.t, float(f), c, Pm, sqrt_w,
+                         l_s, fit_focal, linearise, r, J)
             total += r @ r + weights.expression * (s.e @ s.e)
             if prev is not None:
                 dr = rotation_vector(s.R @ prev.R.T)
@@ -297,18 +298,7 @@ def levenberg_marquardt(
                           + weights.temporal_rotation * (dr @ dr))
             rs.append(r)
             if linearise:
-                Jp = Pm @ (project_jacobian(X, f) * w[:, :, None])  # (m, 2, 3)
-                m = sel.size
-                J = np.empty((m, 2, npf + Ks))
-                J[:, :, 0:3] = -np.einsum("mij,mjk->mik", Jp, skew(X - s.t))
-                J[:, :, 3:6] = Jp
-                JR = Jp @ s.R  # (m, 2, 3)
-                J[:, :, 6:npf] = np.einsum("mij,emj->mie", JR, exp_b)
-                if K:
-                    J[:, :, npf:npf + K] = np.einsum("mij,kmj->mik", JR, id_b)
-                if fit_focal:  # d pi / d log f = pi - c
-                    J[:, :, npf + K] = np.einsum("mij,mj->mi", Pm, (project(X, f, c) - c) * w)
-                blocks.append(J.reshape(2 * m, npf + Ks))
+                blocks.append(J)
         if fit_identity:
             total += lam_u * (uu @ uu)
         if fit_focal:
@@ -376,7 +366,7 @@ def levenberg_marquardt(
         step_max = max(np.abs(np.concatenate(steps_f)).max(), np.abs(du).max() if Ks else 0.0)
         trial = []
         for s, d in zip(states, steps_f):
-            e_new = np.clip(s.e + d[6:], lo, hi)
+            e_new = np.minimum(np.maximum(s.e + d[6:], lo), hi)  # np.clip's overhead is 10x this
             trial.append(FrameState(rodrigues(d[:3]) @ s.R, s.t + d[3:6], e_new, s.lm_index, s.lm_normal))
         u_new = u + du[:K] if K else u
         f_new = f * np.exp(du[K]) if fit_focal else f
@@ -391,9 +381,80 @@ def levenberg_marquardt(
     return states, u, cost, f
 
 
-def _median(z: np.ndarray) -> float:
-    """``np.median`` of a short 1-D array, exactly, without its generic overhead (the per-frame fit calls it
-    a dozen times per frame)."""
-    z = np.sort(z)
-    m = z.shape[0]
-    return 0.5 * (z[(m - 1) // 2] + z[m // 2])
+_NO_JACOBIAN = np.empty((0, 0))
+
+
+@numba.njit(cache=True, nogil=True)
+def _frame_block(I, exp_b, id_b, e, R, t, f, c, Pm, sqrt_w, l, fit_focal, linearise, r, J):
+    """One frame's residuals and (``linearise``) Jacobian rows, in place (the hot block of the solver).
+
+    Parameters
+    ----------
+    I : (m, 3) float
+        Neutral identity positions of the frame's m corresponding candidates (mm, model frame).
+    exp_b : (E, m, 3) float
+        Their expression basis rows. ``id_b`` (K, m, 3): identity basis rows (K = 0: no identity).
+    e, R, t : (E,), (3, 3), (3,) float
+        The frame's expression, rotation and translation (mm).
+    f : float
+        Focal length (px). ``c`` (2,) principal point (px).
+    Pm : (m, 2, 2) float
+        Residual projector of each landmark: ``n n^T`` across the outline for the sliding jaw points,
+        the identity for the others.
+    sqrt_w : (m,) float
+        Square roots of the landmark weights. ``l`` (m, 2): the detected landmarks (px).
+    fit_focal, linearise : bool
+        Add the log-focal column; fill ``J``.
+    r : (2 m,) float
+        Out: the residuals in mm at the face (px divided by ``f / median Z``), x then y per landmark.
+    J : (2 m, 6 + E + K + fit_focal) float
+        Out: d r / d (rotation increment, translation, e, u, log f); the scale ``f / median Z`` is
+        held constant.
+    """
+    m, E, K = I.shape[0], exp_b.shape[0], id_b.shape[0]
+    X = np.empty((m, 3))
+    for k in range(m):
+        P0, P1, P2 = I[k, 0], I[k, 1], I[k, 2]
+        for q in range(E):
+            P0 += e[q] * exp_b[q, k, 0]
+            P1 += e[q] * exp_b[q, k, 1]
+            P2 += e[q] * exp_b[q, k, 2]
+        for a in range(3):
+            X[k, a] = R[a, 0] * P0 + R[a, 1] * P1 + R[a, 2] * P2 + t[a]
+    z = np.sort(X[:, 2])
+    scale = f / (0.5 * (z[(m - 1) // 2] + z[m // 2]))  # px per mm at the face
+    npf = 6 + E
+    Jp = np.empty((2, 3))
+    JR = np.empty((2, 3))
+    for k in range(m):
+        iz = 1.0 / X[k, 2]
+        u0, u1 = f * X[k, 0] * iz + c[0], f * X[k, 1] * iz + c[1]
+        w = sqrt_w[k] / scale
+        d0, d1 = (u0 - l[k, 0]) * w, (u1 - l[k, 1]) * w
+        for a in range(2):
+            r[2 * k + a] = Pm[k, a, 0] * d0 + Pm[k, a, 1] * d1
+        if not linearise:
+            continue
+        # d pi / dX (2, 3), weighted and projected
+        g = f * iz * w
+        for a in range(2):
+            Jp[a, 0] = Pm[k, a, 0] * g
+            Jp[a, 1] = Pm[k, a, 1] * g
+            Jp[a, 2] = -(Pm[k, a, 0] * X[k, 0] + Pm[k, a, 1] * X[k, 1]) * iz * g
+        v0, v1, v2 = X[k, 0] - t[0], X[k, 1] - t[1], X[k, 2] - t[2]
+        for a in range(2):
+            row = 2 * k + a
+            j0, j1, j2 = Jp[a, 0], Jp[a, 1], Jp[a, 2]
+            # rotation increment: -Jp [X - t]_x
+            J[row, 0] = -(j1 * v2 - j2 * v1)
+            J[row, 1] = -(-j0 * v2 + j2 * v0)
+            J[row, 2] = -(j0 * v1 - j1 * v0)
+            J[row, 3], J[row, 4], J[row, 5] = j0, j1, j2
+            for q in range(3):
+                JR[a, q] = j0 * R[0, q] + j1 * R[1, q] + j2 * R[2, q]
+            for q in range(E):
+                J[row, 6 + q] = JR[a, 0] * exp_b[q, k, 0] + JR[a, 1] * exp_b[q, k, 1] + JR[a, 2] * exp_b[q, k, 2]
+            for q in range(K):
+                J[row, npf + q] = JR[a, 0] * id_b[q, k, 0] + JR[a, 1] * id_b[q, k, 1] + JR[a, 2] * id_b[q, k, 2]
+            if fit_focal:  # d pi / d log f = pi - c
+                J[row, npf + K] = Pm[k, a, 0] * (u0 - c[0]) * w + Pm[k, a, 1] * (u1 - c[1]) * w
