@@ -11,6 +11,7 @@ everywhere in the workbench and in ``cv2.remap``).
 from __future__ import annotations
 
 import cv2
+import numba
 import numpy as np
 
 from workbench.render.raster import rasterize
@@ -47,13 +48,36 @@ def texture_raster(texcoords: np.ndarray, F: np.ndarray, size: int):
     return per_mesh(f"texture{int(size)}", (digest(np.asarray(texcoords, np.float64)), digest(F)), compute)
 
 
-def _screen_bary(b: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Screen-space barycentrics of a surface point with 3D barycentrics ``b`` (..., 3), vertex depths ``z``.
+@numba.njit(cache=True, nogil=True)
+def _texel_samples(tri, b, F, X, uv, w, h, facing_threshold, p, depth, visible):
+    """Where each covered texel's surface point is seen, in place (a loop: numpy's version took 90 ms a
+    frame at 512 texels, in temporaries over the 200k texels).
 
-    Inverse of the perspective correction: ``l_i = b_i z_i / sum_j b_j z_j``.
+    Texel ``i`` lies on triangle ``tri[i]`` at 3D barycentrics ``b[i]`` (n, 3). Its surface point is
+    ``P = sum_k b_k X_k`` (camera mm; ``depth[i]`` its Z), seen at ``p[i] = sum_k l_k uv_k`` with the
+    screen-space barycentrics ``l_k = b_k z_k / sum_j b_j z_j`` (the inverse of the perspective
+    correction). ``visible[i]``: ``p`` inside the ``w`` x ``h`` frame, and the triangle's normal ``n``
+    facing the camera, ``cos(n, P) < -facing_threshold`` (the z-buffer test comes after).
     """
-    q = b * z
-    return q / q.sum(-1, keepdims=True)
+    for i in range(tri.shape[0]):
+        t = tri[i]
+        ia, ib, ic = F[t, 0], F[t, 1], F[t, 2]
+        b0, b1, b2 = b[i, 0], b[i, 1], b[i, 2]
+        P0 = b0 * X[ia, 0] + b1 * X[ib, 0] + b2 * X[ic, 0]
+        P1 = b0 * X[ia, 1] + b1 * X[ib, 1] + b2 * X[ic, 1]
+        P2 = b0 * X[ia, 2] + b1 * X[ib, 2] + b2 * X[ic, 2]
+        q0, q1, q2 = b0 * X[ia, 2], b1 * X[ib, 2], b2 * X[ic, 2]
+        qs = q0 + q1 + q2
+        l0, l1, l2 = q0 / qs, q1 / qs, q2 / qs
+        px = l0 * uv[ia, 0] + l1 * uv[ib, 0] + l2 * uv[ic, 0]
+        py = l0 * uv[ia, 1] + l1 * uv[ib, 1] + l2 * uv[ic, 1]
+        p[i, 0], p[i, 1], depth[i] = px, py, P2
+        ux, uy, uz = X[ib, 0] - X[ia, 0], X[ib, 1] - X[ia, 1], X[ib, 2] - X[ia, 2]
+        vx, vy, vz = X[ic, 0] - X[ia, 0], X[ic, 1] - X[ia, 1], X[ic, 2] - X[ia, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        norm = np.sqrt(nx * nx + ny * ny + nz * nz) * np.sqrt(P0 * P0 + P1 * P1 + P2 * P2)
+        facing = (nx * P0 + ny * P1 + nz * P2) / max(norm, 1e-12)  # cos(normal, view ray)
+        visible[i] = (-0.5 < px < w - 0.5) and (-0.5 < py < h - 0.5) and facing < -facing_threshold
 
 
 def extract_isomap(
@@ -110,21 +134,14 @@ def extract_isomap(
     F = np.asarray(F, dtype=np.int64)
     h, w = frame.shape[:2]
     tri, b, cov = texture_raster(texcoords, F, size)  # b: affine in texture space = affine on the 3D triangle
-    P = np.einsum("nk,nkc->nc", b, X_cam[F[tri]])  # (n, 3) surface points
-    l = _screen_bary(b, X_cam[F[tri], 2])
-    p = np.einsum("nk,nkc->nc", l, uv[F[tri]])  # (n, 2) their pixel positions
-    inside = (p[:, 0] > -0.5) & (p[:, 0] < w - 0.5) & (p[:, 1] > -0.5) & (p[:, 1] < h - 0.5)
-
-    A, B, C = (X_cam[F[tri, k]] for k in range(3))
-    n = np.cross(B - A, C - A)
-    norm = np.linalg.norm(n, axis=1) * np.linalg.norm(P, axis=1)
-    facing = np.einsum("ij,ij->i", n, P) / np.maximum(norm, 1e-12)  # cos(normal, view ray)
-    visible = inside & (facing < -facing_threshold)
+    n = len(tri)
+    p, depth, visible = np.empty((n, 2)), np.empty(n), np.empty(n, np.bool_)
+    _texel_samples(tri, b, F, X_cam, uv, w, h, float(facing_threshold), p, depth, visible)
 
     img = rasterize(uv, X_cam[:, 2], F, w, h, bbox="mesh")
     if visible.any():
         zb = img.depth_at(p[visible])
-        ok = P[visible, 2] <= zb * (1.0 + depth_tolerance)
+        ok = depth[visible] <= zb * (1.0 + depth_tolerance)
         visible[np.flatnonzero(visible)[~ok]] = False
 
     mapx = np.full((size, size), -1.0, np.float32)
