@@ -240,6 +240,7 @@ def levenberg_marquardt(
         ``weights.focal * log(f / focal_prior)^2``).
     """
     E = lmodel.basis.size
+    c = np.asarray(c, dtype=np.float64)  # the frame kernel's principal point
     lo, hi = lmodel.basis.lower, lmodel.basis.upper
     K = len(u) if fit_identity else 0
     # The shared unknowns' priors count once per frame fitted jointly: the frames share one
