@@ -272,8 +272,10 @@ def levenberg_marquardt(
         n_ = s.lm_normal[sel]
         across = np.any(n_ != 0, axis=1)
         Pm = np.where(across[:, None, None], n_[:, :, None] * n_[:, None, :], np.eye(2))
-        data = (sel, ci, np.sqrt(lm_w[sel]), np.ascontiguousarray(Pm), l_sel(i, sel), lmodel.exp_basis[:, ci],
-                lmodel.id_basis[:K, ci] if K else np.zeros((0, sel.size, 3)))
+        # C-contiguous blocks: one compiled variant of the frame kernel, and its loops read them in order.
+        data = (sel, ci, np.sqrt(lm_w[sel]), np.ascontiguousarray(Pm), l_sel(i, sel),
+                np.ascontiguousarray(lmodel.exp_basis[:, ci]),
+                np.ascontiguousarray(lmodel.id_basis[:K, ci]) if K else np.zeros((0, sel.size, 3)))
         corr[i] = (s.lm_index, s.lm_normal, data)
         return data
 
