@@ -161,21 +161,9 @@ class LandmarkModel:
         idx = self.fixed_index.copy()
         normal = np.zeros((68, 2))
         uv = project(transform(P, R, t), f, c)
-        hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel()
-        hp = uv[hull]
-        tangent = np.roll(hp, -1, axis=0) - np.roll(hp, 1, axis=0)
-        nrm = np.column_stack([tangent[:, 1], -tangent[:, 0]])
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-        # Orient outwards, away from the outline's centroid.
-        nrm *= np.sign(np.einsum("ij,ij->i", nrm, hp - hp.mean(0)))[:, None]
-        for side_mask, lms in ((self.is_right, JAW_RIGHT), (self.is_left, JAW_LEFT)):
-            on = side_mask[hull]
-            if not on.any():
-                continue
-            cand, cn = hull[on], nrm[on]
-            dist = np.linalg.norm(uv[cand][None, :, :] - landmarks[lms][:, None, :], axis=2)
-            k = np.argmin(dist, axis=1)
-            idx[lms], normal[lms] = cand[k], cn[k]
+        hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel().astype(np.int64)
+        _match_outline(uv, hull, self.is_right, self.is_left, np.asarray(landmarks, np.float64), _JAW_RIGHT,
+                       _JAW_LEFT, idx, normal)
         return idx, normal
 
 
@@ -385,6 +373,49 @@ def levenberg_marquardt(
 
 
 _NO_JACOBIAN = np.empty((0, 0))
+_JAW_RIGHT, _JAW_LEFT = np.asarray(JAW_RIGHT, np.int64), np.asarray(JAW_LEFT, np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _match_outline(uv, hull, is_right, is_left, landmarks, jaw_right, jaw_left, idx, normal):
+    """Each sliding jaw landmark's nearest outline vertex of its side, and the outline's normal there, in place.
+
+    ``uv`` (C, 2) projected candidates; ``hull`` (H,) their convex hull, counter-clockwise; ``is_right`` /
+    ``is_left`` (C,) the jaw candidates of each side; ``landmarks`` (68, 2); ``jaw_right`` / ``jaw_left``
+    the landmark numbers of each side. Writes ``idx[k]`` (the candidate) and ``normal[k]`` (the unit
+    normal of the hull at it, from its two neighbours, pointing away from the hull's centroid) for
+    the jaw landmarks of a side that has hull vertices; the others keep their values.
+    """
+    H = hull.shape[0]
+    cx, cy = 0.0, 0.0
+    for i in range(H):
+        cx += uv[hull[i], 0]
+        cy += uv[hull[i], 1]
+    cx, cy = cx / H, cy / H
+    nrm = np.empty((H, 2))
+    for i in range(H):
+        a, b = hull[(i + 1) % H], hull[(i - 1) % H]
+        nx, ny = uv[a, 1] - uv[b, 1], -(uv[a, 0] - uv[b, 0])
+        n = max(np.sqrt(nx * nx + ny * ny), 1e-12)
+        nx, ny = nx / n, ny / n
+        d = nx * (uv[hull[i], 0] - cx) + ny * (uv[hull[i], 1] - cy)
+        sign = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)  # outwards
+        nrm[i, 0], nrm[i, 1] = nx * sign, ny * sign
+    for side in range(2):
+        mask = is_right if side == 0 else is_left
+        lms = jaw_right if side == 0 else jaw_left
+        for k in lms:
+            best, best_d = -1, np.inf
+            for i in range(H):
+                if not mask[hull[i]]:
+                    continue
+                dx, dy = uv[hull[i], 0] - landmarks[k, 0], uv[hull[i], 1] - landmarks[k, 1]
+                dist = np.sqrt(dx * dx + dy * dy)
+                if dist < best_d:
+                    best, best_d = i, dist
+            if best >= 0:
+                idx[k] = hull[best]
+                normal[k, 0], normal[k, 1] = nrm[best, 0], nrm[best, 1]
 
 
 @numba.njit(cache=True, nogil=True)
