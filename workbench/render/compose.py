@@ -110,11 +110,12 @@ class MeanIsomap:
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         """The mean isomap (S, S, 3) float32 BGR in [0, 255] and the texels seen at least once."""
         seen = self.weight > 0
-        lab = np.zeros((self.size, self.size, 3), np.float32)
-        lab[seen] = (self.sum[seen] / self.weight[seen, None]).astype(np.float32)
-        bgr = cv2.cvtColor(lab, cv2.COLOR_LAB2BGR) * 255.0
+        # Whole-array arithmetic (the texels never seen have a zero sum: 0 / 1), not boolean gathers.
+        lab = (self.sum / np.where(seen, self.weight, 1.0)[..., None]).astype(np.float32)
+        bgr = cv2.cvtColor(lab, cv2.COLOR_LAB2BGR)
+        bgr *= 255.0
         bgr[~seen] = 0
-        return bgr.astype(np.float32), seen
+        return bgr, seen
 
 
 def facing_weight(X: np.ndarray, F: np.ndarray, texcoords: np.ndarray, size: int) -> np.ndarray:

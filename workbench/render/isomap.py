@@ -231,13 +231,12 @@ def fill_holes(isomap: np.ndarray, mask: np.ndarray, *, erode: int = 0, smooth: 
         raise ValueError("the isomap has no valid texel to fill from")
     # distanceTransform measures distance to the nearest zero: make valid texels the zeros.
     _, labels = cv2.distanceTransformWithLabels(1 - valid, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
-    iy, ix = np.nonzero(valid)  # each valid texel has its own label; map labels back to texels
-    source = np.zeros((labels.max() + 1, 2), np.int64)
-    source[labels[iy, ix]] = np.stack([iy, ix], -1)
-    sy, sx = source[labels, 0], source[labels, 1]
-    out = np.asarray(isomap, dtype=np.float32)[sy, sx]
+    flat = np.flatnonzero(valid)  # each valid texel has its own label; map labels back to texels
+    labels = labels.ravel()
+    source = np.zeros(labels.max() + 1, np.int64)
+    source[labels[flat]] = flat
+    out = np.asarray(isomap, dtype=np.float32).reshape(-1, 3)[source[labels]].reshape(np.shape(isomap))
     if smooth > 0:
         blurred = cv2.GaussianBlur(out, (0, 0), smooth)
-        holes = valid == 0
-        out[holes] = blurred[holes]
+        np.copyto(out, blurred, where=(valid == 0)[..., None])  # the filled texels only
     return out
