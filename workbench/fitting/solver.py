@@ -162,8 +162,8 @@ class LandmarkModel:
         normal = np.zeros((68, 2))
         uv = project(transform(P, R, t), f, c)
         hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel().astype(np.int64)
-        _match_outline(uv, hull, self.is_right, self.is_left, np.asarray(landmarks, np.float64), _JAW_RIGHT,
-                       _JAW_LEFT, idx, normal)
+        _match_outline(uv, hull, self.is_right, self.is_left, np.asarray(landmarks, np.float64), JAW_RIGHT, JAW_LEFT,
+                       idx, normal)
         return idx, normal
 
 
@@ -373,7 +373,6 @@ def levenberg_marquardt(
 
 
 _NO_JACOBIAN = np.empty((0, 0))
-_JAW_RIGHT, _JAW_LEFT = np.asarray(JAW_RIGHT, np.int64), np.asarray(JAW_LEFT, np.int64)
 
 
 @numba.njit(cache=True, nogil=True)

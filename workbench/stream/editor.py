@@ -38,7 +38,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from workbench.core.camera import project, transform
@@ -320,7 +319,7 @@ class StreamEditor:
         ms["fit"] = 1000 * (t2 - t1)
         anchors = None
         if self.settings.background == "warp":
-            anchors = self.anchors.update(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY), self._project(X))
+            anchors = self.anchors.update(frame, self._project(X))  # it makes the grey frame
             ms["background"] = 1000 * (time.perf_counter() - t2)
         return FrameAnalysis(frame, tr.points, fit, X, X_hat, ms, confidence=conf, anchors=anchors)
 
