@@ -280,6 +280,38 @@ def test_a_batch_refuses_to_write_over_an_input_or_into_an_unwritable_folder(cli
         subprocess.run(["chattr", "-i", str(locked)])
 
 
+def _fragment_heap(mib: int = 160) -> float:
+    """(On a worker) free ``mib`` MiB of 1 MiB blocks in the middle of the C heap (each pinned below the
+    top by a small block allocated after it), and return the resident MiB while they are free."""
+    from workbench.stream.process_stats import _proc_status_mb
+
+    big, pins = [], []
+    for _ in range(mib):
+        big.append(np.ones(1 << 20, np.uint8))  # below the 32 MiB mmap threshold: from the heap
+        pins.append(np.ones(64, np.uint8))
+    del big
+    _fragment_heap.pins = pins  # kept past the task, as a task's caches would be
+    return _proc_status_mb("VmRSS")
+
+
+def _resident_mb() -> float:
+    from workbench.stream.process_stats import _proc_status_mb
+
+    return _proc_status_mb("VmRSS")
+
+
+def test_a_worker_gives_the_free_heap_back_after_each_task(client):
+    """What a task freed in the middle of the heap, where no threshold trims it, leaves the worker's
+    resident memory when the task ends (malloc_trim), instead of adding to every later task's memory."""
+    from workbench.batch.engine import prepare
+
+    prepare(client)
+    worker = sorted(client.scheduler_info()["workers"])[0]
+    during = client.submit(_fragment_heap, workers=[worker], pure=False).result()
+    after = client.run(_resident_mb, workers=[worker])[worker]
+    assert during - after > 100, (during, after)  # of the 160 MiB freed
+
+
 def test_is_done_hashes_an_input_again_only_when_its_size_or_time_changed(tmp_path, monkeypatch):
     """The quick check: an unchanged input (size and mtime) is not read; a touched one is hashed again and
     still done when its content is the same; a changed one is not done."""

@@ -108,7 +108,8 @@ def _has_bokeh() -> bool:
 
 
 class _WorkerSetup(WorkerPlugin):
-    """Worker plugin: :func:`~workbench.batch.tasks.prepare_worker` on every worker, also those that join later."""
+    """Worker plugin: :func:`~workbench.batch.tasks.prepare_worker` on every worker, also those that join later,
+    and :func:`~workbench.batch.tasks.release_free_memory` after each task."""
 
     name = "workbench-worker-setup"
 
@@ -116,6 +117,12 @@ class _WorkerSetup(WorkerPlugin):
         from workbench.batch.tasks import prepare_worker
 
         prepare_worker()
+
+    def transition(self, key, start, finish, **kwargs):
+        if start in ("executing", "long-running"):  # a task has ended: its free memory goes back
+            from workbench.batch.tasks import release_free_memory
+
+            release_free_memory()
 
 
 def prepare(client) -> None:

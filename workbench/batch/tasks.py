@@ -138,17 +138,35 @@ def keep_frame_memory(limit: int = FRAME_HEAP_BYTES) -> bool:
     on a worker as in a plain process. Raising both thresholds to ``limit`` keeps frames on the heap,
     while memory above ``limit`` at its top is still returned.
     """
-    import ctypes
-    import ctypes.util
-
-    name = ctypes.util.find_library("c")
-    try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
-    except (OSError, AttributeError, TypeError):
+    mallopt = _glibc("mallopt")
+    if mallopt is None:
         return False
     M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
     return bool(mallopt(M_MMAP_THRESHOLD, int(limit))) and bool(mallopt(M_TRIM_THRESHOLD, int(limit)))
+
+
+def release_free_memory() -> bool:
+    """Give the C heap's free pages back to the system (glibc's ``malloc_trim``; ``False`` elsewhere).
+
+    A worker calls it after each task. Within a task the heap keeps freed frames for the next one
+    (:func:`keep_frame_memory`); between tasks what the last task left free, in the middle of the heap
+    where no threshold trims it, would otherwise stay resident and add to every later task's peak, so
+    that a worker's peak crept up with the number of chunks it had run.
+    """
+    trim = _glibc("malloc_trim")
+    return trim is not None and bool(trim(0))
+
+
+@functools.lru_cache(maxsize=None)
+def _glibc(name: str):
+    """glibc's function ``name`` through ctypes, or None (another C library)."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        return getattr(ctypes.CDLL(ctypes.util.find_library("c")), name)
+    except (OSError, AttributeError, TypeError):
+        return None
 
 
 def prepare_worker() -> None:

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from distributed import WorkerPlugin
 
 PARTS = ("clips", "long", "memory")
 
@@ -33,6 +34,33 @@ def _peak_mb() -> float:
     from workbench.stream.process_stats import peak_rss_mb
 
     return peak_rss_mb()
+
+
+class PeakLog(WorkerPlugin):
+    """Worker plugin: each rise of the worker's peak memory (VmHWM), and the task that was finishing.
+
+    A task's rise is read when it leaves the executing state, so the rise it names happened while it ran
+    (or while the worker moved data beside it). ``rises`` is ``[(task name, MiB after), ...]``.
+    """
+
+    name = "workbench-peak-log"
+
+    def setup(self, worker):
+        self.rises, self.peak = [], _peak_mb()
+
+    def transition(self, key, start, finish, **kwargs):
+        if start in ("executing", "long-running"):
+            from dask.utils import key_split
+
+            now = _peak_mb()
+            if now > self.peak + 0.5:
+                self.rises.append((key_split(key), round(now, 1)))
+                self.peak = now
+
+
+def _rises(dask_worker) -> list:
+    """(On a worker) its :class:`PeakLog`'s rises."""
+    return dask_worker.plugins[PeakLog.name].rises
 
 
 def _warm() -> None:
@@ -287,6 +315,7 @@ def _memory(args, tmp: Path) -> None:
         src = open_frames(video)
         with local_cluster(2) as cluster, distributed.Client(cluster) as client:
             client.run(_warm)
+            client.register_plugin(PeakLog(), name=PeakLog.name)
             warm = client.run(_peak_mb)
             chunk = {"chunk_frames": args.chunk_frames}
             run_batch([Job("fit", "long", {"video": str(video)}, chunk)], d, client, progress=False)
@@ -297,8 +326,12 @@ def _memory(args, tmp: Path) -> None:
                                             "strokes": str(strokes)},
                            dict(chunk, frame=40, background="warp", mode="direct"))], d, client, progress=False)
             edit = client.run(_peak_mb)
+            rises = client.run(_rises)
         fmt = lambda m: "/".join(f"{v:.0f}" for v in sorted(m.values()))  # noqa: E731
         print(f"{n:6d} frames: warmed {fmt(warm)}, after the fit {fmt(fit)}, after the edit {fmt(edit)}")
+        for address in sorted(rises, key=edit.get):
+            print(f"        worker at {edit[address]:.0f} MiB, its peak rose with: "
+                  + ", ".join(f"{name} {mb:.0f}" for name, mb in rises[address]))
 
 
 def run(args) -> int:
