@@ -280,36 +280,61 @@ def test_a_batch_refuses_to_write_over_an_input_or_into_an_unwritable_folder(cli
         subprocess.run(["chattr", "-i", str(locked)])
 
 
-def _fragment_heap(mib: int = 160) -> float:
-    """(On a worker) free ``mib`` MiB of 1 MiB blocks in the middle of the C heap (each pinned below the
-    top by a small block allocated after it), and return the resident MiB while they are free."""
-    from workbench.stream.process_stats import _proc_status_mb
+_FRAGMENT = """
+import numpy as np
+from workbench.batch.tasks import keep_frame_memory, release_free_memory
+from workbench.stream.process_stats import _proc_status_mb
+keep_frame_memory()  # as on a worker: 1 MiB blocks come from the heap
+big, pins = [], []
+for _ in range(160):  # each block pinned below the heap's top by a block allocated after it
+    big.append(np.ones(1 << 20, np.uint8))
+    pins.append(np.ones(64 << 10, np.uint8))
+del big
+freed = _proc_status_mb("VmRSS")
+called = release_free_memory()
+print(freed, _proc_status_mb("VmRSS"), called)
+"""
 
-    big, pins = [], []
-    for _ in range(mib):
-        big.append(np.ones(1 << 20, np.uint8))  # below the 32 MiB mmap threshold: from the heap
-        pins.append(np.ones(64, np.uint8))
-    del big
-    _fragment_heap.pins = pins  # kept past the task, as a task's caches would be
-    return _proc_status_mb("VmRSS")
+
+def _count_releases() -> None:
+    """(On a worker) count the calls of ``release_free_memory`` from now on (the plugin looks it up at each call)."""
+    from workbench.batch import tasks
+
+    real = tasks.release_free_memory
+
+    def counted():
+        counted.n += 1
+        return real()
+
+    counted.n = 0
+    tasks.release_free_memory = counted
 
 
-def _resident_mb() -> float:
-    from workbench.stream.process_stats import _proc_status_mb
+def _releases() -> int:
+    from workbench.batch import tasks
 
-    return _proc_status_mb("VmRSS")
+    return tasks.release_free_memory.n
 
 
 def test_a_worker_gives_the_free_heap_back_after_each_task(client):
-    """What a task freed in the middle of the heap, where no threshold trims it, leaves the worker's
-    resident memory when the task ends (malloc_trim), instead of adding to every later task's memory."""
+    """What a task frees in the middle of the heap, where no threshold trims it, leaves the process's
+    resident memory with ``release_free_memory`` (glibc's malloc_trim), and every worker calls it after
+    each task, instead of carrying the free pages into every later task's memory."""
+    import subprocess
+    import sys
+
     from workbench.batch.engine import prepare
 
+    out = subprocess.run([sys.executable, "-c", _FRAGMENT], capture_output=True, text=True, check=True)
+    freed, trimmed, called = out.stdout.split()
+    assert called == "True" and float(freed) - float(trimmed) > 140, out.stdout  # of the 160 MiB freed
     prepare(client)
     worker = sorted(client.scheduler_info()["workers"])[0]
-    during = client.submit(_fragment_heap, workers=[worker], pure=False).result()
-    after = client.run(_resident_mb, workers=[worker])[worker]
-    assert during - after > 100, (during, after)  # of the 160 MiB freed
+    client.run(_count_releases, workers=[worker])
+    futures = [client.submit(np.ones, k + 1, workers=[worker], pure=False) for k in range(3)]
+    distributed.wait(futures)
+    del futures
+    assert client.run(_releases, workers=[worker])[worker] >= 3
 
 
 def test_is_done_hashes_an_input_again_only_when_its_size_or_time_changed(tmp_path, monkeypatch):

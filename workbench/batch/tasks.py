@@ -146,7 +146,7 @@ def keep_frame_memory(limit: int = FRAME_HEAP_BYTES) -> bool:
 
 
 def release_free_memory() -> bool:
-    """Give the C heap's free pages back to the system (glibc's ``malloc_trim``; ``False`` elsewhere).
+    """Give the C heap's free pages back to the system (glibc's ``malloc_trim``); ``False`` on another C library.
 
     A worker calls it after each task. Within a task the heap keeps freed frames for the next one
     (:func:`keep_frame_memory`); between tasks what the last task left free, in the middle of the heap
@@ -154,7 +154,10 @@ def release_free_memory() -> bool:
     that a worker's peak crept up with the number of chunks it had run.
     """
     trim = _glibc("malloc_trim")
-    return trim is not None and bool(trim(0))
+    if trim is None:
+        return False
+    trim(0)  # its result says whether any page went back, not whether the call worked
+    return True
 
 
 @functools.lru_cache(maxsize=None)
