@@ -156,16 +156,20 @@ def _rasterize_kernel(uv, depth, F, x0, y0, cull, depth_test, tri_out, bary_out,
         s_ab = (bx - ax) / (by - ay) if by != ay else 0.0
         for y in range(ya, yb + 1):
             py = float(y)
-            # The row's span inside all three edges, widened by a pixel against rounding: only the
-            # pixels of the box that can be inside are tested (exactly) below.
+            # The row's span inside all three edges: only the pixels of the box that can be inside are
+            # tested (exactly) below. It is widened against rounding by far more than the root's and the
+            # edge test's errors (a few 1e-16 of the magnitudes), not by a pixel: on a face's triangles
+            # of about 17 px, a pixel each side doubled the pixels tested (2.6 -> 2.1 ms at 1080p).
             lo, hi = float(xa), float(xb)
             for ex0, ey0, dy, slope in ((bx, by, cy - by, s_bc), (cx, cy, ay - cy, s_ca), (ax, ay, by - ay, s_ab)):
                 if dy != 0.0:
-                    root = ex0 + slope * (py - ey0)
+                    run = slope * (py - ey0)
+                    root = ex0 + run
+                    margin = 1e-9 * (1.0 + abs(ex0) + abs(run))
                     if dy < 0.0:  # inside is x >= root
-                        lo = max(lo, root - 1.0)
+                        lo = max(lo, root - margin)
                     else:
-                        hi = min(hi, root + 1.0)
+                        hi = min(hi, root + margin)
             if lo > hi:
                 continue
             for x in range(max(int(np.ceil(lo)), xa), min(int(np.floor(hi)), xb) + 1):
