@@ -423,3 +423,29 @@ def test_a_paced_source_counts_the_periods_its_reader_was_late_for():
     time.sleep(0.045)  # the reader comes 3.5 periods after the frame was due
     src.read()
     assert 3 <= src.late <= 4 and src.last_wait == 0
+
+
+def test_the_warm_up_changes_no_frame_and_leaves_the_stream_state_as_it_was(model, d18_edit):
+    """StreamEditor.warm_up (run_stream calls it before the source starts, so that a live source's first
+    frames are not late) runs a synthetic face through the fit, mean isomap, anchors and render; afterwards
+    the editor's state is as new, and 12 frames of d13 with the background warp come out bit-identical to
+    an editor that was not warmed up."""
+    from workbench.stream.editor import StreamEditor, StreamSettings
+
+    edit, _ = d18_edit
+    frames = _frames(D13, 12)
+    size = frames[0].shape[1::-1]
+    settings = StreamSettings(background="warp", report_every=0)
+    cold, warm = StreamEditor(model, edit, size, settings), StreamEditor(model, edit, size, settings)
+    warm.warm_up()
+    assert warm.fitter.previous is None and warm.renderer is None and warm._mean is None
+    assert warm.anchors.tracker is None and warm.frames == warm.edited == 0
+    try:
+        for f in frames:
+            a, b = cold.process(f), warm.process(f)
+            assert a.face and b.face
+            assert np.array_equal(a.image, b.image)
+            assert np.abs(a.image.astype(int) - f).max() > 0  # the edit is there
+    finally:
+        cold.close()
+        warm.close()

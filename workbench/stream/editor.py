@@ -248,19 +248,53 @@ class StreamEditor:
 
     def _add_to_mean(self, frame: np.ndarray, X: np.ndarray):
         """Fold one frame into the running mean isomap; a renderer using the new mean (worker thread)."""
-        from workbench.render.compose import FaceRenderer, MeanIsomap, facing_weight
+        from workbench.render.compose import MeanIsomap
+
+        if self._mean is None:
+            self._mean = MeanIsomap(self.isomap_size)
+        return self._fold(self._mean, frame, X)
+
+    def _fold(self, mean_isomap, frame: np.ndarray, X: np.ndarray):
+        """Add ``frame``'s isomap (mesh ``X``) to ``mean_isomap``; a renderer with the new mean, or None."""
+        from workbench.render.compose import FaceRenderer, facing_weight
         from workbench.render.isomap import extract_isomap, fill_holes
 
         S = self.isomap_size
-        if self._mean is None:
-            self._mean = MeanIsomap(S)
         iso, mask = extract_isomap(frame, X, self._project(X), self.F, self.texcoords, S)
-        self._mean.add(iso, mask, facing_weight(X, self.F, self.texcoords, S))
-        mean, seen = self._mean.result()
+        mean_isomap.add(iso, mask, facing_weight(X, self.F, self.texcoords, S))
+        mean, seen = mean_isomap.result()
         if not seen.any():
             return None
         return FaceRenderer(self.F, self.texcoords, fill_holes(mean, seen, erode=1, smooth=2.0),
                             self.render_settings)
+
+    def warm_up(self) -> None:
+        """Run a frame's fit, mean isomap, anchors and render once on a synthetic face (:func:`run_stream`
+        calls it before the source starts).
+
+        The first frame otherwise loads numba's compiled kernels and starts OpenCV's SIFT: about 0.5 s
+        at 1080p with the background, against 0.14 s once they are loaded, so a 30 fps camera dropped
+        its first dozen frames and the queues stayed full for seconds after. The stream's own state
+        (tracker, fit, mean isomap, anchors) is left as it was.
+        """
+        from workbench.render.background import VideoAnchors
+        from workbench.render.compose import MeanIsomap
+
+        # The tracker's frontal reference shape, a third of the frame high, at the principal point.
+        ref = self.tracker.reference
+        points = (ref - ref.mean(0)) * (self.height / 3 / np.ptp(ref[:, 1])) + self.c
+        fit = self.fitter.fit(points)
+        self.fitter.reset()
+        X, X_hat = self.meshes(fit)
+        frame = np.random.default_rng(0).integers(0, 256, (self.height, self.width, 3), dtype=np.uint8)
+        renderer = self._fold(MeanIsomap(self.isomap_size), frame, X)
+        anchors = None
+        if self.settings.background == "warp":
+            warm = VideoAnchors()
+            warm.update(frame, self._project(X))  # the first frame starts the tracks, the second follows them
+            anchors = warm.update(frame, self._project(X))
+        if renderer is not None:
+            renderer.render(frame, X, X_hat, self.focal, self.c, anchors=anchors)
 
     def _maintain_mean(self, frame: np.ndarray, X: np.ndarray) -> bool:
         """Start the first mean isomap (synchronously) or a due update (on the worker); True if synchronous."""

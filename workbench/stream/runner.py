@@ -103,6 +103,14 @@ class StreamRunner:
         Raises the first error of any thread (after all of them ended and the source and the editor
         were closed).
         """
+        warm_up = getattr(self.editor, "warm_up", None)  # an editor of one's own may have none
+        if warm_up is not None:
+            try:
+                warm_up()  # before the source's first frame: a live one would drop frames meanwhile
+            except BaseException:
+                self.source.close()
+                self.editor.close()
+                raise
         self._start()
         try:
             self._compose_all()
