@@ -238,6 +238,7 @@ def levenberg_marquardt(
     Ks = K + int(fit_focal)  # shared unknowns: identity, then log focal
     log_f0 = np.log(focal_prior) if focal_prior else np.log(f)
     npf = 6 + E
+    diag_f, no_pose_held = np.arange(npf), np.zeros(6, bool)  # a frame block's diagonal; the pose is never held
     states = [s.copy() for s in states]
     u = np.array(u, dtype=np.float64)
     lm_w = np.ones(68)
@@ -284,8 +285,9 @@ def levenberg_marquardt(
             total += r @ r + weights.expression * (s.e @ s.e)
             if prev is not None:
                 dr = rotation_vector(s.R @ prev.R.T)
-                total += (weights.temporal_expression * np.sum((s.e - prev.e) ** 2)
-                          + weights.temporal_translation * np.sum((s.t - prev.t) ** 2)
+                # ndarray.sum: np.sum's own sums, without its dispatch (a sixth of a frame's residual call)
+                total += (weights.temporal_expression * ((s.e - prev.e) ** 2).sum()
+                          + weights.temporal_translation * ((s.t - prev.t) ** 2).sum()
                           + weights.temporal_rotation * (dr @ dr))
             rs.append(r)
             if linearise:
@@ -320,15 +322,15 @@ def levenberg_marquardt(
                 gi[3:6] += weights.temporal_translation * (s.t - prev.t)
                 diag[0:3] += weights.temporal_rotation
                 gi[0:3] += weights.temporal_rotation * rotation_vector(s.R @ prev.R.T)
-            Ai[np.diag_indices(npf)] += diag
+            Ai[diag_f, diag_f] += diag
             # Expressions at a bound whose gradient pushes them outwards are held there.
             ge = gi[6:]
-            held = np.r_[np.zeros(6, bool), ((s.e <= lo + 1e-9) & (ge > 0)) | ((s.e >= hi - 1e-9) & (ge < 0))]
+            held = np.concatenate((no_pose_held, ((s.e <= lo + 1e-9) & (ge > 0)) | ((s.e >= hi - 1e-9) & (ge < 0))))
             Ai[held, :] = 0.0
             Ai[:, held] = 0.0
             Ai[held, held] = 1.0
             gi[held] = 0.0
-            Ai[np.diag_indices(npf)] += mu * (np.diag(Ai) + 1e-9)
+            Ai[diag_f, diag_f] += mu * (np.diag(Ai) + 1e-9)
             A.append(Ai)
             g_f.append(gi)
             if Ks:
