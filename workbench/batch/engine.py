@@ -107,6 +107,10 @@ def _has_bokeh() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
+#: The worker states a task is in while it runs: a plugin's ``transition`` from one of them is its end.
+RUNNING_STATES = ("executing", "long-running")
+
+
 class _WorkerSetup(WorkerPlugin):
     """Worker plugin: :func:`~workbench.batch.tasks.prepare_worker` on every worker, also those that join later,
     and :func:`~workbench.batch.tasks.release_free_memory` after each task."""
@@ -119,7 +123,7 @@ class _WorkerSetup(WorkerPlugin):
         prepare_worker()
 
     def transition(self, key, start, finish, **kwargs):
-        if start in ("executing", "long-running"):  # a task has ended: its free memory goes back
+        if start in RUNNING_STATES:  # a task has ended: its free memory goes back
             from workbench.batch.tasks import release_free_memory
 
             release_free_memory()

@@ -24,7 +24,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from dask.utils import key_split
 from distributed import WorkerPlugin
+
+from workbench.batch.engine import RUNNING_STATES
 
 PARTS = ("clips", "long", "memory")
 
@@ -49,9 +52,7 @@ class PeakLog(WorkerPlugin):
         self.rises, self.peak = [], _peak_mb()
 
     def transition(self, key, start, finish, **kwargs):
-        if start in ("executing", "long-running"):
-            from dask.utils import key_split
-
+        if start in RUNNING_STATES:
             now = _peak_mb()
             if now > self.peak + 0.5:
                 self.rises.append((key_split(key), round(now, 1)))

@@ -290,9 +290,9 @@ class StreamEditor:
         renderer = self._fold(MeanIsomap(self.isomap_size), frame, X)
         anchors = None
         if self.settings.background == "warp":
-            warm = VideoAnchors()
-            warm.update(frame, self._project(X))  # the first frame starts the tracks, the second follows them
-            anchors = warm.update(frame, self._project(X))
+            warm, uv = VideoAnchors(), self._project(X)
+            warm.update(frame, uv)  # the first frame starts the tracks, the second follows them
+            anchors = warm.update(frame, uv)
         if renderer is not None:
             renderer.render(frame, X, X_hat, self.focal, self.c, anchors=anchors)
 
