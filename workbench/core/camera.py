@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba.extending import register_jitable
 
 #: Rotation of a face that looks straight into the camera.
 R_FRONTAL = np.diag([1.0, -1.0, -1.0])
@@ -112,16 +113,18 @@ def rot_y(deg: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
+@register_jitable  # also called from the compiled per-frame fit (workbench.fitting.solver)
 def rodrigues(w: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector ``w`` (3,), angle ``|w|`` in radians."""
     w = np.asarray(w, dtype=np.float64)
     theta = np.linalg.norm(w)
-    K = skew(w)
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])  # skew(w)
     if theta < 1e-12:
         return np.eye(3) + K
     return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * (K @ K)
 
 
+@register_jitable
 def rotation_vector(R: np.ndarray) -> np.ndarray:
     """Rotation vector (3,) of a rotation matrix ``R`` (3, 3), angle in radians: the inverse of
     :func:`rodrigues` (accurate for small angles, robust at 0).

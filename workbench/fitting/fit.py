@@ -22,7 +22,7 @@ import numpy as np
 from workbench.core.camera import R_FRONTAL, head_angles, project
 from workbench.fitting.correspondences import DEFAULT_DETECTOR, FROM_DETECTOR, resolve_offsets
 from workbench.fitting.performance import LOW_CONFIDENCE, Performance
-from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, levenberg_marquardt
+from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, fit_frame, levenberg_marquardt
 from workbench.model.expressions import ExpressionBasis
 from workbench.model.sfm import FaceModel
 
@@ -244,10 +244,9 @@ class FrameFitter:
         E = self.basis.size
         prev = self.previous
         start = prev.copy() if prev is not None else _pnp_state(self.model, landmarks, self.focal, self.c, E)
-        (s,), _, _, _ = levenberg_marquardt(self.lmodel, [landmarks], [start], self.u, self.focal, self.c,
-                                     self.options.weights, fit_identity=False, prev=prev,
-                                     # a cold start (no previous frame) needs more iterations
-                                     iterations=self.options.frame_iterations * (1 if prev is not None else 4))
+        s, _ = fit_frame(self.lmodel, landmarks, start, self.u, self.focal, self.c, self.options.weights, prev=prev,
+                         # a cold start (no previous frame) needs more iterations
+                         iterations=self.options.frame_iterations * (1 if prev is not None else 4))
         self.previous = s
         lm_vertices = np.full(68, -1, dtype=np.int64)
         fitted = np.full((68, 2), np.nan)

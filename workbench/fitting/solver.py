@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from workbench.core.camera import project, rodrigues, rotation_vector, transform
 from workbench.model.expressions import ExpressionBasis
@@ -238,7 +239,7 @@ def levenberg_marquardt(
     Ks = K + int(fit_focal)  # shared unknowns: identity, then log focal
     log_f0 = np.log(focal_prior) if focal_prior else np.log(f)
     npf = 6 + E
-    diag_f, no_pose_held = np.arange(npf), np.zeros(6, bool)  # a frame block's diagonal; the pose is never held
+    prior_args = _prior_args(weights, prev)
     states = [s.copy() for s in states]
     u = np.array(u, dtype=np.float64)
     lm_w = np.ones(68)
@@ -282,13 +283,7 @@ def levenberg_marquardt(
             J = np.empty((2 * m, npf + Ks)) if linearise else _NO_JACOBIAN
             _frame_block(lmodel.identity_positions(uu)[ci], exp_b, id_b, s.e, s.R, s.t, float(f), c, Pm, sqrt_w,
                          l_s, fit_focal, linearise, r, J)
-            total += r @ r + weights.expression * (s.e @ s.e)
-            if prev is not None:
-                dr = rotation_vector(s.R @ prev.R.T)
-                # ndarray.sum: np.sum's own sums, without its dispatch (a sixth of a frame's residual call)
-                total += (weights.temporal_expression * ((s.e - prev.e) ** 2).sum()
-                          + weights.temporal_translation * ((s.t - prev.t) ** 2).sum()
-                          + weights.temporal_rotation * (dr @ dr))
+            total += r @ r + _frame_priors(s.e, s.t, s.R, *prior_args)
             rs.append(r)
             if linearise:
                 blocks.append(J)
@@ -310,27 +305,7 @@ def levenberg_marquardt(
         for i, (r, J) in enumerate(zip(rs, blocks)):
             s = states[i]
             Jf, Ju = J[:, :npf], J[:, npf:]
-            Ai = Jf.T @ Jf
-            gi = Jf.T @ r
-            diag = np.zeros(npf)
-            diag[6:] = weights.expression
-            gi[6:] += weights.expression * s.e
-            if prev is not None:
-                diag[6:] += weights.temporal_expression
-                gi[6:] += weights.temporal_expression * (s.e - prev.e)
-                diag[3:6] += weights.temporal_translation
-                gi[3:6] += weights.temporal_translation * (s.t - prev.t)
-                diag[0:3] += weights.temporal_rotation
-                gi[0:3] += weights.temporal_rotation * rotation_vector(s.R @ prev.R.T)
-            Ai[diag_f, diag_f] += diag
-            # Expressions at a bound whose gradient pushes them outwards are held there.
-            ge = gi[6:]
-            held = np.concatenate((no_pose_held, ((s.e <= lo + 1e-9) & (ge > 0)) | ((s.e >= hi - 1e-9) & (ge < 0))))
-            Ai[held, :] = 0.0
-            Ai[:, held] = 0.0
-            Ai[held, held] = 1.0
-            gi[held] = 0.0
-            Ai[diag_f, diag_f] += mu * (np.diag(Ai) + 1e-9)
+            Ai, gi, held = _frame_system(Jf, r, s.e, s.t, s.R, lo, hi, mu, *prior_args)
             A.append(Ai)
             g_f.append(gi)
             if Ks:
@@ -375,6 +350,220 @@ def levenberg_marquardt(
 
 
 _NO_JACOBIAN = np.empty((0, 0))
+
+
+def _prior_args(weights: FitWeights, prev: FrameState | None) -> tuple:
+    """The trailing arguments of :func:`_frame_priors` and :func:`_frame_system`: whether there is a
+    previous frame, its ``e, t, R`` (placeholders without one) and the four prior weights."""
+    if prev is None:
+        has_prev, pe, pt, pR = False, np.zeros(0), np.zeros(3), np.eye(3)
+    else:
+        has_prev, pe, pt, pR = True, prev.e, prev.t, prev.R
+    return (has_prev, np.asarray(pe, np.float64), np.asarray(pt, np.float64), np.asarray(pR, np.float64),
+            float(weights.expression), float(weights.temporal_expression), float(weights.temporal_translation),
+            float(weights.temporal_rotation))
+
+
+# register_jitable: plain Python in the identity fit's loop, compiled into the per-frame kernel.
+@register_jitable
+def _frame_priors(e, t, R, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr):
+    """A frame's prior energy (mm^2): ``w_e |e|^2``, and with a previous frame the temporal terms."""
+    total = w_e * (e @ e)
+    if has_prev:
+        dr = rotation_vector(R @ pR.T)
+        # ndarray.sum: np.sum's own sums, without its dispatch (a sixth of a frame's residual call)
+        total += w_te * ((e - pe) ** 2).sum() + w_tt * ((t - pt) ** 2).sum() + w_tr * (dr @ dr)
+    return total
+
+
+@register_jitable
+def _frame_system(Jf, r, e, t, R, lo, hi, mu, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr):
+    """One frame's damped normal equations ``A d = -g`` in (rotation increment, translation, e).
+
+    ``Jf`` (2m, 6 + E) and ``r`` (2m,) are the frame's Jacobian and residuals
+    (:func:`_frame_block`); the priors add their diagonal and gradient terms.
+    Expressions at a bound whose gradient pushes them outwards are held there
+    (their row and column become the identity, their gradient 0), then the
+    diagonal is damped by ``1 + mu``. Returns ``A`` (6 + E, 6 + E), ``g``
+    (6 + E,) and ``held`` (6 + E,) bool.
+    """
+    npf = Jf.shape[1]
+    A = Jf.T @ Jf
+    g = Jf.T @ r
+    diag = np.zeros(npf)
+    diag[6:] = w_e
+    g[6:] += w_e * e
+    if has_prev:
+        diag[6:] += w_te
+        g[6:] += w_te * (e - pe)
+        diag[3:6] += w_tt
+        g[3:6] += w_tt * (t - pt)
+        diag[0:3] += w_tr
+        g[0:3] += w_tr * rotation_vector(R @ pR.T)
+    A += np.diag(diag)
+    ge = g[6:]
+    held = np.zeros(npf, np.bool_)  # the pose is never held
+    held[6:] = ((e <= lo + 1e-9) & (ge > 0)) | ((e >= hi - 1e-9) & (ge < 0))
+    # Multiplying by 1 and 0 rather than masked assignment, which compiled code does not take in 2D.
+    keep = 1.0 - held.astype(np.float64)
+    A = A * np.outer(keep, keep) + np.diag(held.astype(np.float64))
+    g = g * keep
+    A += np.diag(mu * (np.diag(A) + 1e-9))
+    return A, g, held
+
+
+def fit_frame(lmodel: LandmarkModel, landmarks: np.ndarray, start: FrameState, u: np.ndarray, f: float,
+              c: np.ndarray, weights: FitWeights, *, prev: FrameState | None = None, iterations: int = 8,
+              correspondence_every: int = 2) -> tuple[FrameState, float]:
+    """The per-frame fit: :func:`levenberg_marquardt` for one frame with the identity fixed, compiled.
+
+    The same energy, steps and acceptance as the Python loop, in one numba
+    kernel (:func:`_fit_frame`) that holds no GIL: stage 1 of a stream runs
+    it while the other threads run Python.
+
+    Parameters
+    ----------
+    landmarks : (68, 2) float
+        The frame's landmarks (px, no NaN).
+    start : FrameState
+        Starting pose and expression.
+    u : (K,) float
+        Identity coefficients (or those :meth:`LandmarkModel.pin_identity` was given).
+    f : float
+        Focal length (px). ``c`` (2,) principal point (px).
+    prev : FrameState, optional
+        The previous frame's solution, for the temporal prior.
+
+    Returns
+    -------
+    state : FrameState
+    cost : float
+        Final energy (mm^2).
+    """
+    from workbench.model.landmarks import JAW_LEFT, JAW_RIGHT
+
+    lm_w = np.ones(68)
+    lm_w[np.r_[JAW_RIGHT, JAW_LEFT]] = weights.jaw
+    b = lmodel.basis
+    R, t, e, idx, normal, cost = _fit_frame(
+        lmodel.identity_positions(np.asarray(u, np.float64)), lmodel.exp_basis, lmodel.is_right, lmodel.is_left,
+        lmodel.fixed_index.astype(np.int64), lm_w, np.ascontiguousarray(landmarks, np.float64),
+        np.array(start.R, np.float64), np.array(start.t, np.float64), np.array(start.e, np.float64),
+        np.asarray(b.lower, np.float64), np.asarray(b.upper, np.float64), float(f), np.asarray(c, np.float64),
+        int(iterations), int(correspondence_every), np.asarray(JAW_RIGHT, np.int64), np.asarray(JAW_LEFT, np.int64),
+        *_prior_args(weights, prev))
+    return FrameState(R, t, e, idx, normal), float(cost)
+
+
+@numba.njit(cache=True, nogil=True)
+def _convex_hull(uv, order):
+    """Indices (H,) of the convex hull of the points ``uv`` (C, 2), in order around it.
+
+    Andrew's monotone chain on the coordinates rounded to float32, which is
+    what :func:`cv2.convexHull` is given in :meth:`LandmarkModel.jaw_vertices`;
+    points on a hull edge are left out, as OpenCV leaves them out.
+    ``order`` (C,) int is a permutation of the points, sorted here in place
+    by (x, y) with an insertion sort: from the order of the fit's previous
+    iteration, whose pose is nearly the same, that takes a few microseconds
+    (a full sort of the 1259 candidates took most of the kernel's time).
+    """
+    n = uv.shape[0]
+    x = uv[:, 0].astype(np.float32).astype(np.float64)
+    y = uv[:, 1].astype(np.float32).astype(np.float64)
+    for j in range(1, n):
+        i = order[j]
+        q = j - 1
+        while q >= 0 and (x[order[q]] > x[i] or (x[order[q]] == x[i] and y[order[q]] > y[i])):
+            order[q + 1] = order[q]
+            q -= 1
+        order[q + 1] = i
+    hull = np.empty(2 * n + 1, np.int64)
+    k, n_lower = 0, 0
+    for j in range(2 * n - 1):  # the lower chain left to right, then the upper one back
+        i = order[j] if j < n else order[2 * n - 2 - j]
+        floor = 2 if j < n else n_lower + 1  # the upper chain may not pop the lower one's points
+        while k >= floor and ((x[hull[k - 1]] - x[hull[k - 2]]) * (y[i] - y[hull[k - 2]])
+                              - (y[hull[k - 1]] - y[hull[k - 2]]) * (x[i] - x[hull[k - 2]])) <= 0.0:
+            k -= 1
+        hull[k] = i
+        k += 1
+        if j == n - 1:
+            n_lower = k
+    return hull[:k - 1]
+
+
+@numba.njit(cache=True, nogil=True)
+def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R, t, e, lo, hi, f, c,
+               iterations, correspondence_every, jaw_right, jaw_left, has_prev, pe, pt, pR, w_e, w_te, w_tt,
+               w_tr):  # pragma: no cover - compiled
+    """:func:`fit_frame`'s loop: ``I`` (C, 3) the candidates' identity positions, ``exp_basis`` (E, C, 3)."""
+    C, E = I.shape[0], exp_basis.shape[0]
+    mu, cost = 1e-3, np.inf
+    idx, normal = fixed_index.copy(), np.zeros((68, 2))
+    m = 0
+    I_s, exp_b, id_b = np.empty((0, 3)), np.empty((E, 0, 3)), np.empty((0, 0, 3))
+    Pm, sqrt_w, l_s = np.empty((0, 2, 2)), np.empty(0), np.empty((0, 2))
+    no_jacobian = np.empty((0, 0))
+    for it in range(iterations):
+        if it % correspondence_every == 0:
+            # The jaw points' outline for the current pose (LandmarkModel.jaw_vertices).
+            uv = np.empty((C, 2))
+            for k in range(C):
+                P0, P1, P2 = I[k, 0], I[k, 1], I[k, 2]
+                for q in range(E):
+                    P0 += e[q] * exp_basis[q, k, 0]
+                    P1 += e[q] * exp_basis[q, k, 1]
+                    P2 += e[q] * exp_basis[q, k, 2]
+                X0 = R[0, 0] * P0 + R[0, 1] * P1 + R[0, 2] * P2 + t[0]
+                X1 = R[1, 0] * P0 + R[1, 1] * P1 + R[1, 2] * P2 + t[1]
+                X2 = R[2, 0] * P0 + R[2, 1] * P1 + R[2, 2] * P2 + t[2]
+                uv[k, 0], uv[k, 1] = f * X0 / X2 + c[0], f * X1 / X2 + c[1]
+            idx, normal = fixed_index.copy(), np.zeros((68, 2))
+            if it == 0:
+                order = np.argsort(uv[:, 0])
+            _match_outline(uv, _convex_hull(uv, order), is_right, is_left, landmarks, jaw_right, jaw_left, idx,
+                           normal)
+            # The correspondence: each landmark with a candidate, its weight, projector and basis rows.
+            m = 0
+            for k in range(68):
+                if idx[k] >= 0:
+                    m += 1
+            ci, sqrt_w, Pm, l_s = np.empty(m, np.int64), np.empty(m), np.zeros((m, 2, 2)), np.empty((m, 2))
+            j = 0
+            for k in range(68):
+                if idx[k] < 0:
+                    continue
+                ci[j], sqrt_w[j], l_s[j] = idx[k], np.sqrt(lm_w[k]), landmarks[k]
+                n0, n1 = normal[k, 0], normal[k, 1]
+                if n0 != 0.0 or n1 != 0.0:  # across the outline only
+                    Pm[j, 0, 0], Pm[j, 0, 1], Pm[j, 1, 0], Pm[j, 1, 1] = n0 * n0, n0 * n1, n1 * n0, n1 * n1
+                else:
+                    Pm[j, 0, 0], Pm[j, 1, 1] = 1.0, 1.0
+                j += 1
+            I_s = I[ci]
+            exp_b = np.empty((E, m, 3))
+            for q in range(E):
+                exp_b[q] = exp_basis[q][ci]
+            id_b = np.empty((0, m, 3))
+        r, J = np.empty(2 * m), np.empty((2 * m, 6 + E))
+        _frame_block(I_s, exp_b, id_b, e, R, t, f, c, Pm, sqrt_w, l_s, False, True, r, J)
+        cost = r @ r + _frame_priors(e, t, R, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr)
+        A, g, _ = _frame_system(J, r, e, t, R, lo, hi, mu, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr)
+        d = -np.linalg.solve(A, g)
+        R_new, t_new = rodrigues(d[:3]) @ R, t + d[3:6]
+        e_new = np.minimum(np.maximum(e + d[6:], lo), hi)
+        r_new = np.empty(2 * m)
+        _frame_block(I_s, exp_b, id_b, e_new, R_new, t_new, f, c, Pm, sqrt_w, l_s, False, False, r_new,
+                     no_jacobian)
+        new_cost = r_new @ r_new + _frame_priors(e_new, t_new, R_new, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr)
+        if new_cost <= cost:
+            R, t, e, cost = R_new, t_new, e_new, new_cost
+            mu = max(mu * 0.3, 1e-6)
+        else:
+            mu *= 10.0
+        if np.abs(d).max() < 1e-5:
+            break
+    return R, t, e, idx, normal, cost
 
 
 @numba.njit(cache=True, nogil=True)
