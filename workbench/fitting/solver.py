@@ -507,17 +507,10 @@ def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R,
     for it in range(iterations):
         if it % correspondence_every == 0:
             # The jaw points' outline for the current pose (LandmarkModel.jaw_vertices).
+            X = _camera_points(I, exp_basis, e, R, t)
             uv = np.empty((C, 2))
             for k in range(C):
-                P0, P1, P2 = I[k, 0], I[k, 1], I[k, 2]
-                for q in range(E):
-                    P0 += e[q] * exp_basis[q, k, 0]
-                    P1 += e[q] * exp_basis[q, k, 1]
-                    P2 += e[q] * exp_basis[q, k, 2]
-                X0 = R[0, 0] * P0 + R[0, 1] * P1 + R[0, 2] * P2 + t[0]
-                X1 = R[1, 0] * P0 + R[1, 1] * P1 + R[1, 2] * P2 + t[1]
-                X2 = R[2, 0] * P0 + R[2, 1] * P1 + R[2, 2] * P2 + t[2]
-                uv[k, 0], uv[k, 1] = f * X0 / X2 + c[0], f * X1 / X2 + c[1]
+                uv[k, 0], uv[k, 1] = f * X[k, 0] / X[k, 2] + c[0], f * X[k, 1] / X[k, 2] + c[1]
             idx, normal = fixed_index.copy(), np.zeros((68, 2))
             if it == 0:
                 order = np.argsort(uv[:, 0])
@@ -609,6 +602,22 @@ def _match_outline(uv, hull, is_right, is_left, landmarks, jaw_right, jaw_left, 
 
 
 @numba.njit(cache=True, nogil=True)
+def _camera_points(I, exp_b, e, R, t):
+    """Camera-space positions (m, 3) mm of candidate rows: ``R (I_k + sum_q e_q exp_b[q, k]) + t``."""
+    m, E = I.shape[0], exp_b.shape[0]
+    X = np.empty((m, 3))
+    for k in range(m):
+        P0, P1, P2 = I[k, 0], I[k, 1], I[k, 2]
+        for q in range(E):
+            P0 += e[q] * exp_b[q, k, 0]
+            P1 += e[q] * exp_b[q, k, 1]
+            P2 += e[q] * exp_b[q, k, 2]
+        for a in range(3):
+            X[k, a] = R[a, 0] * P0 + R[a, 1] * P1 + R[a, 2] * P2 + t[a]
+    return X
+
+
+@numba.njit(cache=True, nogil=True)
 def _frame_block(I, exp_b, id_b, e, R, t, f, c, Pm, sqrt_w, l, fit_focal, linearise, r, J):
     """One frame's residuals and (``linearise``) Jacobian rows, in place (the hot block of the solver).
 
@@ -636,15 +645,7 @@ def _frame_block(I, exp_b, id_b, e, R, t, f, c, Pm, sqrt_w, l, fit_focal, linear
         held constant.
     """
     m, E, K = I.shape[0], exp_b.shape[0], id_b.shape[0]
-    X = np.empty((m, 3))
-    for k in range(m):
-        P0, P1, P2 = I[k, 0], I[k, 1], I[k, 2]
-        for q in range(E):
-            P0 += e[q] * exp_b[q, k, 0]
-            P1 += e[q] * exp_b[q, k, 1]
-            P2 += e[q] * exp_b[q, k, 2]
-        for a in range(3):
-            X[k, a] = R[a, 0] * P0 + R[a, 1] * P1 + R[a, 2] * P2 + t[a]
+    X = _camera_points(I, exp_b, e, R, t)
     z = np.sort(X[:, 2])
     scale = f / (0.5 * (z[(m - 1) // 2] + z[m // 2]))  # px per mm at the face
     npf = 6 + E
