@@ -132,13 +132,14 @@ def _mls_point(vx, vy, px, py, qx, qy, alpha, kind):  # pragma: no cover - compi
     return rx * za - ry * zb + qex, rx * zb + ry * za + qey, -1
 
 
-@numba.njit(cache=True)
+# nogil: a stream's background map runs this in the render thread while the fit thread runs Python.
+@numba.njit(cache=True, nogil=True)
 def _mls_serial(v, px, py, qx, qy, alpha, kind, disp, hit):  # pragma: no cover - compiled
     for i in range(v.shape[0]):
         disp[i, 0], disp[i, 1], hit[i] = _mls_point(v[i, 0], v[i, 1], px, py, qx, qy, alpha, kind)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, nogil=True)
 def _mls_parallel(v, px, py, qx, qy, alpha, kind, disp, hit):  # pragma: no cover - compiled
     for i in numba.prange(v.shape[0]):
         disp[i, 0], disp[i, 1], hit[i] = _mls_point(v[i, 0], v[i, 1], px, py, qx, qy, alpha, kind)
