@@ -234,6 +234,8 @@ class FrameFitter:
             self.u = np.zeros(0)
             self.lmodel.pin_identity(self.u, I)
         self.previous: FrameState | None = None
+        # The outline hull's sort order of the candidates, kept from frame to frame (fit_frame sorts it).
+        self._hull_order = np.arange(len(self.lmodel.vertices))
 
     def reset(self) -> None:
         """Forget the previous frame (the next one is a cold start)."""
@@ -246,7 +248,8 @@ class FrameFitter:
         start = prev.copy() if prev is not None else _pnp_state(self.model, landmarks, self.focal, self.c, E)
         s, _ = fit_frame(self.lmodel, landmarks, start, self.u, self.focal, self.c, self.options.weights, prev=prev,
                          # a cold start (no previous frame) needs more iterations
-                         iterations=self.options.frame_iterations * (1 if prev is not None else 4))
+                         iterations=self.options.frame_iterations * (1 if prev is not None else 4),
+                         order=self._hull_order)
         self.previous = s
         lm_vertices = np.full(68, -1, dtype=np.int64)
         fitted = np.full((68, 2), np.nan)

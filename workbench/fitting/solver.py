@@ -390,31 +390,39 @@ def _frame_system(Jf, r, e, t, R, lo, hi, mu, has_prev, pe, pt, pR, w_e, w_te, w
     npf = Jf.shape[1]
     A = Jf.T @ Jf
     g = Jf.T @ r
-    diag = np.zeros(npf)
-    diag[6:] = w_e
-    g[6:] += w_e * e
-    if has_prev:
-        diag[6:] += w_te
-        g[6:] += w_te * (e - pe)
-        diag[3:6] += w_tt
-        g[3:6] += w_tt * (t - pt)
-        diag[0:3] += w_tr
-        g[0:3] += w_tr * rotation_vector(R @ pR.T)
-    A += np.diag(diag)
-    ge = g[6:]
+    # Scalar loops rather than masked array expressions: they compile in a fraction of the time (the
+    # kernel took 24 s to compile with those), and as Python they are a few dozen cheap steps.
+    rot = rotation_vector(R @ pR.T) if has_prev else np.zeros(3)
+    for i in range(npf):
+        if i >= 6:
+            A[i, i] += w_e + w_te if has_prev else w_e
+            g[i] += w_e * e[i - 6]
+            if has_prev:
+                g[i] += w_te * (e[i - 6] - pe[i - 6])
+        elif has_prev and i >= 3:
+            A[i, i] += w_tt
+            g[i] += w_tt * (t[i - 3] - pt[i - 3])
+        elif has_prev:
+            A[i, i] += w_tr
+            g[i] += w_tr * rot[i]
     held = np.zeros(npf, np.bool_)  # the pose is never held
-    held[6:] = ((e <= lo + 1e-9) & (ge > 0)) | ((e >= hi - 1e-9) & (ge < 0))
-    # Multiplying by 1 and 0 rather than masked assignment, which compiled code does not take in 2D.
-    keep = 1.0 - held.astype(np.float64)
-    A = A * np.outer(keep, keep) + np.diag(held.astype(np.float64))
-    g = g * keep
-    A += np.diag(mu * (np.diag(A) + 1e-9))
+    for i in range(6, npf):
+        q = i - 6
+        held[i] = (e[q] <= lo[q] + 1e-9 and g[i] > 0) or (e[q] >= hi[q] - 1e-9 and g[i] < 0)
+    for i in range(npf):
+        if held[i]:
+            A[i, :] = 0.0
+            A[:, i] = 0.0
+            A[i, i] = 1.0
+            g[i] = 0.0
+    for i in range(npf):
+        A[i, i] += mu * (A[i, i] + 1e-9)
     return A, g, held
 
 
 def fit_frame(lmodel: LandmarkModel, landmarks: np.ndarray, start: FrameState, u: np.ndarray, f: float,
               c: np.ndarray, weights: FitWeights, *, prev: FrameState | None = None, iterations: int = 8,
-              correspondence_every: int = 2) -> tuple[FrameState, float]:
+              correspondence_every: int = 2, order: np.ndarray | None = None) -> tuple[FrameState, float]:
     """The per-frame fit: :func:`levenberg_marquardt` for one frame with the identity fixed, compiled.
 
     The same energy, steps and acceptance as the Python loop, in one numba
@@ -433,6 +441,11 @@ def fit_frame(lmodel: LandmarkModel, landmarks: np.ndarray, start: FrameState, u
         Focal length (px). ``c`` (2,) principal point (px).
     prev : FrameState, optional
         The previous frame's solution, for the temporal prior.
+    order : (C,) int, optional
+        A permutation of the candidates, which the outline's hull sorts in
+        place by image position. Pass the same array frame after frame
+        (:class:`~workbench.fitting.fit.FrameFitter` does): from the last
+        frame's order the sort costs microseconds. Default: a fresh one.
 
     Returns
     -------
@@ -451,7 +464,7 @@ def fit_frame(lmodel: LandmarkModel, landmarks: np.ndarray, start: FrameState, u
         np.array(start.R, np.float64), np.array(start.t, np.float64), np.array(start.e, np.float64),
         np.asarray(b.lower, np.float64), np.asarray(b.upper, np.float64), float(f), np.asarray(c, np.float64),
         int(iterations), int(correspondence_every), np.asarray(JAW_RIGHT, np.int64), np.asarray(JAW_LEFT, np.int64),
-        *_prior_args(weights, prev))
+        np.arange(len(lmodel.vertices)) if order is None else order, *_prior_args(weights, prev))
     return FrameState(R, t, e, idx, normal), float(cost)
 
 
@@ -493,10 +506,42 @@ def _convex_hull(uv, order):
 
 
 @numba.njit(cache=True, nogil=True)
+def _solve_spd(A, g):
+    """``A^-1 g`` for a symmetric positive definite ``A`` (n, n) (a frame's damped normal equations), by
+    Cholesky. Written out because numba's ``np.linalg.solve`` alone took a quarter of the kernel's
+    20 s first compile; at 24 unknowns the loops cost nothing."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    x = np.empty(n)
+    for i in range(n):  # L y = g
+        s = g[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@numba.njit(cache=True, nogil=True)
 def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R, t, e, lo, hi, f, c,
-               iterations, correspondence_every, jaw_right, jaw_left, has_prev, pe, pt, pR, w_e, w_te, w_tt,
-               w_tr):  # pragma: no cover - compiled
-    """:func:`fit_frame`'s loop: ``I`` (C, 3) the candidates' identity positions, ``exp_basis`` (E, C, 3)."""
+               iterations, correspondence_every, jaw_right, jaw_left, order, has_prev, pe, pt, pR, w_e, w_te,
+               w_tt, w_tr):  # pragma: no cover - compiled
+    """:func:`fit_frame`'s loop: ``I`` (C, 3) the candidates' identity positions, ``exp_basis`` (E, C, 3),
+    ``order`` (C,) the hull's sort order (:func:`_convex_hull`, updated in place)."""
     C, E = I.shape[0], exp_basis.shape[0]
     mu, cost = 1e-3, np.inf
     idx, normal = fixed_index.copy(), np.zeros((68, 2))
@@ -512,8 +557,6 @@ def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R,
             for k in range(C):
                 uv[k, 0], uv[k, 1] = f * X[k, 0] / X[k, 2] + c[0], f * X[k, 1] / X[k, 2] + c[1]
             idx, normal = fixed_index.copy(), np.zeros((68, 2))
-            if it == 0:
-                order = np.argsort(uv[:, 0])
             _match_outline(uv, _convex_hull(uv, order), is_right, is_left, landmarks, jaw_right, jaw_left, idx,
                            normal)
             # The correspondence: each landmark with a candidate, its weight, projector and basis rows.
@@ -542,9 +585,17 @@ def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R,
         _frame_block(I_s, exp_b, id_b, e, R, t, f, c, Pm, sqrt_w, l_s, False, True, r, J)
         cost = r @ r + _frame_priors(e, t, R, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr)
         A, g, _ = _frame_system(J, r, e, t, R, lo, hi, mu, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr)
-        d = -np.linalg.solve(A, g)
-        R_new, t_new = rodrigues(d[:3]) @ R, t + d[3:6]
-        e_new = np.minimum(np.maximum(e + d[6:], lo), hi)
+        d = _solve_spd(A, g)
+        step_max = 0.0
+        t_new, e_new = np.empty(3), np.empty(E)
+        for i in range(6 + E):
+            d[i] = -d[i]
+            step_max = max(step_max, abs(d[i]))
+            if 3 <= i < 6:
+                t_new[i - 3] = t[i - 3] + d[i]
+            elif i >= 6:
+                e_new[i - 6] = min(max(e[i - 6] + d[i], lo[i - 6]), hi[i - 6])
+        R_new = rodrigues(d[:3]) @ R
         r_new = np.empty(2 * m)
         _frame_block(I_s, exp_b, id_b, e_new, R_new, t_new, f, c, Pm, sqrt_w, l_s, False, False, r_new,
                      no_jacobian)
@@ -554,7 +605,7 @@ def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R,
             mu = max(mu * 0.3, 1e-6)
         else:
             mu *= 10.0
-        if np.abs(d).max() < 1e-5:
+        if step_max < 1e-5:
             break
     return R, t, e, idx, normal, cost
 
