@@ -1,11 +1,15 @@
 """Levenberg-Marquardt fitting of the model to 2D landmarks (paper sec. 4).
 
-One solver serves both uses:
+One energy and one step serve both uses:
 
 * the *identity fit*: several keyframes at once, unknowns ``u`` (shared) and
-  each keyframe's ``R, t, e``;
+  each keyframe's ``R, t, e`` (:func:`levenberg_marquardt`, Python around
+  compiled frame blocks);
 * the *per-frame fit*: one frame, identity fixed, unknowns ``R, t, e`` with a
-  temporal prior that pulls them towards the previous frame's values.
+  temporal prior that pulls them towards the previous frame's values
+  (:func:`fit_frame`: the same loop in one compiled kernel, for streams).
+  The two share the frame block, the frame's normal equations and the
+  priors.
 
 Energy (residuals in mm at the face, i.e. pixels divided by ``f / Z``):
 
