@@ -113,7 +113,9 @@ def rot_y(deg: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-@register_jitable  # also called from the compiled per-frame fit (workbench.fitting.solver)
+# Also compiled into the per-frame fit (workbench.fitting.solver._fit_frame). numba's on-disk cache keys
+# on solver.py alone, so after editing rodrigues or rotation_vector, touch solver.py (or clear the cache).
+@register_jitable
 def rodrigues(w: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector ``w`` (3,), angle ``|w|`` in radians."""
     w = np.asarray(w, dtype=np.float64)
