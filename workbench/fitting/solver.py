@@ -246,8 +246,7 @@ def levenberg_marquardt(
     prior_args = _prior_args(weights, prev)
     states = [s.copy() for s in states]
     u = np.array(u, dtype=np.float64)
-    lm_w = np.ones(68)
-    lm_w[np.r_[JAW_RIGHT, JAW_LEFT]] = weights.jaw
+    lm_w = _landmark_weights(weights)
     mu = 1e-3
     cost = np.inf
 
@@ -356,6 +355,13 @@ def levenberg_marquardt(
 _NO_JACOBIAN = np.empty((0, 0))
 
 
+def _landmark_weights(weights: FitWeights) -> np.ndarray:
+    """(68,) weight of each landmark's residual: 1, the sliding jaw points ``weights.jaw``."""
+    w = np.ones(68)
+    w[np.r_[JAW_RIGHT, JAW_LEFT]] = weights.jaw
+    return w
+
+
 def _prior_args(weights: FitWeights, prev: FrameState | None) -> tuple:
     """The trailing arguments of :func:`_frame_priors` and :func:`_frame_system`: whether there is a
     previous frame, its ``e, t, R`` (placeholders without one) and the four prior weights."""
@@ -399,7 +405,7 @@ def _frame_system(Jf, r, e, t, R, lo, hi, mu, has_prev, pe, pt, pR, w_e, w_te, w
     rot = rotation_vector(R @ pR.T) if has_prev else np.zeros(3)
     for i in range(npf):
         if i >= 6:
-            A[i, i] += w_e + w_te if has_prev else w_e
+            A[i, i] += (w_e + w_te) if has_prev else w_e
             g[i] += w_e * e[i - 6]
             if has_prev:
                 g[i] += w_te * (e[i - 6] - pe[i - 6])
@@ -457,14 +463,10 @@ def fit_frame(lmodel: LandmarkModel, landmarks: np.ndarray, start: FrameState, u
     cost : float
         Final energy (mm^2).
     """
-    from workbench.model.landmarks import JAW_LEFT, JAW_RIGHT
-
-    lm_w = np.ones(68)
-    lm_w[np.r_[JAW_RIGHT, JAW_LEFT]] = weights.jaw
     b = lmodel.basis
     R, t, e, idx, normal, cost = _fit_frame(
         lmodel.identity_positions(np.asarray(u, np.float64)), lmodel.exp_basis, lmodel.is_right, lmodel.is_left,
-        lmodel.fixed_index.astype(np.int64), lm_w, np.ascontiguousarray(landmarks, np.float64),
+        lmodel.fixed_index.astype(np.int64), _landmark_weights(weights), np.ascontiguousarray(landmarks, np.float64),
         np.array(start.R, np.float64), np.array(start.t, np.float64), np.array(start.e, np.float64),
         np.asarray(b.lower, np.float64), np.asarray(b.upper, np.float64), float(f), np.asarray(c, np.float64),
         int(iterations), int(correspondence_every), np.asarray(JAW_RIGHT, np.int64), np.asarray(JAW_LEFT, np.int64),
