@@ -342,11 +342,10 @@ def levenberg_marquardt(
         u_new = u + du[:K] if K else u
         f_new = f * np.exp(du[K]) if fit_focal else f
         new_cost = residuals(trial, u_new, f_new, False)[0]
-        if new_cost <= cost:
+        accepted = new_cost <= cost
+        if accepted:
             states, u, f, cost = trial, u_new, f_new, new_cost
-            mu = max(mu * 0.3, 1e-6)
-        else:
-            mu *= 10.0
+        mu = _damping(accepted, mu)
         if step_max < 1e-5:
             break
     return states, u, cost, f
@@ -375,6 +374,13 @@ def _prior_args(weights: FitWeights, prev: FrameState | None) -> tuple:
 
 
 # register_jitable: plain Python in the identity fit's loop, compiled into the per-frame kernel.
+@register_jitable
+def _damping(accepted, mu):
+    """The Levenberg-Marquardt damping after a trial step: lowered when the step was taken, raised
+    tenfold when it was not."""
+    return max(mu * 0.3, 1e-6) if accepted else mu * 10.0
+
+
 @register_jitable
 def _frame_priors(e, t, R, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr):
     """A frame's prior energy (mm^2): ``w_e |e|^2``, and with a previous frame the temporal terms."""
@@ -606,11 +612,10 @@ def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R,
         _frame_block(I_s, exp_b, id_b, e_new, R_new, t_new, f, c, Pm, sqrt_w, l_s, False, False, r_new,
                      no_jacobian)
         new_cost = r_new @ r_new + _frame_priors(e_new, t_new, R_new, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr)
-        if new_cost <= cost:
+        accepted = new_cost <= cost
+        if accepted:
             R, t, e, cost = R_new, t_new, e_new, new_cost
-            mu = max(mu * 0.3, 1e-6)
-        else:
-            mu *= 10.0
+        mu = _damping(accepted, mu)
         if step_max < 1e-5:
             break
     return R, t, e, idx, normal, cost
