@@ -576,23 +576,25 @@ def _fit_frame(I, exp_basis, is_right, is_left, fixed_index, lm_w, landmarks, R,
             for k in range(68):
                 if idx[k] >= 0:
                     m += 1
-            ci, sqrt_w, Pm, l_s = np.empty(m, np.int64), np.empty(m), np.zeros((m, 2, 2)), np.empty((m, 2))
+            # Element by element: array copies with shape checks took seconds of the first compile.
+            sqrt_w, Pm, l_s = np.empty(m), np.zeros((m, 2, 2)), np.empty((m, 2))
+            I_s, exp_b, id_b = np.empty((m, 3)), np.empty((E, m, 3)), np.empty((0, m, 3))
             j = 0
             for k in range(68):
-                if idx[k] < 0:
+                ck = idx[k]
+                if ck < 0:
                     continue
-                ci[j], sqrt_w[j], l_s[j] = idx[k], np.sqrt(lm_w[k]), landmarks[k]
+                sqrt_w[j], l_s[j, 0], l_s[j, 1] = np.sqrt(lm_w[k]), landmarks[k, 0], landmarks[k, 1]
                 n0, n1 = normal[k, 0], normal[k, 1]
                 if n0 != 0.0 or n1 != 0.0:  # across the outline only
                     Pm[j, 0, 0], Pm[j, 0, 1], Pm[j, 1, 0], Pm[j, 1, 1] = n0 * n0, n0 * n1, n1 * n0, n1 * n1
                 else:
                     Pm[j, 0, 0], Pm[j, 1, 1] = 1.0, 1.0
+                for a in range(3):
+                    I_s[j, a] = I[ck, a]
+                    for q in range(E):
+                        exp_b[q, j, a] = exp_basis[q, ck, a]
                 j += 1
-            I_s = I[ci]
-            exp_b = np.empty((E, m, 3))
-            for q in range(E):
-                exp_b[q] = exp_basis[q][ci]
-            id_b = np.empty((0, m, 3))
         r, J = np.empty(2 * m), np.empty((2 * m, 6 + E))
         _frame_block(I_s, exp_b, id_b, e, R, t, f, c, Pm, sqrt_w, l_s, False, True, r, J)
         cost = r @ r + _frame_priors(e, t, R, has_prev, pe, pt, pR, w_e, w_te, w_tt, w_tr)
