@@ -73,16 +73,6 @@ def project_jacobian(X: np.ndarray, f: float) -> np.ndarray:
     return J
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrices ``[v]_x`` of (..., 3) vectors, shape (..., 3, 3)."""
-    v = np.asarray(v, dtype=np.float64)
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S
-
-
 def normalize(a: np.ndarray) -> np.ndarray:
     """Unit vectors along the last axis of ``a`` (..., k); zero vectors stay zero."""
     n = np.linalg.norm(a, axis=-1, keepdims=True)
@@ -120,7 +110,7 @@ def rodrigues(w: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector ``w`` (3,), angle ``|w|`` in radians."""
     w = np.asarray(w, dtype=np.float64)
     theta = np.linalg.norm(w)
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])  # skew(w)
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])  # [w]_x
     if theta < 1e-12:
         return np.eye(3) + K
     return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * (K @ K)

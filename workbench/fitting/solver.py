@@ -161,12 +161,11 @@ class LandmarkModel:
             Unit outline normal in the image for jaw points 0-7, 9-16; zero
             for the others (their full 2D residual counts).
         """
-        import cv2
-
         idx = self.fixed_index.copy()
         normal = np.zeros((68, 2))
         uv = project(transform(P, R, t), f, c)
-        hull = cv2.convexHull(uv.astype(np.float32), clockwise=False, returnPoints=False).ravel().astype(np.int64)
+        # The per-frame kernel's hull (the same vertices as cv2.convexHull, tested), so both fits match alike.
+        hull = _convex_hull(uv, np.argsort(uv[:, 0], kind="stable"))
         _match_outline(uv, hull, self.is_right, self.is_left, np.asarray(landmarks, np.float64), JAW_RIGHT, JAW_LEFT,
                        idx, normal)
         return idx, normal
@@ -484,9 +483,10 @@ def fit_frame(lmodel: LandmarkModel, landmarks: np.ndarray, start: FrameState, u
 def _convex_hull(uv, order):
     """Indices (H,) of the convex hull of the points ``uv`` (C, 2), in order around it.
 
-    Andrew's monotone chain on the coordinates rounded to float32, which is
-    what :func:`cv2.convexHull` is given in :meth:`LandmarkModel.jaw_vertices`;
-    points on a hull edge are left out, as OpenCV leaves them out.
+    Andrew's monotone chain on the coordinates rounded to float32, with the
+    vertices that :func:`cv2.convexHull` finds on float32 points (points on a
+    hull edge are left out, as OpenCV leaves them out); both fits' outline
+    (:meth:`LandmarkModel.jaw_vertices` and the per-frame kernel) use it.
     ``order`` (C,) int is a permutation of the points, sorted here in place
     by (x, y) with an insertion sort: from the order of the fit's previous
     iteration, whose pose is nearly the same, that takes a few microseconds
