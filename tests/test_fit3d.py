@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.core.camera import rodrigues
-from workbench.evaluate.fit3d import identity_error, similarity_align
+from workbench.core.camera import project, rodrigues
+from workbench.evaluate.fit3d import identity_error, similarity_align, size_gauge
 from workbench.fitting.fit import identity_plausibility
 
 
@@ -20,6 +20,33 @@ def test_similarity_align_undoes_a_known_similarity(model):
     assert e["mean_mm"] < 1e-8 and abs(e["scale"] - 1 / 0.9) < 1e-10
     # A real shape difference survives the alignment.
     assert identity_error(model.mean, X)["mean_mm"] > 1.0
+
+
+def test_a_larger_face_further_away_projects_to_the_same_landmarks(model):
+    """Why a landmark fit's size is its prior's: the identity basis makes the mean face 5 % larger with
+    1.6 sd of u, and that face 5 % further away projects its landmarks within 0.4 px (0.15 px RMS) of the
+    mean face's, under a head turn too, while it is 5 % larger in 3D. dlib's errors are several pixels
+    (1.4-4.6 mm on the renders, docs/fitting.md), so landmarks cannot tell the two apart."""
+    g = size_gauge(model)
+    assert g["fraction"] > 0.99 and 0.2 < g["u_per_percent"] < 0.5 and g["residual_mm_per_percent"] < 0.05
+    u = 5.0 * g["direction"]
+    assert abs(np.linalg.norm(u) - 5 * g["u_per_percent"]) < 1e-12
+    big = model.identity_mesh(u)
+    # 3D: the shape is the mean's, 5 % larger.
+    e = identity_error(big, model.mean)
+    assert abs(e["scale"] - 1 / 1.05) < 2e-3 and e["mean_mm"] < 0.2
+    L = model.landmark_to_vertex[model.landmark_to_vertex >= 0]
+    f, c = 1000.0, np.array([320.0, 240.0])
+    R = rodrigues(np.array([0.1, 0.5, 0.05]))  # about 30 degrees of yaw
+    t = np.array([10.0, -5.0, 600.0])
+    near = project(model.mean[L] @ R.T + t, f, c)
+    # The same camera-space face scaled by 1.05 about the camera centre: the enlarged model face, moved.
+    centroid = model.mean.mean(0)
+    far = project(big[L] @ R.T + (1.05 * t + R @ (0.05 * centroid + 5.0 * g["shift"])), f, c)
+    err = np.linalg.norm(far - near, axis=1)
+    assert err.max() < 0.5 and np.sqrt(np.mean(err**2)) < 0.2, err
+    # Against that, a 5 % larger face at the same distance is off by pixels.
+    assert np.linalg.norm(project(big[L] @ R.T + t, f, c) - near, axis=1).max() > 5.0
 
 
 def test_identity_plausibility_in_standard_deviations(model):

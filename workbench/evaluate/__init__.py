@@ -20,11 +20,11 @@ from workbench.evaluate.content import (
     summarize,
     write_curves,
 )
-from workbench.evaluate.fit3d import halves_agreement, identity_error, render_and_track, similarity_align
+from workbench.evaluate.fit3d import halves_agreement, identity_error, render_and_track, similarity_align, size_gauge
 from workbench.evaluate.synth import Synthetic, default_texture_image, make_synthetic, write_synthetic
 
 __all__ = [
     "FaceEmbedder", "SAME_PERSON_THRESHOLD", "Synthetic", "content_distance", "default_texture_image",
     "distance_curve", "embed_frames", "halves_agreement", "identity_error", "make_synthetic", "plot_curves",
-    "render_and_track", "similarity_align", "summarize", "write_curves", "write_synthetic",
+    "render_and_track", "similarity_align", "size_gauge", "summarize", "write_curves", "write_synthetic",
 ]

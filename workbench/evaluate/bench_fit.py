@@ -196,7 +196,7 @@ def correspondence_sweep(model: FaceModel, priors=((1.0, 20.0, False), (1.0, 1.0
                   f"{ids} (x{ratio:.2f} mean face) " + "   ".join(cells))
 
 
-def _print_3d(rows: list, clips: list) -> None:
+def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
     print("\n== 3D: rendered synthetic videos (90 frames, yaw up to 40 deg), tracked by dlib, then fitted ==")
     print("identity error after similarity alignment, mm: mean / p95 (scale the fit needed)")
     print(f"{'seed':>4s} {'texture':28s} {'ours':>18s} {'mean face':>18s} {'eos per frame':>18s} "
@@ -219,6 +219,18 @@ def _print_3d(rows: list, clips: list) -> None:
     print(line)
     print("targets: never worse than the mean face; scale within 3 %; rotation median <= 2, p90 <= 5 deg, below "
           "eos; focal within 5 %")
+    if gauge is not None:
+        rel = [r["ours"]["scale"] / r["mean_face"]["scale"] for r in rows]
+        worst = max(abs(x - 1.0) for x in rel)
+        print(f"size: {100 * gauge['fraction']:.1f} % of the mean face lies in the identity basis, so a face 1 % "
+              f"larger with the same shape is {gauge['u_per_percent']:.2f} sd of u away and differs by "
+              f"{gauge['residual_mm_per_percent']:.3f} mm RMS: landmarks cannot see it, the prior sets the size")
+        print("scale relative to the mean face's (what the prior gives): " + " ".join(f"{x:.3f}" for x in rel)
+              + f"; largest {100 * worst:.1f} % (proposed target: within 3 %, "
+              + ("met" if worst <= 0.03 else "MISSED") + ")")
+        if all("eos_per_frame" in r for r in rows):
+            print("  eos per frame, the same: " + " ".join(
+                f"{r['eos_per_frame']['scale'] / r['mean_face']['scale']:.3f}" for r in rows))
     print("\n== 3D: real clips (one identity per video) ==")
     print(f"{'clip':24s} {'frames':>6s} {'|u|':>6s} {'bound':>6s} {'>3sd':>5s} {'max vertex sd':>13s} "
           f"{'halves mm':>9s} {'NME inner':>9s} {'eos':>7s} {'jaw':>7s} {'eos |u|':>7s}")
@@ -313,7 +325,9 @@ def run(args) -> int:
         print(f"mean identity-error ratio ours/eos {ratio:.2f} (target <= 0.5); rotation target < 2 deg median")
 
     if not args.no_3d:
-        _print_3d(rendered_table(model, peer), real_clips_3d(model, peer))
+        from workbench.evaluate.fit3d import size_gauge
+
+        _print_3d(rendered_table(model, peer), real_clips_3d(model, peer), size_gauge(model))
     if args.sweep:
         correspondence_sweep(model)
 

@@ -11,7 +11,9 @@
   the largest deviation of a fitted identity in the model's own standard
   deviations;
 * :func:`halves_agreement`: the identities fitted from two disjoint halves of
-  one video, compared after alignment.
+  one video, compared after alignment;
+* :func:`size_gauge`: how nearly the model can change a face's size without
+  its shape (why a landmark fit's size is the prior's).
 """
 
 from __future__ import annotations
@@ -68,6 +70,35 @@ def identity_error(fitted: np.ndarray, truth: np.ndarray) -> dict:
     aligned, s = similarity_align(fitted, truth)
     d = np.linalg.norm(aligned - truth, axis=1)
     return {"mean_mm": float(d.mean()), "p95_mm": float(np.percentile(d, 95)), "scale": s}
+
+
+def size_gauge(model) -> dict:
+    """How nearly the identity basis changes the face's size without changing its shape.
+
+    The centred mean face ``m`` (N, 3) is fitted, by least squares, as ``B^T c`` plus a translation
+    (``B`` the identity basis): then ``mean + eps (B^T c)`` is the mean face enlarged by ``1 + eps``
+    up to a residual. Where nearly all of ``m`` lies in the basis, a larger face and a nearer one
+    project to the same landmarks, and only the identity prior (and that residual) decides the size.
+
+    Returns
+    -------
+    dict
+        ``fraction``: share of ``|m|^2`` in the span of the basis and a translation;
+        ``u_per_percent``: ``|c| / 100``, the change of ``u`` (standard deviations) that makes the
+        face 1 % larger; ``residual_mm_per_percent``: RMS distance per vertex (mm) between that face
+        and the mean face scaled by 1.01. ``direction`` (K,): that change of ``u``; ``shift`` (3,):
+        the translation (mm) it leaves: ``mean + B^T direction ~ 1.01 mean - 0.01 centroid - shift``.
+    """
+    B = np.asarray(model.identity_basis)
+    K, N = B.shape[0], B.shape[1]
+    m = (model.mean - model.mean.mean(0)).ravel()
+    A = np.concatenate([B.reshape(K, -1).T, np.tile(np.eye(3), (N, 1))], axis=1)  # (3N, K + 3)
+    coef = np.linalg.lstsq(A, m, rcond=None)[0]
+    res = m - A @ coef
+    return {"fraction": float(1.0 - (res @ res) / (m @ m)),
+            "u_per_percent": float(np.linalg.norm(coef[:K]) / 100.0),
+            "residual_mm_per_percent": float(np.linalg.norm(res) / 100.0 / np.sqrt(N)),
+            "direction": coef[:K] / 100.0, "shift": coef[K:] / 100.0}
 
 
 def halves_agreement(model, basis, track, image_size, *, options=None) -> dict:
