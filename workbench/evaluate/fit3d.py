@@ -76,9 +76,15 @@ def size_gauge(model) -> dict:
     """How nearly the identity basis changes the face's size without changing its shape.
 
     The centred mean face ``m`` (N, 3) is fitted, by least squares, as ``B^T c`` plus a translation
-    (``B`` the identity basis): then ``mean + eps (B^T c)`` is the mean face enlarged by ``1 + eps``
-    up to a residual. Where nearly all of ``m`` lies in the basis, a larger face and a nearer one
-    project to the same landmarks, and only the identity prior (and that residual) decides the size.
+    (``B`` the identity basis, (K, N, 3) mm per standard deviation): then ``mean + eps (B^T c)`` is the
+    mean face enlarged by ``1 + eps`` up to a residual. Where nearly all of ``m`` lies in the basis,
+    the mean face and that larger face, further away, project to nearly the same landmarks, and only
+    the identity prior (and the residual) decides the size (docs/fitting.md, "The scale criterion
+    measures the prior, not the fit").
+
+    Parameters
+    ----------
+    model : FaceModel
 
     Returns
     -------
