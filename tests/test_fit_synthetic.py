@@ -77,3 +77,25 @@ def test_reprojection_matches_the_noise_level(model, synthetic_fit):
     err = np.linalg.norm(perf.fitted_landmarks[:, inner] - syn.landmarks[:, inner], axis=-1).mean()
     print(f"fitted vs true landmarks: {err:.3f} px (noise 1 px per coordinate)")
     assert err < 1.0
+
+
+def test_the_temporal_prior_follows_a_turning_head(model, synthetic_fit):
+    """The temporal prior centred on the previous pose moved on by 0.7 of its last motion (the default)
+    lags a turning head less than one centred on the previous pose itself, and the still head jitters
+    no more for it (seed 1, the 60 turning frames: median rotation error 0.66 against 0.83 deg)."""
+    from dataclasses import replace
+
+    syn, perf = synthetic_fit
+    basis = expression_basis(model, "extended")
+    plain = replace(EXACT_LANDMARKS, weights=replace(EXACT_LANDMARKS.weights, temporal_velocity=0.0))
+    lagging = fit_landmarks(model, basis, syn.noisy_landmarks, np.ones(90, bool), syn.image_size,
+                            options=plain).performance
+    moving = slice(30, 90)
+    rot = {name: np.median(rotation_angle(p.rotation[moving], syn.rotation[moving]))
+           for name, p in (("velocity", perf), ("plain", lagging))}
+    inner = model.inner_landmarks
+    jitter = {name: np.linalg.norm(np.diff(p.fitted_landmarks[:30][:, inner], axis=0), axis=-1).mean()
+              for name, p in (("velocity", perf), ("plain", lagging))}
+    print(f"turning head, median rotation error: {rot}; still head jitter px: {jitter}")
+    assert rot["velocity"] < 0.9 * rot["plain"]
+    assert jitter["velocity"] <= 1.02 * jitter["plain"]

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from workbench.core.camera import R_FRONTAL, head_angles, project
+from workbench.core.camera import R_FRONTAL, head_angles, project, rodrigues, rotation_vector
 from workbench.fitting.correspondences import DEFAULT_DETECTOR, FROM_DETECTOR, resolve_offsets
 from workbench.fitting.performance import LOW_CONFIDENCE, Performance
 from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, fit_frame, levenberg_marquardt
@@ -234,23 +234,36 @@ class FrameFitter:
             self.u = np.zeros(0)
             self.lmodel.pin_identity(self.u, I)
         self.previous: FrameState | None = None
+        self._before: FrameState | None = None  # the frame before the previous one (its motion)
         # The outline hull's sort order of the candidates, kept from frame to frame (fit_frame sorts it).
         self._hull_order = np.arange(len(self.lmodel.vertices))
 
     def reset(self) -> None:
-        """Forget the previous frame (the next one is a cold start)."""
-        self.previous = None
+        """Forget the previous frames (the next one is a cold start)."""
+        self.previous = self._before = None
+
+    def _predicted(self) -> FrameState | None:
+        """The previous frame's state moved on by ``temporal_velocity`` of its own motion (the temporal
+        prior's centre and the start), or the previous state where there is no motion to go on."""
+        prev, before = self.previous, self._before
+        gamma = self.options.weights.temporal_velocity
+        if prev is None or before is None or gamma == 0:
+            return prev
+        pred = prev.copy()
+        pred.R = rodrigues(gamma * rotation_vector(prev.R @ before.R.T)) @ prev.R
+        pred.t = prev.t + gamma * (prev.t - before.t)
+        return pred
 
     def fit(self, landmarks: np.ndarray) -> FrameFit:
         """Fit pose and expression to one frame's ``(68, 2)`` landmarks (no NaN)."""
         E = self.basis.size
-        prev = self.previous
+        prev = self._predicted()
         start = prev.copy() if prev is not None else _pnp_state(self.model, landmarks, self.focal, self.c, E)
         s, _ = fit_frame(self.lmodel, landmarks, start, self.u, self.focal, self.c, self.options.weights, prev=prev,
                          # a cold start (no previous frame) needs more iterations
                          iterations=self.options.frame_iterations * (1 if prev is not None else 4),
                          order=self._hull_order)
-        self.previous = s
+        self.previous, self._before = s, self.previous
         lm_vertices = np.full(68, -1, dtype=np.int64)
         fitted = np.full((68, 2), np.nan)
         has = s.lm_index >= 0

@@ -48,6 +48,10 @@ class FitWeights:
     temporal_expression: float = 6.0
     temporal_translation: float = 0.05
     temporal_rotation: float = 10000.0
+    #: The per-frame fit's temporal prior (and its start) is the previous pose moved on by this share of
+    #: the last frame's motion (rotation and translation; 0: the previous pose itself). A prior that pulls
+    #: towards the previous pose lags a turning head (docs/fitting.md, "The temporal prior").
+    temporal_velocity: float = 0.7
     n_identity: int = 63
     #: Prior on log focal length (mm^2 per log-unit^2) towards ``focal_prior_factor`` x the image's longer side.
     focal: float = 1.0
