@@ -51,7 +51,7 @@ class FitWeights:
     #: The per-frame fit's temporal prior (and its start) is the previous pose moved on by this share of
     #: the last frame's motion (rotation and translation; 0: the previous pose itself). A prior that pulls
     #: towards the previous pose lags a turning head (docs/fitting.md, "The temporal prior").
-    temporal_velocity: float = 0.7
+    temporal_velocity: float = 0.5
     n_identity: int = 63
     #: Prior on log focal length (mm^2 per log-unit^2) towards ``focal_prior_factor`` x the image's longer side.
     focal: float = 1.0
