@@ -80,9 +80,9 @@ def test_reprojection_matches_the_noise_level(model, synthetic_fit):
 
 
 def test_the_temporal_prior_follows_a_turning_head(model, synthetic_fit):
-    """The temporal prior centred on the previous pose moved on by 0.7 of its last motion (the default)
+    """The temporal prior centred on the previous pose moved on by half its last motion (the default)
     lags a turning head less than one centred on the previous pose itself, and the still head jitters
-    no more for it (seed 1, the 60 turning frames: median rotation error 0.66 against 0.83 deg)."""
+    no more for it (seed 1, the 60 turning frames: median rotation error 0.69 against 0.83 deg)."""
     from dataclasses import replace
 
     syn, perf = synthetic_fit
