@@ -67,6 +67,9 @@ def add_commands(sub) -> None:
     f.add_argument("--no-3d", action="store_true", help="skip the 3D tables (rendered videos, real clips)")
     f.add_argument("--sweep", action="store_true", help="also sweep the identity prior and learnt landmark offsets "
                                                         "(docs/fitting.md, 'The fit in 3D'; about 5 minutes)")
+    f.add_argument("--temporal-sweep", action="store_true",
+                   help="also sweep the temporal prior's share of the last frame's motion on 15 tuning renders "
+                        "(docs/fitting.md, 'The temporal prior'; about 5 minutes)")
     f.add_argument("--learn-offsets", metavar="JSON",
                    help="only learn the detector's landmark offsets on the tuning renders and write them "
                         "(the file a detector plugin ships as data/landmark_offsets_NAME.json)")
