@@ -119,7 +119,6 @@ def test_a_render_tracked_by_dlib_is_fitted_closer_than_the_mean_face(model):
     assert r["plausibility"]["norm"] <= r["plausibility"]["bound"] and r["plausibility"]["max_vertex_sigma"] <= 3.0
 
 
-
 def test_the_temporal_sweep_on_a_tuning_render(model):
     """``workbench bench fit --temporal-sweep`` on one of its tuning renders (seed 4, image_0010, tracked
     by dlib): the shipped share of the last motion lowers the rotation error against none (measured
@@ -131,6 +130,7 @@ def test_the_temporal_sweep_on_a_tuning_render(model):
     out = temporal_sweep(model, gammas=(0.0, shipped), cases=TEMPORAL_TUNING_CASES[:1])
     assert out[0.0].shape == out[shipped].shape == (1, 2)
     assert out[shipped][0, 0] < out[0.0][0, 0] - 0.1 and out[shipped][0, 1] < out[0.0][0, 1]
+
 
 def test_d18_identity_lies_within_the_model(model, d18_fit):
     """|u| within 1.5 sqrt(K) and every vertex within the model's 3-sigma envelope (it was |u| 34.8 and a

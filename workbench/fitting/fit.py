@@ -8,7 +8,8 @@ Steps (docs/fitting.md):
 3. focal length and identity from a joint fit of the keyframes (a focal
    length is tried on a log grid and the lowest-energy one refined);
 4. every frame in order with the identity fixed and a temporal prior towards
-   the previous frame (causal, so it also works on a stream).
+   the previous pose moved on by a share of its last motion
+   (``FitWeights.temporal_velocity``; causal, so it also works on a stream).
 """
 
 from __future__ import annotations
@@ -182,9 +183,9 @@ class FrameFit:
 class FrameFitter:
     """Step 4 of :func:`fit_landmarks` on its own: one frame at a time, identity and camera fixed.
 
-    Each call to :meth:`fit` is warm-started from the previous frame's
-    solution with the temporal prior (causal), as frames of a stream
-    arrive; :meth:`reset` (a frame without a face) makes the next frame
+    Each call to :meth:`fit` starts from, and centres the temporal prior
+    on, the previous frame's solution moved on by ``temporal_velocity`` of
+    its last motion (causal), as frames of a stream arrive; :meth:`reset` (a frame without a face) makes the next frame
     start from PnP with more iterations. ``workbench bench fit`` times
     exactly this path ("fit with the identity known").
 

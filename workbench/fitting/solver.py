@@ -6,8 +6,10 @@ One energy and one step serve both uses:
   each keyframe's ``R, t, e`` (:func:`levenberg_marquardt`, Python around
   compiled frame blocks);
 * the *per-frame fit*: one frame, identity fixed, unknowns ``R, t, e`` with a
-  temporal prior that pulls them towards the previous frame's values
-  (:func:`fit_frame`: the same loop in one compiled kernel, for streams).
+  temporal prior that pulls them towards a given previous state (``FrameFitter``
+  passes the previous frame's, its pose moved on by ``temporal_velocity`` of its
+  last motion) (:func:`fit_frame`: the same loop in one compiled kernel, for
+  streams).
   The two share the frame block, the frame's normal equations and the
   priors.
 
@@ -459,7 +461,8 @@ def fit_frame(lmodel: LandmarkModel, landmarks: np.ndarray, start: FrameState, u
     f : float
         Focal length (px). ``c`` (2,) principal point (px).
     prev : FrameState, optional
-        The previous frame's solution, for the temporal prior.
+        The state the temporal prior pulls towards: the previous frame's solution, or
+        (``FrameFitter``) its pose moved on by ``temporal_velocity`` of its last motion.
     order : (C,) int, optional
         A permutation of the candidates, which the outline's hull sorts in
         place by image position. Pass the same array frame after frame
