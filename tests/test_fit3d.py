@@ -105,16 +105,23 @@ def test_a_render_tracked_by_dlib_is_fitted_closer_than_the_mean_face(model):
     first of the bench's report renders; the shipped offsets were learnt on other renders (seeds 4, 7,
     11). Measured: 2.69 mm against the mean face's 3.31 (ratio 0.81); before dlib's offsets and the
     per-keyframe prior, 6.85 mm (2.07x the mean face). Not every render does this well: over the six
-    report renders the ratio is 0.95 (docs/fitting.md)."""
+    report renders the ratio is 0.95 (docs/fitting.md).
+
+    The rotation is judged against the same landmarks fitted with the true identity and focal length
+    (measured: 1.32 / 3.19 deg median / p90 against 2.18 / 3.65 given the truth)."""
     from workbench.core.paths import shared_dir
+    from workbench.evaluate.bench_fit import ROTATION_GIVEN_TRUTH
     from workbench.evaluate.fit3d import rendered_case
     from workbench.model.expressions import expression_basis
 
     r = rendered_case(model, expression_basis(model, "extended"), seed=21,
                       texture=shared_dir() / "data" / "faces" / "eos_300w" / "image_0010.png")
     print(f"identity error {r['ours']['mean_mm']:.2f} mm, mean face {r['mean_face']['mean_mm']:.2f} mm, "
-          f"|u| {r['plausibility']['norm']:.1f}, rotation median {r['rotation_deg']['median']:.1f} deg")
+          f"|u| {r['plausibility']['norm']:.1f}, rotation median {r['rotation_deg']['median']:.1f} deg "
+          f"({r['rotation_deg_given_truth']['median']:.1f} given the true identity and focal)")
     assert r["valid"] >= 85
+    for k in ("median", "p90"):
+        assert r["rotation_deg"][k] <= ROTATION_GIVEN_TRUTH * r["rotation_deg_given_truth"][k]
     assert r["ours"]["mean_mm"] < 0.9 * r["mean_face"]["mean_mm"]
     assert r["plausibility"]["norm"] <= r["plausibility"]["bound"] and r["plausibility"]["max_vertex_sigma"] <= 3.0
 

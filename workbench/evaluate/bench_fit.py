@@ -103,6 +103,9 @@ def synthetic_accuracy(model: FaceModel, peer=None, *, n_frames: int = 90, still
     return out
 
 
+#: Proposed rotation target (docs/fitting.md, "What the landmarks allow the rotation"): the fit's rotation
+#: error (median and p90) at most this times that of the same landmarks fitted with the true identity and focal.
+ROTATION_GIVEN_TRUTH = 1.25
 #: Rendered synthetic videos the 3D table reports on: (seed, texture photo under ../shared/data).
 REPORT_CASES = ((21, "faces/eos_300w/image_0010.png"), (22, "portraits/face_recognition_obama.jpg"),
                 (23, "portraits/face_recognition_biden.jpg"), (24, "faces/eos_300w/image_0010.png"),
@@ -243,7 +246,7 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
     print("\n== 3D: rendered synthetic videos (90 frames, yaw up to 40 deg), tracked by dlib, then fitted ==")
     print("identity error after similarity alignment, mm: mean / p95 (scale the fit needed)")
     print(f"{'seed':>4s} {'texture':28s} {'ours':>18s} {'mean face':>18s} {'eos per frame':>18s} "
-          f"{'eos averaged':>18s} {'rot med/p90':>12s} {'eos':>12s} {'focal':>7s} {'|u|':>5s}")
+          f"{'eos averaged':>18s} {'rot med/p90':>12s} {'eos':>12s} {'true u, f':>12s} {'focal':>7s} {'|u|':>5s}")
     cell = lambda e: f"{e['mean_mm']:5.2f}/{e['p95_mm']:5.2f} ({e['scale']:.3f})"  # noqa: E731
     dash = f"{'-':>18s}"
     for r in rows:
@@ -252,6 +255,7 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
               f"{cell(eos[0]) if eos[0] else dash:>18s} {cell(eos[1]) if eos[1] else dash:>18s} "
               f"{r['rotation_deg']['median']:5.2f}/{r['rotation_deg']['p90']:5.2f} "
               + (f"{eos[2]['median']:5.2f}/{eos[2]['p90']:5.2f}" if eos[2] else f"{'-':>11s}")
+              + f" {r['rotation_deg_given_truth']['median']:5.2f}/{r['rotation_deg_given_truth']['p90']:5.2f}"
               + f" {100 * r['focal_error']:+6.1f}% {r['plausibility']['norm']:5.1f}")
     ours = np.mean([r["ours"]["mean_mm"] for r in rows])
     mean = np.mean([r["mean_face"]["mean_mm"] for r in rows])
@@ -262,6 +266,15 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
     print(line)
     print("targets: never worse than the mean face; scale within 3 %; rotation median <= 2, p90 <= 5 deg, below "
           "eos; focal within 5 %")
+    meets = lambda d: d["median"] <= 2.0 and d["p90"] <= 5.0  # noqa: E731
+    print(f"rotation: both targets met on {sum(meets(r['rotation_deg']) for r in rows)} of {len(rows)} renders. "
+          f"'true u, f' fits the same tracked landmarks frame by frame with the true identity and focal: it meets "
+          f"both on {sum(meets(r['rotation_deg_given_truth']) for r in rows)}, so a perfect identity would not meet "
+          f"them; the rest of the error is in the landmarks")
+    ratio = [max(r["rotation_deg"][k] / r["rotation_deg_given_truth"][k] for k in ("median", "p90")) for r in rows]
+    print("ours over 'true u, f' (the larger of median and p90): " + " ".join(f"{x:.2f}" for x in ratio)
+          + f" (proposed target: within {ROTATION_GIVEN_TRUTH:.2f}x on every render, "
+          + ("met" if max(ratio) <= ROTATION_GIVEN_TRUTH else "MISSED") + ")")
     if gauge is not None:
         rel = [r["ours"]["scale"] / r["mean_face"]["scale"] for r in rows]
         worst = max(abs(x - 1.0) for x in rel)

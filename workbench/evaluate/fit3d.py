@@ -203,10 +203,15 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
     dict
         ``ours``, ``mean_face``, ``eos_per_frame``, ``eos_averaged``: identity errors
         (:func:`identity_error`); ``rotation_deg`` (median, p90) for ours and eos;
+        ``rotation_deg_given_truth``: the same tracked landmarks fitted frame by frame with the *true*
+        identity and focal length (what the landmarks allow a perfect identity fit);
         ``focal_error`` (relative); ``nme`` (inner, jaw) of ours against the tracked landmarks;
         ``valid`` frames.
     """
-    from workbench.fitting.fit import FitOptions, fit_landmarks, identity_plausibility
+    from dataclasses import replace
+
+    from workbench.fitting.fit import (FitOptions, assemble_performance, fit_frames, fit_identity,
+                                       identity_plausibility)
     from workbench.model.landmarks import JAW, normalised_error
 
     options = options or FitOptions()
@@ -214,15 +219,24 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
                   render_and_track(model, basis, seed=seed, texture=texture, n_frames=n_frames, yaw=yaw, size=size,
                                    workdir=workdir))
     truth = model.identity_mesh(syn.identity)
-    perf = fit_landmarks(model, basis, track.landmarks, track.valid, size, options=options,
-                         confidence=track.confidence).performance
+    valid = np.asarray(track.valid, bool)
+    ident = fit_identity(model, basis, track.landmarks, valid, size, options=options, confidence=track.confidence)
+    perf = assemble_performance(model, basis, ident,
+                                fit_frames(model, basis, ident, track.landmarks, valid, options=options),
+                                track.landmarks, valid, options=options)
     v = perf.valid
     rot = rotation_angle(perf.rotation[v], syn.rotation[v])
+    # Steps 1-3 replaced by the truth: the rotation error left is the tracked landmarks' own.
+    given = fit_frames(model, basis, replace(ident, identity=np.asarray(syn.identity, np.float64),
+                                             focal=float(syn.focal)), track.landmarks, valid, options=options)
+    rot_given = rotation_angle(given["rotation"][v], syn.rotation[v])
     out = {
         "seed": seed, "texture": Path(texture).name, "yaw": yaw, "valid": int(v.sum()), "frames": n_frames,
         "ours": identity_error(perf.identity_vertices, truth),
         "mean_face": identity_error(model.mean, truth),
         "rotation_deg": {"median": float(np.median(rot)), "p90": float(np.percentile(rot, 90))},
+        "rotation_deg_given_truth": {"median": float(np.median(rot_given)),
+                                     "p90": float(np.percentile(rot_given, 90))},
         "focal_error": float(perf.focal / syn.focal - 1.0),
         "nme": {"inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
                                                            model.inner_landmarks))),
