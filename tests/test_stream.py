@@ -402,6 +402,18 @@ def test_bench_before_runs_the_revisions_own_code(tmp_path):
         subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
 
 
+def test_the_rate_on_the_issue_day_is_ours_over_the_starting_code_times_its_rate_that_day():
+    """``--before 32ffc61`` (the code issue 20's "before" figures were measured with) adds the rates normalised
+    to that day's machine: the median per-round ratio ours / before, times the issue's figure."""
+    from workbench.evaluate.bench_runtime import LIVE_BEFORE, LIVE_BEFORE_REV, LIVE_TARGETS, _checkout, _normalised_cell
+
+    _checkout(LIVE_BEFORE_REV)  # a commit of this checkout
+    fps = {"live_before": LIVE_BEFORE[720], "live_target": LIVE_TARGETS[720]}
+    rounds = {"before": [66.1, 60.0, 70.0], "ours": [97.1, 90.0, 100.0]}  # ratios 1.469, 1.500, 1.429
+    assert _normalised_cell(rounds, fps, 0) == f"{1.469 * 49.2:.1f} (MISSED)"
+    assert _normalised_cell({"before": [30.0], "ours": [61.0]}, fps, 1) == f"{61 / 30 * 29.9:.1f} (met)"
+
+
 def test_bench_before_refuses_a_revision_that_is_not_one(capsys):
     """``bench runtime --before REV`` checks the revision out with git: a wrong one is a clear error (exit 2)."""
     from workbench.cli import main

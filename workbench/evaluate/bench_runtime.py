@@ -68,6 +68,10 @@ TARGETS = {
 #: and what the landed code measured before the work (2-core AMD EPYC, 2026-12-18).
 LIVE_TARGETS = {720: (90, 60), 1080: (45, 30)}
 LIVE_BEFORE = {720: (49.2, 29.9), 1080: (28.7, 20.8)}
+#: The landed code those figures were measured with. ``--before`` it gives the rates normalised to the
+#: machine of that day (ours / before in turn x :data:`LIVE_BEFORE`): this shared machine's speed drifts
+#: by 1.3x and more within minutes, which the absolute rates carry and the normalised ones cancel.
+LIVE_BEFORE_REV = "32ffc61"
 #: The threads of the end-to-end CPU budget (:class:`workbench.stream.runner.StreamRunner`'s split).
 BUDGET = ("decode", "landmarks+fit", "render+bg", "encode", "encoder_process", "other")
 STEPS = ("model fitting", "sketch matching", "deformation transfer", "rendering", "BG opt.")
@@ -345,7 +349,9 @@ def before_run(rev: str, args, model, out_dir: Path, rounds: int = AB_ROUNDS, lo
     v = edited_video(name, model)
     edit_path = out_dir / "ab_edit.npz"
     v["edit"].save(edit_path)
-    out = {"rev": rev, "video": name, "rounds": rounds}
+    commit = subprocess.run(["git", "-C", str(root), "rev-parse", rev + "^{commit}"], capture_output=True,
+                            text=True).stdout.strip()
+    out = {"rev": rev, "commit": commit, "video": name, "rounds": rounds}
     with tempfile.TemporaryDirectory(prefix="wb-before-") as tmp:
         tree = Path(tmp) / "tree"
         made = subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", "-f", str(tree), rev],
@@ -594,6 +600,12 @@ def _ab_cell(r: dict) -> str:
     return f"{np.median(r['before']):.1f} | {np.median(r['ours']):.1f} (x{ratio:.2f})"
 
 
+def _normalised_cell(r: dict, fps: dict, i: int) -> str:
+    """Ours in turn against :data:`LIVE_BEFORE_REV`, times that code's rate on the issue's day: ``x (met)``."""
+    x = float(np.median(np.array(r["ours"]) / np.array(r["before"]))) * fps["live_before"][i]
+    return f"{x:.1f} ({'met' if x >= fps['live_target'][i] else 'MISSED'})"
+
+
 def format_table(doc: dict) -> str:
     """The printed table: each cell ours (paper, ratio ours/paper), then floors, peers, memory."""
     heights = [int(h) for h in doc["settings"]["heights"]]
@@ -612,6 +624,10 @@ def format_table(doc: dict) -> str:
             b = doc["before"]
             lines.append(f"{'    before (' + b['rev'][:10] + ') | ours, in turn':38s}" + "".join(
                 f"{_ab_cell(b[r]['warp' if i else 'none']):>{W}s}" if r in b else f"{'-':>{W}s}" for r in res))
+            if b.get("commit", "").startswith(LIVE_BEFORE_REV):
+                lines.append(f"{'    on the issue day (ratio x issue)':38s}" + "".join(
+                    f"{_normalised_cell(b[r]['warp' if i else 'none'], doc['fps'][r], i):>{W}s}" if r in b
+                    else f"{'-':>{W}s}" for r in res))
     for key, label in (("stream_cpu_ms", "  CPU ms/frame by thread"), ("stream_bg_cpu_ms", "  CPU ms/frame by thread w/ BG")):
         lines.append(label)
         for part in BUDGET + ("total",):
