@@ -128,15 +128,18 @@ def test_a_render_tracked_by_dlib_is_fitted_closer_than_the_mean_face(model):
 
 def test_the_temporal_sweep_on_a_tuning_render(model):
     """``workbench bench fit --temporal-sweep`` on one of its tuning renders (seed 4, image_0010, tracked
-    by dlib): the shipped share of the last motion lowers the rotation error against none (measured
-    3.02 -> 2.82 deg median, 4.44 -> 4.21 p90; docs/fitting.md, "The temporal prior")."""
+    by dlib). Forwards only, as a stream fits, the shipped share of the last motion lowers the rotation
+    error against none (measured 3.02 -> 2.82 deg median, 4.44 -> 4.21 p90; docs/fitting.md, "The
+    temporal prior"). The two passes of the offline fit lower it further (2.60 / 3.81)."""
     from workbench.evaluate.bench_fit import TEMPORAL_TUNING_CASES, temporal_sweep
     from workbench.fitting.solver import FitWeights
 
     shipped = FitWeights().temporal_velocity
     out = temporal_sweep(model, gammas=(0.0, shipped), cases=TEMPORAL_TUNING_CASES[:1])
-    assert out[0.0].shape == out[shipped].shape == (1, 2)
-    assert out[shipped][0, 0] < out[0.0][0, 0] - 0.1 and out[shipped][0, 1] < out[0.0][0, 1]
+    assert out[False, 0.0].shape == out[False, shipped].shape == (1, 2)
+    assert out[False, shipped][0, 0] < out[False, 0.0][0, 0] - 0.1 and out[False, shipped][0, 1] < out[False, 0.0][0, 1]
+    assert out[True, shipped][0, 0] < out[False, shipped][0, 0] - 0.1
+    assert out[True, shipped][0, 1] < out[False, shipped][0, 1] - 0.1
 
 
 def test_d18_identity_lies_within_the_model(model, d18_fit):

@@ -122,14 +122,17 @@ TEMPORAL_TUNING_CASES = TUNING_CASES + tuple(
                                                     "faces/dlib_examples/Tom_Cruise_avp_2014_4.jpg") * 3))
 
 
-def temporal_sweep(model: FaceModel, gammas=(0.0, 0.3, 0.5, 0.7), cases=TEMPORAL_TUNING_CASES) -> dict:
+def temporal_sweep(model: FaceModel, gammas=(0.0, 0.3, 0.5, 0.7), cases=TEMPORAL_TUNING_CASES,
+                   two_sided=(False, True)) -> dict:
     """Print the rotation error of the tuning renders for each share ``gamma`` of the last frame's motion
-    in the temporal prior (``FitWeights.temporal_velocity``); each render is tracked once.
+    in the temporal prior (``FitWeights.temporal_velocity``), with step 4 forwards only (as a stream
+    fits) and forwards and backwards (``FitOptions.two_sided``, the offline fit); each render is tracked
+    once.
 
     Returns
     -------
     dict
-        ``gamma -> (n, 2)`` array of each render's rotation error median and p90 (degrees).
+        ``(two_sided, gamma) -> (n, 2)`` array of each render's rotation error median and p90 (degrees).
     """
     from dataclasses import replace
 
@@ -141,20 +144,23 @@ def temporal_sweep(model: FaceModel, gammas=(0.0, 0.3, 0.5, 0.7), cases=TEMPORAL
     tracks = [render_and_track(model, basis, seed=seed, texture=data / tex) for seed, tex in cases]
     out = {}
     print(f"\n== temporal prior: rotation error (deg) of {len(cases)} tuning renders, median / p90 ==")
-    for gamma in gammas:
-        opt = FitOptions(weights=replace(FitOptions().weights, temporal_velocity=gamma))
-        rows = []
-        for syn, track in tracks:
-            perf = fit_landmarks(model, basis, track.landmarks, track.valid, syn.image_size, options=opt,
-                                 confidence=track.confidence).performance
-            err = rotation_angle(perf.rotation[perf.valid], syn.rotation[perf.valid])
-            rows.append((np.median(err), np.percentile(err, 90)))
-        out[gamma] = np.array(rows)
-    base = out[gammas[0]]
-    for gamma, r in out.items():
-        print(f"gamma {gamma:.1f}: mean {r[:, 0].mean():.2f} / {r[:, 1].mean():.2f}; better than gamma {gammas[0]:.1f} "
-              f"on {int(np.sum(r[:, 0] < base[:, 0]))} (median) and {int(np.sum(r[:, 1] < base[:, 1]))} (p90) "
-              f"of {len(r)}")
+    for sides in two_sided:
+        for gamma in gammas:
+            opt = FitOptions(weights=replace(FitOptions().weights, temporal_velocity=gamma), two_sided=sides)
+            rows = []
+            for syn, track in tracks:
+                perf = fit_landmarks(model, basis, track.landmarks, track.valid, syn.image_size, options=opt,
+                                     confidence=track.confidence).performance
+                err = rotation_angle(perf.rotation[perf.valid], syn.rotation[perf.valid])
+                rows.append((np.median(err), np.percentile(err, 90)))
+            out[sides, gamma] = np.array(rows)
+    base_key = (two_sided[0], gammas[0])
+    base = out[base_key]
+    for (sides, gamma), r in out.items():
+        print(f"{'two passes' if sides else 'forwards  '} gamma {gamma:.1f}: mean {r[:, 0].mean():.2f} / "
+              f"{r[:, 1].mean():.2f}; better than {'two passes' if base_key[0] else 'forwards'} gamma "
+              f"{base_key[1]:.1f} on {int(np.sum(r[:, 0] < base[:, 0]))} (median) and "
+              f"{int(np.sum(r[:, 1] < base[:, 1]))} (p90) of {len(r)}")
     return out
 
 

@@ -49,6 +49,10 @@ class FitOptions:
         "detector" (default): the offsets shipped with the detector that made
         the landmarks (:mod:`workbench.fitting.correspondences`). None: on the
         vertices (docs/fitting.md, "The fit in 3D", measures both).
+    two_sided : bool
+        Step 4 runs over the track forwards and backwards, and each frame's pose and expression
+        are the mean of the two passes' (:func:`fit_frames`). A causal pass lags a moving head by
+        its temporal prior; the two lags are opposite. False: forwards only, as a stream does.
     """
 
     weights: FitWeights = field(default_factory=FitWeights)
@@ -57,6 +61,7 @@ class FitOptions:
     frame_iterations: int = 6
     identity_iterations: int = 12
     landmark_offsets: np.ndarray | str | None = FROM_DETECTOR
+    two_sided: bool = True
 
 
 #: Options for landmarks that are exact projections of the SFM landmark vertices plus independent noise
@@ -64,7 +69,7 @@ class FitOptions:
 #: once, since independent errors do average out over the keyframes. The defaults instead assume a real
 #: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D").
 EXACT_LANDMARKS = FitOptions(weights=FitWeights(identity=1.0, focal=20.0, per_frame_priors=False),
-                             landmark_offsets=None)
+                             landmark_offsets=None, two_sided=False)
 
 
 def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
@@ -265,6 +270,11 @@ class FrameFitter:
                          iterations=self.options.frame_iterations * (1 if prev is not None else 4),
                          order=self._hull_order)
         self.previous, self._before = s, self.previous
+        return self.frame_fit(s)
+
+    def frame_fit(self, s: FrameState) -> FrameFit:
+        """The :class:`FrameFit` of a solver state: its pose, expression and fitted landmarks (the
+        landmarks' candidate rows as the state matched them)."""
         lm_vertices = np.full(68, -1, dtype=np.int64)
         fitted = np.full((68, 2), np.nan)
         has = s.lm_index >= 0
@@ -431,12 +441,26 @@ def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray
     return ident
 
 
+def _midway(a: FrameState, b: FrameState) -> FrameState:
+    """The mean of two states of one frame: the rotation halfway along the geodesic from ``a`` to ``b``,
+    the mean translation and expression (within the bounds, which are a box), ``a``'s jaw matches."""
+    s = a.copy()
+    s.R = rodrigues(0.5 * rotation_vector(b.R @ a.R.T)) @ a.R
+    s.t, s.e = 0.5 * (a.t + b.t), 0.5 * (a.e + b.e)
+    return s
+
+
 def fit_frames(model: FaceModel, basis: ExpressionBasis, ident: IdentityFit, landmarks: np.ndarray,
                valid: np.ndarray, *, options: FitOptions = FitOptions(), progress=None) -> dict:
     """Step 4: every frame of a track in order, identity and camera fixed, each from its predecessor.
 
-    A chunk of a video can be fitted on its own (:mod:`workbench.batch`): started a few frames early,
-    the temporal prior has settled by the chunk's first frame.
+    With ``options.two_sided`` (the default) the track is fitted a second time backwards, each frame
+    from its successor, and each frame gets the mean of its two fits (:func:`_midway`): a causal pass
+    lags a turning head by its temporal prior, and the backward pass lags the other way
+    (docs/fitting.md, "Two passes").
+
+    A chunk of a video can be fitted on its own (:mod:`workbench.batch`): started a few frames early
+    and ended a few frames late, both passes have settled by the chunk's own frames.
 
     Parameters
     ----------
@@ -458,15 +482,24 @@ def fit_frames(model: FaceModel, basis: ExpressionBasis, ident: IdentityFit, lan
            "fitted_landmarks": np.full((T, 68, 2), np.nan)}
     fitter = FrameFitter(model, basis, ident.focal, ident.principal_point, identity=ident.identity, options=options,
                          landmark_model=LandmarkModel(model, basis, ident.offsets))
-    for i in range(T):
-        if not valid[i]:
-            fitter.reset()
-        else:
-            fr = fitter.fit(landmarks[i])
-            out["rotation"][i], out["translation"][i], out["expression"][i] = fr.rotation, fr.translation, fr.expression
-            out["landmark_vertices"][i], out["fitted_landmarks"][i] = fr.landmark_vertices, fr.fitted_landmarks
-        if progress is not None:
-            progress(i + 1)
+    passes = (range(T), range(T - 1, -1, -1)) if options.two_sided else (range(T),)
+    states, done = [], 0
+    for order in passes:
+        fitter.reset()
+        states.append([None] * T)
+        for i in order:
+            if not valid[i]:
+                fitter.reset()
+            else:
+                fitter.fit(landmarks[i])
+                states[-1][i] = fitter.previous
+            done += 1
+            if progress is not None:  # frames of the track done, both passes together
+                progress(done // len(passes))
+    for i in np.flatnonzero(valid):
+        fr = fitter.frame_fit(states[0][i] if len(states) == 1 else _midway(states[0][i], states[1][i]))
+        out["rotation"][i], out["translation"][i], out["expression"][i] = fr.rotation, fr.translation, fr.expression
+        out["landmark_vertices"][i], out["fitted_landmarks"][i] = fr.landmark_vertices, fr.fitted_landmarks
     out["identity_vertices"] = fitter.identity_vertices
     out["seconds"] = time.perf_counter() - t0
     return out
