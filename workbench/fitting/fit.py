@@ -191,8 +191,9 @@ class FrameFitter:
     Each call to :meth:`fit` starts from, and centres the temporal prior
     on, the previous frame's solution moved on by ``temporal_velocity`` of
     its last motion (causal), as frames of a stream arrive; :meth:`reset` (a frame without a face) makes the next frame
-    start from PnP with more iterations. ``workbench bench fit`` times
-    exactly this path ("fit with the identity known").
+    start from PnP with more iterations. :func:`fit_frames` runs it over a track forwards and
+    backwards; ``workbench bench fit`` times that ("fit with the identity known", both passes), and a
+    stream runs it forwards once.
 
     Parameters
     ----------
