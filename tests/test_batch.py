@@ -183,16 +183,14 @@ def test_a_chunked_fit_agrees_with_the_single_process_fit(client, tmp_path):
     assert len(chunked.meta["keyframes"]) == len(whole.meta["keyframes"])
     assert chunked.meta["detections"] >= whole.meta["detections"]  # each chunk starts with a detection
     assert chunked.valid.all() and np.abs(chunked.identity - whole.identity).max() < 0.1  # standard deviations
-    # The fit of a chunk, started 10 frames early and ended 10 late (both passes), is the fit of the whole
-    # video with the same identity and landmarks: within 0.1 px (measured: 5e-6 px mean, 6e-4 px max).
+    # The fit of a chunk, started 10 frames early, is the fit of the whole video with the same identity and
+    # landmarks: within 0.1 px (measured: 2e-5 px mean, 0.009 px max).
     model = load_model()
     basis = expression_basis(model, "extended")
     ident = fit_identity(model, basis, whole.landmarks, whole.valid, whole.image_size, confidence=whole.confidence)
     ref = fit_frames(model, basis, ident, whole.landmarks, whole.valid)["fitted_landmarks"]
-    rows = [(max(0, a - 10), min(b + 10, 352), a, b) for a, b in chunk_ranges(0, 352, 100)]
-    parts = np.concatenate([fit_chunk(ident, whole.landmarks[a0:b1], whole.valid[a0:b1], a - a0, b - a)["fitted_landmarks"]
-                            for a0, b1, a, b in rows])
-    assert parts.shape == ref.shape
+    parts = np.concatenate([fit_chunk(ident, whole.landmarks[max(0, a - 10):b], whole.valid[max(0, a - 10):b],
+                                      a - max(0, a - 10))["fitted_landmarks"] for a, b in chunk_ranges(0, 352, 100)])
     d = np.linalg.norm(parts - ref, axis=2)
     assert np.nanmean(d) < 0.1 and np.nanmax(d) < 0.5
     # The tracker is recursive: started afresh on a chunk it follows a path of its own, at the tracker's own

@@ -74,3 +74,36 @@ def test_image_0010_against_human_ground_truth(model):
     print(f"image_0010 NME vs 300-W ground truth: {nme:.4f}")
     assert perf.n_frames == 1 and perf.valid[0]
     assert nme <= 0.05
+
+
+def _roughness(R: np.ndarray) -> float:
+    """Median angle (deg) between successive frame-to-frame rotations of (T, 3, 3) rotations."""
+    step = np.einsum("tij,tkj->tik", R[1:], R[:-1])
+    return float(np.median(rotation_angle(step[1:], step[:-1])))
+
+
+def test_two_passes_give_d18_a_smoother_head_with_the_same_2d_fit(model, d18_fit):
+    """``FitOptions.two_sided`` (``workbench fit --two-sided``) fits d18's frames forwards and backwards and
+    takes the mean. Measured: the head's roughness 0.400 -> 0.372 deg, inner NME 0.0179 both ways."""
+    from workbench.fitting.fit import FitOptions, fit_landmarks
+    from workbench.model.expressions import expression_basis
+
+    one, track = d18_fit[0].performance, d18_fit[1]
+    two = fit_landmarks(model, expression_basis(model, "extended"), track.landmarks, track.valid, one.image_size,
+                        options=FitOptions(two_sided=True), confidence=track.confidence).performance
+    assert two.meta["two_sided"] and not one.meta["two_sided"]
+    assert np.allclose(two.identity, one.identity)  # the identity fit has no temporal terms
+    nme = [float(np.nanmean(normalised_error(p.fitted_landmarks, p.landmarks, model.inner_landmarks))) for p in (one, two)]
+    assert nme[1] <= 0.025 and abs(nme[1] - nme[0]) < 0.001, nme
+    assert _roughness(two.rotation) < 0.95 * _roughness(one.rotation)
+
+
+def test_workbench_fit_two_sided_writes_a_two_pass_fit(tmp_path):
+    from conftest import D18
+    from workbench.cli import main
+    from workbench.fitting.performance import load_performance
+
+    out = tmp_path / "d18.npz"
+    assert main(["fit", str(D18), "--frames", "0:30", "--two-sided", "-o", str(out)]) == 0
+    perf = load_performance(out)
+    assert perf.meta["two_sided"] and perf.n_frames == 30 and perf.valid.all()

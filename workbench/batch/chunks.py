@@ -1,16 +1,14 @@
 """One long video across workers: tracked, fitted and rendered in chunks, with one identity (paper sec. 4).
 
 1. Each chunk ``[a, b)`` is tracked on its own worker (:func:`track_chunk`), starting ``warm`` frames
-   early so that the tracker has settled by frame ``a``, and ending ``warm`` frames late (the fit's
-   backward pass starts there; the confidence of frame ``b - 1`` looks at its successor). Those frames
-   are not the chunk's own rows. The track stays on that worker.
+   early so that the tracker has settled by frame ``a`` (those frames are dropped) and one frame
+   late (the confidence of frame ``b - 1`` looks at its successor). The track stays on that worker.
 2. From each chunk's rows come their validity, confidence and initial head rotations; the keyframes
    are chosen from these over the whole video, and the identity and focal length are fitted once from
    the keyframes' landmarks (:func:`workbench.fitting.fit.select_keyframes`,
    :func:`~workbench.fitting.fit.fit_keyframes`), as one process does.
 3. Each chunk's frames are fitted with that identity where its track is (:func:`fit_chunk`), again
-   from ``warm`` frames early and to ``warm`` frames late, so that the temporal prior of both passes has
-   settled (:func:`~workbench.fitting.fit.fit_frames`), and written as a file of rows.
+   from ``warm`` frames early so that the temporal prior has settled, and written as a file of rows.
 4. The files are joined on disk into one Performance (:func:`fit_chunked`).
 
 A render is chunked the same way (:func:`render_chunked`). Each chunk reads its rows of the
@@ -39,8 +37,7 @@ __all__ = ["CHUNK_FRAMES", "WARM_FRAMES", "chunk_ranges", "track_chunk", "fit_ch
 #: Frames per chunk (``--chunk-frames``): a chunk of 720p tracks and fits in about 10 s on one core here,
 #: long enough that the warm-up frames cost 1 %, short enough to spread a 10-minute video over 18 workers.
 CHUNK_FRAMES = 1000
-#: Frames a chunk starts early and ends late, for the tracker and the temporal prior of the fit's two
-#: passes to settle (not the chunk's own rows).
+#: Frames a chunk starts early, for the tracker and the temporal prior to settle (dropped).
 WARM_FRAMES = 10
 
 
@@ -53,12 +50,11 @@ def chunk_ranges(start: int, stop: int, chunk_frames: int = CHUNK_FRAMES) -> lis
 def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAMES, detector: str | None = None,
                 face="largest"):
     """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames
-    ``max(0, a - warm) <= t < min(b + warm, stop)``: its warm-up rows, its own, then its lead-out rows.
+    ``max(0, a - warm) <= t < b``, its warm-up rows first.
 
-    The lead-out is where the fit's backward pass starts (:func:`fit_chunk`). It also gives frame
-    ``b - 1`` its successor, which its confidence looks at: the confidence of every frame from ``a`` on is
-    then the whole video's formula on the chunk's own track, and a border between two chunks' tracks is
-    never scored as motion.
+    It is tracked on to ``b + 1`` (within the video), since the confidence of frame ``b - 1`` looks at its
+    successor: the confidence of every frame from ``a`` on is then the whole video's formula on the chunk's
+    own track, and a border between two chunks' tracks is never scored as motion.
     """
     from workbench.batch.tasks import worker_detector
     from workbench.fitting.tracking import track_frames
@@ -66,19 +62,20 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
     from workbench.video.io import open_frames
 
     src = open_frames(video)
-    a0, b1 = max(0, a - warm), min(b + max(warm, 1), stop)
-    return track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
-                        load_model(), face=face)
+    a0, b1 = max(0, a - warm), min(b + 1, stop)
+    track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
+                         load_model(), face=face)
+    return track.rows(0, b - a0)
 
 
-def _summary(track, skip: int, n: int, image_size: tuple) -> dict:
-    """(On the track's worker) what the identity's keyframes are chosen from, for the chunk's own ``n``
-    rows from ``skip`` on: ``valid``, ``confidence``, ``rotations``
-    (:func:`~workbench.fitting.fit.initial_rotations`) and the track's ``stats``; some 90 bytes a frame."""
+def _summary(track, skip: int, image_size: tuple) -> dict:
+    """(On the track's worker) what the identity's keyframes are chosen from, for the chunk's own rows:
+    ``valid``, ``confidence``, ``rotations`` (:func:`~workbench.fitting.fit.initial_rotations`) and the
+    track's ``stats``; some 90 bytes a frame."""
     from workbench.fitting.fit import initial_rotations
     from workbench.model.sfm import load_model
 
-    own = track.rows(skip, skip + n)
+    own = track.rows(skip, len(track.valid))
     return {"valid": own.valid, "confidence": own.confidence, "stats": own.stats(),
             "rotations": initial_rotations(load_model(), own.landmarks, own.valid, image_size)}
 
@@ -100,24 +97,21 @@ def _identity(key_landmarks: list, keys: np.ndarray, image_size: tuple, confiden
                          confidence, detector=detector_name)
 
 
-def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, skip: int, n: int | None = None, *,
-              basis: str = "extended") -> dict:
-    """(On a worker) :func:`~workbench.fitting.fit.fit_frames` of a chunk's rows, its warm-up first and its
-    lead-out last: the dict of its own ``n`` rows from ``skip`` on (None: to the end), where both passes'
-    temporal priors have settled."""
+def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, skip: int, *, basis: str = "extended") -> dict:
+    """(On a worker) :func:`~workbench.fitting.fit.fit_frames` of a chunk's rows, its warm-up first: the dict
+    of its rows from ``skip`` on (the temporal prior has settled by then)."""
     from workbench.fitting.fit import fit_frames
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
 
     model = load_model()
     out = fit_frames(model, expression_basis(model, basis), ident, landmarks, valid)
-    end = None if n is None else skip + n
-    return {k: (v[skip:end] if isinstance(v, np.ndarray) and k != "identity_vertices" else v) for k, v in out.items()}
+    return {k: (v[skip:] if isinstance(v, np.ndarray) and k != "identity_vertices" else v) for k, v in out.items()}
 
 
-def _fit_part(ident, track, skip: int, n: int, path: str, first: int, detector_name: str, basis: str) -> str:
-    """(On the track's worker) the chunk's ``n`` rows from ``skip`` on fitted and written as a Performance
-    file at ``path`` (its rows numbered from 0, of video frame ``first`` on); ``path``."""
+def _fit_part(ident, track, skip: int, path: str, first: int, detector_name: str, basis: str) -> str:
+    """(On the track's worker) the chunk's rows fitted and written as a Performance file at ``path``
+    (its rows numbered from 0, of video frame ``first`` on); ``path``."""
     import dataclasses
 
     from workbench.fitting.fit import assemble_performance
@@ -125,8 +119,8 @@ def _fit_part(ident, track, skip: int, n: int, path: str, first: int, detector_n
     from workbench.model.sfm import load_model
 
     model = load_model()
-    own = track.rows(skip, skip + n)
-    fitted = fit_chunk(ident, track.landmarks, track.valid, skip, n, basis=basis)
+    own = track.rows(skip, len(track.valid))
+    fitted = fit_chunk(ident, track.landmarks, track.valid, skip, basis=basis)
     perf = assemble_performance(model, expression_basis(model, basis), dataclasses.replace(ident, confidence=own.confidence),
                                 fitted, own.landmarks, own.valid, meta={"first_frame": first}, detector=detector_name)
     perf.save(path)
@@ -182,8 +176,7 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     name, size = detector or DEFAULT_DETECTOR, (src.width, src.height)
     tracks = [client.submit(track_chunk, video, a, b, stop, warm=warm, detector=detector, face=face, pure=False)
               for a, b in ranges]
-    summaries = client.gather([client.submit(_summary, tr, k, b - a, size, pure=False)
-                               for tr, k, (a, b) in zip(tracks, skips, ranges)])
+    summaries = client.gather([client.submit(_summary, tr, k, size, pure=False) for tr, k in zip(tracks, skips)])
     valid = np.concatenate([s["valid"] for s in summaries])
     if not valid.any():
         raise InputFileError(video, f"no face found in any of its {stop - start} frames")
@@ -195,8 +188,8 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     ident = client.submit(_identity, at, keys, size, conf, name, basis, pure=False)
     paths = [str(output.parent / f".{output.stem}.part{i:04d}.npz") for i in range(len(ranges))]
     try:
-        parts = [client.submit(_fit_part, ident, tr, k, b - a, p, a, name, basis, pure=False)
-                 for tr, k, p, (a, b) in zip(tracks, skips, paths, ranges)]
+        parts = [client.submit(_fit_part, ident, tr, k, p, a, name, basis, pure=False)
+                 for tr, k, p, (a, _) in zip(tracks, skips, paths, ranges)]
         del tracks, at, ident  # each track leaves its worker's memory once its rows are fitted
         parts = client.gather(parts)
         stats = LandmarkTrack.join_stats([s["stats"] for s in summaries], [len(s["valid"]) for s in summaries])

@@ -252,7 +252,8 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
     print("\n== 3D: rendered synthetic videos (90 frames, yaw up to 40 deg), tracked by dlib, then fitted ==")
     print("identity error after similarity alignment, mm: mean / p95 (scale the fit needed)")
     print(f"{'seed':>4s} {'texture':28s} {'ours':>18s} {'mean face':>18s} {'eos per frame':>18s} "
-          f"{'eos averaged':>18s} {'rot med/p90':>12s} {'eos':>12s} {'true u, f':>12s} {'focal':>7s} {'|u|':>5s}")
+          f"{'eos averaged':>18s} {'rot med/p90':>12s} {'eos':>12s} {'true u, f':>12s} {'2 passes':>12s} "
+          f"{'focal':>7s} {'|u|':>5s}")
     cell = lambda e: f"{e['mean_mm']:5.2f}/{e['p95_mm']:5.2f} ({e['scale']:.3f})"  # noqa: E731
     dash = f"{'-':>18s}"
     for r in rows:
@@ -261,7 +262,8 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
               f"{cell(eos[0]) if eos[0] else dash:>18s} {cell(eos[1]) if eos[1] else dash:>18s} "
               f"{r['rotation_deg']['median']:5.2f}/{r['rotation_deg']['p90']:5.2f} "
               + (f"{eos[2]['median']:5.2f}/{eos[2]['p90']:5.2f}" if eos[2] else f"{'-':>11s}")
-              + f" {r['rotation_deg_given_truth']['median']:5.2f}/{r['rotation_deg_given_truth']['p90']:5.2f}"
+              + "".join(f" {r[k]['median']:5.2f}/{r[k]['p90']:5.2f}"
+                        for k in ("rotation_deg_given_truth", "rotation_deg_two_sided"))
               + f" {100 * r['focal_error']:+6.1f}% {r['plausibility']['norm']:5.1f}")
     ours = np.mean([r["ours"]["mean_mm"] for r in rows])
     mean = np.mean([r["mean_face"]["mean_mm"] for r in rows])
@@ -277,6 +279,11 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
           f"'true u, f' fits the same tracked landmarks frame by frame with the true identity and focal: it meets "
           f"both on {sum(meets(r['rotation_deg_given_truth']) for r in rows)}, so a perfect identity would not meet "
           f"them; the rest of the error is in the landmarks")
+    both = np.array([[r["rotation_deg_two_sided"][k] for k in ("median", "p90")] for r in rows])
+    print(f"'2 passes' (fit --two-sided): mean {both[:, 0].mean():.2f} / {both[:, 1].mean():.2f} deg against "
+          f"{np.mean([r['rotation_deg']['median'] for r in rows]):.2f} / "
+          f"{np.mean([r['rotation_deg']['p90'] for r in rows]):.2f}; both targets met on "
+          f"{sum(meets(r['rotation_deg_two_sided']) for r in rows)}")
     ratio = [max(r["rotation_deg"][k] / r["rotation_deg_given_truth"][k] for k in ("median", "p90")) for r in rows]
     print("ours over 'true u, f' (the larger of median and p90): " + " ".join(f"{x:.2f}" for x in ratio)
           + f" (proposed target: within {ROTATION_GIVEN_TRUTH:.2f}x on every render, "

@@ -205,6 +205,7 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         (:func:`identity_error`); ``rotation_deg`` (median, p90) for ours and eos;
         ``rotation_deg_given_truth``: the same tracked landmarks fitted frame by frame with the *true*
         identity and focal length (what the landmarks allow a perfect identity fit);
+        ``rotation_deg_two_sided``: ours with step 4 run forwards and backwards (``FitOptions.two_sided``);
         ``focal_error`` (relative); ``nme`` (inner, jaw) of ours against the tracked landmarks;
         ``valid`` frames.
     """
@@ -230,6 +231,8 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
     given = fit_frames(model, basis, replace(ident, identity=np.asarray(syn.identity, np.float64),
                                              focal=float(syn.focal)), track.landmarks, valid, options=options)
     rot_given = rotation_angle(given["rotation"][v], syn.rotation[v])
+    both = fit_frames(model, basis, ident, track.landmarks, valid, options=replace(options, two_sided=True))
+    rot_both = rotation_angle(both["rotation"][v], syn.rotation[v])
     out = {
         "seed": seed, "texture": Path(texture).name, "yaw": yaw, "valid": int(v.sum()), "frames": n_frames,
         "ours": identity_error(perf.identity_vertices, truth),
@@ -237,6 +240,7 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         "rotation_deg": {"median": float(np.median(rot)), "p90": float(np.percentile(rot, 90))},
         "rotation_deg_given_truth": {"median": float(np.median(rot_given)),
                                      "p90": float(np.percentile(rot_given, 90))},
+        "rotation_deg_two_sided": {"median": float(np.median(rot_both)), "p90": float(np.percentile(rot_both, 90))},
         "focal_error": float(perf.focal / syn.focal - 1.0),
         "nme": {"inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
                                                            model.inner_landmarks))),

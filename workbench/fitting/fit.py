@@ -50,9 +50,11 @@ class FitOptions:
         the landmarks (:mod:`workbench.fitting.correspondences`). None: on the
         vertices (docs/fitting.md, "The fit in 3D", measures both).
     two_sided : bool
-        Step 4 runs over the track forwards and backwards, and each frame's pose and expression
-        are the mean of the two passes' (:func:`fit_frames`). A causal pass lags a moving head by
-        its temporal prior; the two lags are opposite. False: forwards only, as a stream does.
+        Step 4 runs over the track forwards and then backwards, and each frame's pose and
+        expression are the mean of the two passes' (:func:`fit_frames`): a causal pass lags a
+        moving head by its temporal prior, and the two lags are opposite. The head's rotation is
+        closer to the truth and smoother, but the renders' content distance moved both ways, so the
+        default is forwards only, as a stream fits (docs/fitting.md, "Two passes").
     """
 
     weights: FitWeights = field(default_factory=FitWeights)
@@ -61,7 +63,7 @@ class FitOptions:
     frame_iterations: int = 6
     identity_iterations: int = 12
     landmark_offsets: np.ndarray | str | None = FROM_DETECTOR
-    two_sided: bool = True
+    two_sided: bool = False
 
 
 #: Options for landmarks that are exact projections of the SFM landmark vertices plus independent noise
@@ -69,7 +71,7 @@ class FitOptions:
 #: once, since independent errors do average out over the keyframes. The defaults instead assume a real
 #: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D").
 EXACT_LANDMARKS = FitOptions(weights=FitWeights(identity=1.0, focal=20.0, per_frame_priors=False),
-                             landmark_offsets=None, two_sided=False)
+                             landmark_offsets=None)
 
 
 def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
@@ -191,9 +193,9 @@ class FrameFitter:
     Each call to :meth:`fit` starts from, and centres the temporal prior
     on, the previous frame's solution moved on by ``temporal_velocity`` of
     its last motion (causal), as frames of a stream arrive; :meth:`reset` (a frame without a face) makes the next frame
-    start from PnP with more iterations. :func:`fit_frames` runs it over a track forwards and
-    backwards; ``workbench bench fit`` times that ("fit with the identity known", both passes), and a
-    stream runs it forwards once.
+    start from PnP with more iterations. ``workbench bench fit`` times
+    exactly this path ("fit with the identity known"); :func:`fit_frames` with
+    ``FitOptions.two_sided`` runs it over a track forwards and then backwards.
 
     Parameters
     ----------
@@ -455,13 +457,13 @@ def fit_frames(model: FaceModel, basis: ExpressionBasis, ident: IdentityFit, lan
                valid: np.ndarray, *, options: FitOptions = FitOptions(), progress=None) -> dict:
     """Step 4: every frame of a track in order, identity and camera fixed, each from its predecessor.
 
-    With ``options.two_sided`` (the default) the track is fitted a second time backwards, each frame
-    from its successor, and each frame gets the mean of its two fits (:func:`_midway`): a causal pass
-    lags a turning head by its temporal prior, and the backward pass lags the other way
-    (docs/fitting.md, "Two passes").
+    With ``options.two_sided`` the track is fitted a second time backwards, each frame from its
+    successor, and each frame gets the mean of its two fits (:func:`_midway`): a causal pass lags a
+    turning head by its temporal prior, and the backward pass lags the other way (docs/fitting.md,
+    "Two passes").
 
-    A chunk of a video can be fitted on its own (:mod:`workbench.batch`): started a few frames early
-    and ended a few frames late, both passes have settled by the chunk's own frames.
+    A chunk of a video can be fitted on its own (:mod:`workbench.batch`): started a few frames early,
+    the temporal prior has settled by the chunk's first frame (forwards only).
 
     Parameters
     ----------
@@ -516,7 +518,7 @@ def assemble_performance(model: FaceModel, basis: ExpressionBasis, ident: Identi
     info.update(
         model=model.name, model_checksum=model.checksum, expression_basis=basis.name,
         expression_names=list(basis.names), keyframes=[int(k) for k in ident.keyframes],
-        weights=options.weights.__dict__, identity_cost=ident.cost,
+        weights=options.weights.__dict__, two_sided=bool(options.two_sided), identity_cost=ident.cost,
         identity_max_sigma=identity_plausibility(model, ident.identity)["max_vertex_sigma"],
     )
     info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}"
