@@ -125,9 +125,9 @@ TEMPORAL_TUNING_CASES = TUNING_CASES + tuple(
 def temporal_sweep(model: FaceModel, gammas=(0.0, 0.3, 0.5, 0.7), cases=TEMPORAL_TUNING_CASES,
                    two_sided=(False, True)) -> dict:
     """Print the rotation error of the tuning renders for each share ``gamma`` of the last frame's motion
-    in the temporal prior (``FitWeights.temporal_velocity``), with step 4 forwards only (as a stream
-    fits) and forwards and backwards (``FitOptions.two_sided``, the offline fit); each render is tracked
-    once.
+    in the temporal prior (``FitWeights.temporal_velocity``), with step 4 forwards only (the default, and
+    how a stream fits) and forwards and backwards (``FitOptions.two_sided``, ``workbench fit --two-sided``);
+    each render is tracked once.
 
     Returns
     -------
