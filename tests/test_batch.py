@@ -101,7 +101,7 @@ def test_a_killed_worker_has_its_task_retried_and_the_output_is_unchanged(client
             victim = busy[0]
         time.sleep(0.05)
     assert victim is not None, "the task never started"
-    time.sleep(1.0)  # well inside the fit (several seconds)
+    time.sleep(0.2)  # inside the job: on a fast machine its 30 frames track and fit in about a second
     pid = client.run(os.getpid, workers=[victim])[victim]
     os.kill(pid, signal.SIGKILL)
     t.join(timeout=240)
