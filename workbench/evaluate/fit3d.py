@@ -182,6 +182,11 @@ def learn_landmark_offsets(model, cases, *, ridge: float = 1e-2) -> np.ndarray:
     return out
 
 
+def _median_p90(err: np.ndarray) -> dict:
+    """``{"median", "p90"}`` of per-frame errors (T,)."""
+    return {"median": float(np.median(err)), "p90": float(np.percentile(err, 90))}
+
+
 def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: float = 40.0,
                   size: tuple = (480, 480), peer=None, options=None, workdir=None, cached=None) -> dict:
     """Render, track with the shipped detector, fit, and compare with the truth.
@@ -222,25 +227,22 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
     truth = model.identity_mesh(syn.identity)
     valid = np.asarray(track.valid, bool)
     ident = fit_identity(model, basis, track.landmarks, valid, size, options=options, confidence=track.confidence)
-    perf = assemble_performance(model, basis, ident,
-                                fit_frames(model, basis, ident, track.landmarks, valid, options=options),
-                                track.landmarks, valid, options=options)
+    frames = fit_frames(model, basis, ident, track.landmarks, valid, options=options)
+    perf = assemble_performance(model, basis, ident, frames, track.landmarks, valid, options=options)
     v = perf.valid
-    rot = rotation_angle(perf.rotation[v], syn.rotation[v])
+    rotation_error = lambda R: _median_p90(rotation_angle(R[v], syn.rotation[v]))  # noqa: E731
     # Steps 1-3 replaced by the truth: the rotation error left is the tracked landmarks' own.
     given = fit_frames(model, basis, replace(ident, identity=np.asarray(syn.identity, np.float64),
                                              focal=float(syn.focal)), track.landmarks, valid, options=options)
-    rot_given = rotation_angle(given["rotation"][v], syn.rotation[v])
-    both = fit_frames(model, basis, ident, track.landmarks, valid, options=replace(options, two_sided=True))
-    rot_both = rotation_angle(both["rotation"][v], syn.rotation[v])
+    both = frames if options.two_sided else fit_frames(model, basis, ident, track.landmarks, valid,
+                                                       options=replace(options, two_sided=True))
     out = {
         "seed": seed, "texture": Path(texture).name, "yaw": yaw, "valid": int(v.sum()), "frames": n_frames,
         "ours": identity_error(perf.identity_vertices, truth),
         "mean_face": identity_error(model.mean, truth),
-        "rotation_deg": {"median": float(np.median(rot)), "p90": float(np.percentile(rot, 90))},
-        "rotation_deg_given_truth": {"median": float(np.median(rot_given)),
-                                     "p90": float(np.percentile(rot_given, 90))},
-        "rotation_deg_two_sided": {"median": float(np.median(rot_both)), "p90": float(np.percentile(rot_both, 90))},
+        "rotation_deg": rotation_error(perf.rotation),
+        "rotation_deg_given_truth": rotation_error(given["rotation"]),
+        "rotation_deg_two_sided": rotation_error(both["rotation"]),
         "focal_error": float(perf.focal / syn.focal - 1.0),
         "nme": {"inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
                                                            model.inner_landmarks))),
@@ -254,7 +256,7 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         out["eos_per_frame"] = {k: float(np.mean([e[k] for e in errs])) for k in errs[0]}
         out["eos_averaged"] = identity_error(np.mean([f.identity_vertices for f in fits], axis=0), truth)
         erot = np.array([rotation_angle(f.rotation, R) for f, R in zip(fits, syn.rotation[v])])
-        out["rotation_deg_eos"] = {"median": float(np.median(erot)), "p90": float(np.percentile(erot, 90))}
+        out["rotation_deg_eos"] = _median_p90(erot)
     return out
 
 
