@@ -183,16 +183,18 @@ def test_a_chunked_fit_agrees_with_the_single_process_fit(client, tmp_path):
     assert len(chunked.meta["keyframes"]) == len(whole.meta["keyframes"])
     assert chunked.meta["detections"] >= whole.meta["detections"]  # each chunk starts with a detection
     assert chunked.valid.all() and np.abs(chunked.identity - whole.identity).max() < 0.1  # standard deviations
-    # The fit of a chunk, started 10 frames early, is the fit of the whole video with the same identity and
-    # landmarks: within 0.1 px (measured: 2e-5 px mean, 0.009 px max).
+    # The fit of a chunk, started 10 frames early and ended 10 frames late (for the backward pass), is the
+    # fit of the whole video with the same identity and landmarks (measured: 5e-6 px mean, 0.0006 px max;
+    # without the 10 frames after, 0.004 px mean and 1.03 px max at a chunk's last frame).
     model = load_model()
     basis = expression_basis(model, "extended")
     ident = fit_identity(model, basis, whole.landmarks, whole.valid, whole.image_size, confidence=whole.confidence)
     ref = fit_frames(model, basis, ident, whole.landmarks, whole.valid)["fitted_landmarks"]
-    parts = np.concatenate([fit_chunk(ident, whole.landmarks[max(0, a - 10):b], whole.valid[max(0, a - 10):b],
-                                      a - max(0, a - 10))["fitted_landmarks"] for a, b in chunk_ranges(0, 352, 100)])
+    rows = [(max(0, a - 10), min(b + 10, 352), a, b) for a, b in chunk_ranges(0, 352, 100)]
+    parts = np.concatenate([fit_chunk(ident, whole.landmarks[a0:b0], whole.valid[a0:b0], (a - a0, b - a0))
+                            ["fitted_landmarks"] for a0, b0, a, b in rows])
     d = np.linalg.norm(parts - ref, axis=2)
-    assert np.nanmean(d) < 0.1 and np.nanmax(d) < 0.5
+    assert np.nanmean(d) < 0.01 and np.nanmax(d) < 0.05
     # The tracker is recursive: started afresh on a chunk it follows a path of its own, at the tracker's own
     # noise level (measured 1.70 px mean against the one-process track; d13's outer-eye-corner distance is
     # about 240 px).

@@ -130,8 +130,7 @@ def test_the_temporal_sweep_on_a_tuning_render(model):
     """``workbench bench fit --temporal-sweep`` on one of its tuning renders (seed 4, image_0010, tracked
     by dlib). Forwards only, as a stream fits, the shipped share of the last motion lowers the rotation
     error against none (measured 3.02 -> 2.82 deg median, 4.44 -> 4.21 p90; docs/fitting.md, "The
-    temporal prior"). Two passes (``FitOptions.two_sided``, ``workbench fit --two-sided``) lower it further
-    (2.60 / 3.81)."""
+    temporal prior"). Two passes (``FitOptions.two_sided``, the default) lower it further (2.60 / 3.81)."""
     from workbench.evaluate.bench_fit import TEMPORAL_TUNING_CASES, temporal_sweep
     from workbench.fitting.solver import FitWeights
 

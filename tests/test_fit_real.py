@@ -83,14 +83,15 @@ def _roughness(R: np.ndarray) -> float:
 
 
 def test_two_passes_give_d18_a_smoother_head_with_the_same_2d_fit(model, d18_fit):
-    """``FitOptions.two_sided`` (``workbench fit --two-sided``) fits d18's frames forwards and backwards and
-    takes the mean. Measured: the head's roughness 0.400 -> 0.372 deg, inner NME 0.0179 both ways."""
+    """``FitOptions.two_sided`` (the default) fits d18's frames forwards and backwards and takes the mean;
+    ``workbench fit --one-sided`` fits them forwards only, as a stream does. Measured: the head's roughness
+    0.400 (one pass) -> 0.372 deg (two), inner NME 0.0179 both ways."""
     from workbench.fitting.fit import FitOptions, fit_landmarks
     from workbench.model.expressions import expression_basis
 
-    one, track = d18_fit[0].performance, d18_fit[1]
-    two = fit_landmarks(model, expression_basis(model, "extended"), track.landmarks, track.valid, one.image_size,
-                        options=FitOptions(two_sided=True), confidence=track.confidence).performance
+    two, track = d18_fit[0].performance, d18_fit[1]
+    one = fit_landmarks(model, expression_basis(model, "extended"), track.landmarks, track.valid, two.image_size,
+                        options=FitOptions(two_sided=False), confidence=track.confidence).performance
     assert two.meta["two_sided"] and not one.meta["two_sided"]
     assert np.allclose(two.identity, one.identity)  # the identity fit has no temporal terms
     nme = [float(np.nanmean(normalised_error(p.fitted_landmarks, p.landmarks, model.inner_landmarks))) for p in (one, two)]
@@ -98,12 +99,12 @@ def test_two_passes_give_d18_a_smoother_head_with_the_same_2d_fit(model, d18_fit
     assert _roughness(two.rotation) < 0.95 * _roughness(one.rotation)
 
 
-def test_workbench_fit_two_sided_writes_a_two_pass_fit(tmp_path):
+def test_workbench_fit_one_sided_writes_a_one_pass_fit(tmp_path):
     from conftest import D18
     from workbench.cli import main
     from workbench.fitting.performance import load_performance
 
     out = tmp_path / "d18.npz"
-    assert main(["fit", str(D18), "--frames", "0:30", "--two-sided", "-o", str(out)]) == 0
+    assert main(["fit", str(D18), "--frames", "0:30", "--one-sided", "-o", str(out)]) == 0
     perf = load_performance(out)
-    assert perf.meta["two_sided"] and perf.n_frames == 30 and perf.valid.all()
+    assert not perf.meta["two_sided"] and perf.n_frames == 30 and perf.valid.all()

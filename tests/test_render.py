@@ -43,7 +43,7 @@ def _face_masks(d18, frames, grow: int = 0):
 
     from workbench.render.background import face_hull_mask
 
-    p = d18.smoothed(RenderSettings().stabilise_sigma)
+    p = d18.smoothed(RenderSettings().sigma_for(d18))
     k = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
     return [cv2.dilate(face_hull_mask(p.project(p.camera_vertices(t)), (480, 480)).astype(np.uint8), k)
             .astype(bool) for t in frames]
@@ -191,7 +191,7 @@ def test_background_moves_with_the_outline_and_the_open_mouth(tmp_path, d18, mod
     from workbench.render.raster import rasterize
 
     _, frames = _render(tmp_path, d18, model, "seam.mp4", edit=d18_edit, background="warp", frames=(140, 141))
-    p = d18.smoothed(RenderSettings().stabilise_sigma)
+    p = d18.smoothed(RenderSettings().sigma_for(d18))
     Xh = p.camera_vertices(140, d18_edit.edited_identity_vertices)
     r = rasterize(p.project(Xh), Xh[:, 2], p.triangles, 480, 480, bbox="mesh", cull_backfaces=True)
     mask = np.zeros((480, 480), bool)
@@ -283,3 +283,19 @@ def test_unknown_render_method_names_the_installed_ones(tmp_path, d18, model, d1
     with pytest.raises(WorkbenchError, match="2d-mls"):
         _render(tmp_path, d18, model, "x.mp4", edit=d18_edit, method="2d-nope", frames=(40, 41))
     assert not (tmp_path / "x.mp4").exists()
+
+
+def test_the_renderer_smooths_a_one_sided_fit_and_leaves_a_two_sided_one(d18):
+    """A two-pass fit is zero-lag already (docs/fitting.md, "Two passes"): the renderer smooths it no
+    further, while a forward-only fit (a stream's, ``workbench fit --one-sided``) gets 1.5 frames, and a
+    setting given by the user wins either way."""
+    import dataclasses
+
+    from workbench.render.compose import ONE_SIDED_SIGMA
+
+    one = dataclasses.replace(d18, meta=dict(d18.meta, two_sided=False))
+    old = dataclasses.replace(d18, meta={k: v for k, v in d18.meta.items() if k != "two_sided"})
+    assert d18.meta["two_sided"] and RenderSettings().sigma_for(d18) == 0.0
+    assert RenderSettings().sigma_for(one) == RenderSettings().sigma_for(old) == ONE_SIDED_SIGMA == 1.5
+    assert RenderSettings(stabilise_sigma=0.75).sigma_for(d18) == RenderSettings(stabilise_sigma=0.75).sigma_for(one) == 0.75
+    assert d18.smoothed(RenderSettings().sigma_for(d18)) is d18

@@ -1,14 +1,15 @@
 """One long video across workers: tracked, fitted and rendered in chunks, with one identity (paper sec. 4).
 
 1. Each chunk ``[a, b)`` is tracked on its own worker (:func:`track_chunk`), starting ``warm`` frames
-   early so that the tracker has settled by frame ``a`` (those frames are dropped) and one frame
-   late (the confidence of frame ``b - 1`` looks at its successor). The track stays on that worker.
+   early so that the tracker has settled by frame ``a``, and ending ``warm`` frames late, for the fit's
+   backward pass (those frames are dropped). The track stays on that worker.
 2. From each chunk's rows come their validity, confidence and initial head rotations; the keyframes
    are chosen from these over the whole video, and the identity and focal length are fitted once from
    the keyframes' landmarks (:func:`workbench.fitting.fit.select_keyframes`,
    :func:`~workbench.fitting.fit.fit_keyframes`), as one process does.
-3. Each chunk's frames are fitted with that identity where its track is (:func:`fit_chunk`), again
-   from ``warm`` frames early so that the temporal prior has settled, and written as a file of rows.
+3. Each chunk's frames are fitted with that identity where its track is (:func:`fit_chunk`), over
+   its warm-up and lead-out too, so that the temporal prior of both passes has settled by the chunk's
+   ends, and written as a file of rows.
 4. The files are joined on disk into one Performance (:func:`fit_chunked`).
 
 A render is chunked the same way (:func:`render_chunked`). Each chunk reads its rows of the
@@ -37,7 +38,8 @@ __all__ = ["CHUNK_FRAMES", "WARM_FRAMES", "chunk_ranges", "track_chunk", "fit_ch
 #: Frames per chunk (``--chunk-frames``): a chunk of 720p tracks and fits in about 10 s on one core here,
 #: long enough that the warm-up frames cost 1 %, short enough to spread a 10-minute video over 18 workers.
 CHUNK_FRAMES = 1000
-#: Frames a chunk starts early, for the tracker and the temporal prior to settle (dropped).
+#: Frames a chunk starts early, for the tracker and the temporal prior to settle, and ends late, for the
+#: fit's backward pass to settle (dropped).
 WARM_FRAMES = 10
 
 
@@ -50,10 +52,10 @@ def chunk_ranges(start: int, stop: int, chunk_frames: int = CHUNK_FRAMES) -> lis
 def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAMES, detector: str | None = None,
                 face="largest"):
     """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames
-    ``max(0, a - warm) <= t < b``, its warm-up rows first.
+    ``max(0, a - warm) <= t < min(b + warm, stop)``: its warm-up rows, the chunk's, its lead-out rows.
 
-    It is tracked on to ``b + 1`` (within the video), since the confidence of frame ``b - 1`` looks at its
-    successor: the confidence of every frame from ``a`` on is then the whole video's formula on the chunk's
+    It is tracked one frame further (within the video), since the confidence of a frame looks at its
+    successor: the confidence of every frame of the chunk is then the whole video's formula on the chunk's
     own track, and a border between two chunks' tracks is never scored as motion.
     """
     from workbench.batch.tasks import worker_detector
@@ -62,20 +64,21 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
     from workbench.video.io import open_frames
 
     src = open_frames(video)
-    a0, b1 = max(0, a - warm), min(b + 1, stop)
+    a0, b0 = max(0, a - warm), min(b + warm, stop)
+    b1 = min(b0 + 1, stop)
     track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
                          load_model(), face=face)
-    return track.rows(0, b - a0)
+    return track.rows(0, b0 - a0)
 
 
-def _summary(track, skip: int, image_size: tuple) -> dict:
+def _summary(track, own: tuple, image_size: tuple) -> dict:
     """(On the track's worker) what the identity's keyframes are chosen from, for the chunk's own rows:
     ``valid``, ``confidence``, ``rotations`` (:func:`~workbench.fitting.fit.initial_rotations`) and the
-    track's ``stats``; some 90 bytes a frame."""
+    track's ``stats``; some 90 bytes a frame. ``own``: the chunk's rows ``(first, stop)`` of the track."""
     from workbench.fitting.fit import initial_rotations
     from workbench.model.sfm import load_model
 
-    own = track.rows(skip, len(track.valid))
+    own = track.rows(*own)
     return {"valid": own.valid, "confidence": own.confidence, "stats": own.stats(),
             "rotations": initial_rotations(load_model(), own.landmarks, own.valid, image_size)}
 
@@ -97,19 +100,21 @@ def _identity(key_landmarks: list, keys: np.ndarray, image_size: tuple, confiden
                          confidence, detector=detector_name)
 
 
-def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, skip: int, *, basis: str = "extended") -> dict:
-    """(On a worker) :func:`~workbench.fitting.fit.fit_frames` of a chunk's rows, its warm-up first: the dict
-    of its rows from ``skip`` on (the temporal prior has settled by then)."""
+def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, own: tuple, *, basis: str = "extended") -> dict:
+    """(On a worker) :func:`~workbench.fitting.fit.fit_frames` of a chunk's rows with its warm-up and lead-out:
+    the dict of the chunk's own rows ``own = (first, stop)`` (the temporal prior of each pass has settled
+    there)."""
     from workbench.fitting.fit import fit_frames
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
 
     model = load_model()
     out = fit_frames(model, expression_basis(model, basis), ident, landmarks, valid)
-    return {k: (v[skip:] if isinstance(v, np.ndarray) and k != "identity_vertices" else v) for k, v in out.items()}
+    rows = slice(*own)
+    return {k: (v[rows] if isinstance(v, np.ndarray) and k != "identity_vertices" else v) for k, v in out.items()}
 
 
-def _fit_part(ident, track, skip: int, path: str, first: int, detector_name: str, basis: str) -> str:
+def _fit_part(ident, track, own: tuple, path: str, first: int, detector_name: str, basis: str) -> str:
     """(On the track's worker) the chunk's rows fitted and written as a Performance file at ``path``
     (its rows numbered from 0, of video frame ``first`` on); ``path``."""
     import dataclasses
@@ -119,8 +124,8 @@ def _fit_part(ident, track, skip: int, path: str, first: int, detector_name: str
     from workbench.model.sfm import load_model
 
     model = load_model()
-    own = track.rows(skip, len(track.valid))
-    fitted = fit_chunk(ident, track.landmarks, track.valid, skip, basis=basis)
+    fitted = fit_chunk(ident, track.landmarks, track.valid, own, basis=basis)
+    own = track.rows(*own)
     perf = assemble_performance(model, expression_basis(model, basis), dataclasses.replace(ident, confidence=own.confidence),
                                 fitted, own.landmarks, own.valid, meta={"first_frame": first}, detector=detector_name)
     perf.save(path)
@@ -145,7 +150,8 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
         The Performance ``.npz``, written atomically; the chunks' files beside it (hidden, removed after).
     frames : (start, stop), optional
     chunk_frames, warm : int
-        Frames per chunk, and frames each chunk starts early (:data:`CHUNK_FRAMES`, :data:`WARM_FRAMES`).
+        Frames per chunk, and frames each chunk starts early and ends late (:data:`CHUNK_FRAMES`,
+        :data:`WARM_FRAMES`).
 
     Returns
     -------
@@ -172,24 +178,24 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     src = open_frames(video)
     start, stop = check_frame_range(video, frames, src.frame_count)
     ranges = chunk_ranges(start, stop, chunk_frames)
-    skips = [a - max(0, a - warm) for a, _ in ranges]
+    owns = [(a - max(0, a - warm), b - max(0, a - warm)) for a, b in ranges]  # each chunk's rows of its track
     name, size = detector or DEFAULT_DETECTOR, (src.width, src.height)
     tracks = [client.submit(track_chunk, video, a, b, stop, warm=warm, detector=detector, face=face, pure=False)
               for a, b in ranges]
-    summaries = client.gather([client.submit(_summary, tr, k, size, pure=False) for tr, k in zip(tracks, skips)])
+    summaries = client.gather([client.submit(_summary, tr, k, size, pure=False) for tr, k in zip(tracks, owns)])
     valid = np.concatenate([s["valid"] for s in summaries])
     if not valid.any():
         raise InputFileError(video, f"no face found in any of its {stop - start} frames")
     conf = np.concatenate([s["confidence"] for s in summaries])
     keys = select_keyframes(np.concatenate([s["rotations"] for s in summaries]), valid, conf)
     edges = [a - start for a, _ in ranges] + [stop - start]
-    at = [client.submit(_landmarks_at, tr, keys[(keys >= lo) & (keys < hi)] - lo + k, pure=False)
-          for tr, k, lo, hi in zip(tracks, skips, edges[:-1], edges[1:])]
+    at = [client.submit(_landmarks_at, tr, keys[(keys >= lo) & (keys < hi)] - lo + k[0], pure=False)
+          for tr, k, lo, hi in zip(tracks, owns, edges[:-1], edges[1:])]
     ident = client.submit(_identity, at, keys, size, conf, name, basis, pure=False)
     paths = [str(output.parent / f".{output.stem}.part{i:04d}.npz") for i in range(len(ranges))]
     try:
         parts = [client.submit(_fit_part, ident, tr, k, p, a, name, basis, pure=False)
-                 for tr, k, p, (a, _) in zip(tracks, skips, paths, ranges)]
+                 for tr, k, p, (a, _) in zip(tracks, owns, paths, ranges)]
         del tracks, at, ident  # each track leaves its worker's memory once its rows are fitted
         parts = client.gather(parts)
         stats = LandmarkTrack.join_stats([s["stats"] for s in summaries], [len(s["valid"]) for s in summaries])
@@ -233,13 +239,14 @@ def render_chunk(video: str, perf_path: str, edit, segment: str, a: int, b: int,
                  warm: int = WARM_FRAMES, mode: str = "direct", background: str = "warp") -> dict:
     """(On a worker) rows ``a <= t < b`` of the Performance file ``perf_path`` into ``segment`` (no audio),
     reading only the rows it needs (:func:`chunk_rows`); its counts."""
+    from workbench.fitting.performance import PerformanceFile
     from workbench.model.sfm import load_model
     from workbench.render.compose import RenderSettings
     from workbench.render.video_render import render_video
     from workbench.video.io import open_frames
 
-    settings = RenderSettings(mode=mode)
-    perf, a1, b1 = chunk_rows(perf_path, a, b, warm, settings.stabilise_sigma)
+    settings, pf = RenderSettings(mode=mode), PerformanceFile(perf_path)
+    perf, a1, b1 = chunk_rows(pf, a, b, warm, settings.sigma_for(pf))
     summary = render_video(open_frames(video), perf, segment, texcoords=load_model().texcoords, edit=edit,
                            settings=settings, background=background, frames=(a1, b1), warm=warm,
                            isomap=isomap, audio=False, footage_checked=True)
@@ -299,7 +306,7 @@ def render_chunked(client, video: str | os.PathLike, perf: str | os.PathLike, ed
     pf = PerformanceFile(perf_path)
     check_match(src, pf, force=force)
     settings = RenderSettings(mode=mode)
-    sigma = settings.stabilise_sigma
+    sigma = settings.sigma_for(pf)
     ranges = chunk_ranges(0, pf.n_frames, chunk_frames)
     segments = [output.parent / f".{output.stem}.chunk{k:04d}{output.suffix}" for k in range(len(ranges))]
     picked = isomap_rows(pf)

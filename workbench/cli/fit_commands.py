@@ -36,7 +36,7 @@ def cmd_fit(args) -> int:
         fit_bar.n = k
         fit_bar.refresh() if k == n or k % 10 == 0 else None
 
-    options = FitOptions(focal=args.focal or None, two_sided=args.two_sided)
+    options = FitOptions(focal=args.focal or None, two_sided=not args.one_sided)
     result, track = fit_file(args.input, basis=args.basis, options=options, frames=args.frames,
                              detector=args.detector, face=args.face, on_frame=bar.update, on_fit=on_fit,
                              landmarks=args.landmarks)
@@ -165,9 +165,10 @@ def add_commands(sub) -> None:
     f.add_argument("-o", "--output", required=True, help="Performance file to write (.npz)")
     f.add_argument("--basis", default="extended", choices=("extended", "sfm"), help="expression basis")
     f.add_argument("--focal", type=float, help="known focal length in pixels (default: estimated)")
-    f.add_argument("--two-sided", action="store_true",
-                   help="fit the frames forwards and then backwards and take the mean: a head pose closer to the "
-                        "truth and smoother, for inspecting or exporting the 3D face (docs/fitting.md, 'Two passes')")
+    f.add_argument("--one-sided", action="store_true",
+                   help="fit the frames forwards only, as a live stream does (default: forwards and then backwards, "
+                        "the mean of the two: a head pose closer to the truth and smoother; docs/fitting.md, "
+                        "'Two passes')")
     f.add_argument("--frames", type=frame_range, help="frame range A:B (frames A to B-1), A: or :B")
     detector_option(f)
     f.add_argument("--face", type=_face, default="largest",

@@ -14,7 +14,7 @@ import numpy as np
 
 from workbench.core.camera import rotation_angle
 from workbench.core.paths import shared_dir
-from workbench.fitting.fit import EXACT_LANDMARKS, fit_landmarks
+from workbench.fitting.fit import EXACT_LANDMARKS, FitOptions, fit_landmarks
 from workbench.fitting.tracking import track_frames
 from workbench.fitting.fit_video import default_detector
 from workbench.model.expressions import expression_basis
@@ -125,8 +125,8 @@ TEMPORAL_TUNING_CASES = TUNING_CASES + tuple(
 def temporal_sweep(model: FaceModel, gammas=(0.0, 0.3, 0.5, 0.7), cases=TEMPORAL_TUNING_CASES,
                    two_sided=(False, True)) -> dict:
     """Print the rotation error of the tuning renders for each share ``gamma`` of the last frame's motion
-    in the temporal prior (``FitWeights.temporal_velocity``), with step 4 forwards only (the default, and
-    how a stream fits) and forwards and backwards (``FitOptions.two_sided``, ``workbench fit --two-sided``);
+    in the temporal prior (``FitWeights.temporal_velocity``), with step 4 forwards only (how a stream fits,
+    ``workbench fit --one-sided``) and forwards and backwards (``FitOptions.two_sided``, the default);
     each render is tracked once.
 
     Returns
@@ -137,7 +137,6 @@ def temporal_sweep(model: FaceModel, gammas=(0.0, 0.3, 0.5, 0.7), cases=TEMPORAL
     from dataclasses import replace
 
     from workbench.evaluate.fit3d import render_and_track
-    from workbench.fitting.fit import FitOptions
 
     basis = expression_basis(model, "extended")
     data = shared_dir() / "data"
@@ -211,7 +210,7 @@ def correspondence_sweep(model: FaceModel, priors=((1.0, 20.0, False), (1.0, 1.0
     to the same tracks of :data:`REPORT_CASES` and of d13 and d18.
     """
     from workbench.evaluate.fit3d import halves_agreement, learn_landmark_offsets, render_and_track, rendered_case
-    from workbench.fitting.fit import FitOptions, identity_plausibility
+    from workbench.fitting.fit import identity_plausibility
     from workbench.fitting.fit_video import fit_file
     from workbench.fitting.solver import FitWeights
 
@@ -252,7 +251,7 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
     print("\n== 3D: rendered synthetic videos (90 frames, yaw up to 40 deg), tracked by dlib, then fitted ==")
     print("identity error after similarity alignment, mm: mean / p95 (scale the fit needed)")
     print(f"{'seed':>4s} {'texture':28s} {'ours':>18s} {'mean face':>18s} {'eos per frame':>18s} "
-          f"{'eos averaged':>18s} {'rot med/p90':>12s} {'eos':>12s} {'true u, f':>12s} {'2 passes':>12s} "
+          f"{'eos averaged':>18s} {'rot med/p90':>12s} {'eos':>12s} {'true u, f':>12s} {'1 pass':>12s} "
           f"{'focal':>7s} {'|u|':>5s}")
     cell = lambda e: f"{e['mean_mm']:5.2f}/{e['p95_mm']:5.2f} ({e['scale']:.3f})"  # noqa: E731
     dash = f"{'-':>18s}"
@@ -263,7 +262,7 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
               f"{r['rotation_deg']['median']:5.2f}/{r['rotation_deg']['p90']:5.2f} "
               + (f"{eos[2]['median']:5.2f}/{eos[2]['p90']:5.2f}" if eos[2] else f"{'-':>11s}")
               + "".join(f" {r[k]['median']:5.2f}/{r[k]['p90']:5.2f}"
-                        for k in ("rotation_deg_given_truth", "rotation_deg_two_sided"))
+                        for k in ("rotation_deg_given_truth", "rotation_deg_one_sided"))
               + f" {100 * r['focal_error']:+6.1f}% {r['plausibility']['norm']:5.1f}")
     ours = np.mean([r["ours"]["mean_mm"] for r in rows])
     mean = np.mean([r["mean_face"]["mean_mm"] for r in rows])
@@ -279,11 +278,11 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
           f"'true u, f' fits the same tracked landmarks frame by frame with the true identity and focal: it meets "
           f"both on {sum(meets(r['rotation_deg_given_truth']) for r in rows)}, so a perfect identity would not meet "
           f"them; the rest of the error is in the landmarks")
-    both = np.array([[r["rotation_deg_two_sided"][k] for k in ("median", "p90")] for r in rows])
-    print(f"'2 passes' (fit --two-sided): mean {both[:, 0].mean():.2f} / {both[:, 1].mean():.2f} deg against "
-          f"{np.mean([r['rotation_deg']['median'] for r in rows]):.2f} / "
+    one = np.array([[r["rotation_deg_one_sided"][k] for k in ("median", "p90")] for r in rows])
+    print(f"'1 pass' (fit --one-sided, as a stream fits): mean {one[:, 0].mean():.2f} / {one[:, 1].mean():.2f} deg "
+          f"against two passes' {np.mean([r['rotation_deg']['median'] for r in rows]):.2f} / "
           f"{np.mean([r['rotation_deg']['p90'] for r in rows]):.2f}; both targets met on "
-          f"{sum(meets(r['rotation_deg_two_sided']) for r in rows)}")
+          f"{sum(meets(r['rotation_deg_one_sided']) for r in rows)}")
     ratio = [max(r["rotation_deg"][k] / r["rotation_deg_given_truth"][k] for k in ("median", "p90")) for r in rows]
     print("ours over 'true u, f' (the larger of median and p90): " + " ".join(f"{x:.2f}" for x in ratio)
           + f" (proposed target: within {ROTATION_GIVEN_TRUTH:.2f}x on every render, "
@@ -337,7 +336,8 @@ def speed(model: FaceModel, peer=None, *, heights=(360, 480, 720, 1080), n_frame
         frames = list(_frames_at(h, n_frames))
         w = frames[0][1].shape[1]
         track = track_frames(iter(frames), len(frames), detector, model)
-        res = fit_landmarks(model, basis, track.landmarks, track.valid, (w, h))
+        # One pass, as a stream fits each frame once (the paper's per-frame figure); two passes cost twice.
+        res = fit_landmarks(model, basis, track.landmarks, track.valid, (w, h), options=FitOptions(two_sided=False))
         row = {"height": h, "width": w, "tracking_ms": 1000 * track.seconds / len(frames),
                "fit_ms": res.timings["per_frame_ms"], "identity_s": res.timings["identity"],
                "paper_ms": PAPER_FIT_MS[h]}

@@ -210,7 +210,8 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         (:func:`identity_error`); ``rotation_deg`` (median, p90) for ours and eos;
         ``rotation_deg_given_truth``: the same tracked landmarks fitted frame by frame with the *true*
         identity and focal length (what the landmarks allow a perfect identity fit);
-        ``rotation_deg_two_sided``: ours with step 4 run forwards and backwards (``FitOptions.two_sided``);
+        ``rotation_deg_one_sided``: ours with step 4 run forwards only, as a stream fits
+        (``FitOptions.two_sided`` False);
         ``focal_error`` (relative); ``nme`` (inner, jaw) of ours against the tracked landmarks;
         ``valid`` frames.
     """
@@ -234,15 +235,15 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
     # Steps 1-3 replaced by the truth: the rotation error left is the tracked landmarks' own.
     given = fit_frames(model, basis, replace(ident, identity=np.asarray(syn.identity, np.float64),
                                              focal=float(syn.focal)), track.landmarks, valid, options=options)
-    both = frames if options.two_sided else fit_frames(model, basis, ident, track.landmarks, valid,
-                                                       options=replace(options, two_sided=True))
+    forwards = fit_frames(model, basis, ident, track.landmarks, valid,
+                          options=replace(options, two_sided=False)) if options.two_sided else frames
     out = {
         "seed": seed, "texture": Path(texture).name, "yaw": yaw, "valid": int(v.sum()), "frames": n_frames,
         "ours": identity_error(perf.identity_vertices, truth),
         "mean_face": identity_error(model.mean, truth),
         "rotation_deg": rotation_error(perf.rotation),
         "rotation_deg_given_truth": rotation_error(given["rotation"]),
-        "rotation_deg_two_sided": rotation_error(both["rotation"]),
+        "rotation_deg_one_sided": rotation_error(forwards["rotation"]),
         "focal_error": float(perf.focal / syn.focal - 1.0),
         "nme": {"inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
                                                            model.inner_landmarks))),

@@ -71,7 +71,7 @@ def mean_texture(perf, video: str | os.PathLike, texcoords: np.ndarray, *, force
     src = open_frames(video)
     check_match(src, perf, force=force)
     settings = RenderSettings()
-    iso = mean_isomap(src, perf.smoothed(settings.stabilise_sigma), texcoords, settings.size_for(src.height))[0]
+    iso = mean_isomap(src, perf.smoothed(settings.sigma_for(perf)), texcoords, settings.size_for(src.height))[0]
     return np.clip(np.round(iso), 0, 255).astype(np.uint8)
 
 

@@ -53,8 +53,9 @@ class FitOptions:
         Step 4 runs over the track forwards and then backwards, and each frame's pose and
         expression are the mean of the two passes' (:func:`fit_frames`): a causal pass lags a
         moving head by its temporal prior, and the two lags are opposite. The head's rotation is
-        closer to the truth and smoother, but the renders' content distance moved both ways, so the
-        default is forwards only, as a stream fits (docs/fitting.md, "Two passes").
+        closer to the truth and smoother (docs/fitting.md, "Two passes"). A finished video is fitted
+        so by default; False fits forwards only, as a stream must. The renderer smooths a one-sided
+        fit's poses itself (:meth:`workbench.render.compose.RenderSettings.sigma_for`).
     """
 
     weights: FitWeights = field(default_factory=FitWeights)
@@ -63,15 +64,16 @@ class FitOptions:
     frame_iterations: int = 6
     identity_iterations: int = 12
     landmark_offsets: np.ndarray | str | None = FROM_DETECTOR
-    two_sided: bool = False
+    two_sided: bool = True
 
 
 #: Options for landmarks that are exact projections of the SFM landmark vertices plus independent noise
 #: (synthetic ground truth, or a detector calibrated onto the vertices): no offsets, and the priors count
 #: once, since independent errors do average out over the keyframes. The defaults instead assume a real
-#: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D").
+#: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D"). Step 4 runs
+#: forwards only, as before issue 15, so that the renders' textures (fitted with these) stay as they were.
 EXACT_LANDMARKS = FitOptions(weights=FitWeights(identity=1.0, focal=20.0, per_frame_priors=False),
-                             landmark_offsets=None)
+                             landmark_offsets=None, two_sided=False)
 
 
 def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
@@ -462,8 +464,8 @@ def fit_frames(model: FaceModel, basis: ExpressionBasis, ident: IdentityFit, lan
     turning head by its temporal prior, and the backward pass lags the other way (docs/fitting.md,
     "Two passes").
 
-    A chunk of a video can be fitted on its own (:mod:`workbench.batch`): started a few frames early,
-    the temporal prior has settled by the chunk's first frame (forwards only).
+    A chunk of a video can be fitted on its own (:mod:`workbench.batch`): started a few frames early
+    and ended a few frames late, each pass's temporal prior has settled by the chunk's ends.
 
     Parameters
     ----------

@@ -163,7 +163,7 @@ class FrameComposer:
         self.cache = FrameCache(session.source)
         self.settings = RenderSettings(mode=session.params.mode)
         # the on-the-fly edit uses the same smoothed poses as the rendered video
-        self.stable = session.perf.smoothed(self.settings.stabilise_sigma)
+        self.stable = session.perf.smoothed(self.settings.sigma_for(session.perf))
         self._renderer: FaceRenderer | None = None
         self._renderer_key = None
         self._scaled: dict = {}

@@ -43,6 +43,11 @@ from workbench.render.raster import rasterize
 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-raster")
 
 
+#: The renderer's smoothing of a one-sided fit (frames): the best content distance of forward fits on
+#: d13 and d18 (docs/fitting.md, "Two passes").
+ONE_SIDED_SIGMA = 1.5
+
+
 @dataclass(frozen=True)
 class RenderSettings:
     """Settings of the re-rendering.
@@ -60,9 +65,10 @@ class RenderSettings:
         Gaussian sigma (texels) of the blend across hole borders in the refined isomap.
     depth_tolerance : float
         Relative slack of the visibility test in direct mode.
-    stabilise_sigma : float
-        Frames of zero-lag Gaussian smoothing of pose and expression before rendering (0: off);
-        see :meth:`workbench.fitting.performance.Performance.smoothed`.
+    stabilise_sigma : float or None
+        Frames of zero-lag Gaussian smoothing of pose and expression before rendering (0: off; see
+        :meth:`workbench.fitting.performance.Performance.smoothed`). None (default): as the fit needs it,
+        :meth:`sigma_for`.
     """
 
     mode: str = "direct"
@@ -71,10 +77,21 @@ class RenderSettings:
     median_ksize: int = 5
     hole_sigma: float = 3.0
     depth_tolerance: float = 0.01
-    stabilise_sigma: float = 1.5
+    stabilise_sigma: float | None = None
 
     def size_for(self, height: int) -> int:
         return self.isomap_size or (512 if height >= 720 else 256)
+
+    def sigma_for(self, perf) -> float:
+        """The smoothing (frames) that ``perf`` (a Performance or PerformanceFile) is rendered with.
+
+        A fit run forwards and backwards (``meta["two_sided"]``) is already zero-lag and smooth, and
+        smoothing it again blurs real motion: 0. A one-sided fit (``workbench fit --one-sided``, or a
+        file that does not say) lags and jitters: :data:`ONE_SIDED_SIGMA` (docs/fitting.md, "Two passes").
+        """
+        if self.stabilise_sigma is not None:
+            return float(self.stabilise_sigma)
+        return 0.0 if perf.meta.get("two_sided") else ONE_SIDED_SIGMA
 
 
 class MeanIsomap:

@@ -179,7 +179,7 @@ def render_video(src: FrameSource, perf: Performance, output, *, texcoords: np.n
     if not src.is_image:  # before any work (even the footage check's seeks), not when the disk fills
         check_room(output, (src.width, src.height), stop - start, lossless=lossless)
     first = perf.first_frame if footage_checked else check_match(src, perf, force=force)
-    perf = perf.smoothed(settings.stabilise_sigma)
+    perf = perf.smoothed(settings.sigma_for(perf))
     summary = RenderSummary()
     f, c = perf.focal, perf.principal_point
     size = settings.size_for(src.height)
