@@ -39,7 +39,7 @@ def cmd_fit(args) -> int:
     options = FitOptions(focal=args.focal or None, two_sided=not args.one_sided)
     result, track = fit_file(args.input, basis=args.basis, options=options, frames=args.frames,
                              detector=args.detector, face=args.face, on_frame=bar.update, on_fit=on_fit,
-                             landmarks=args.landmarks)
+                             landmarks=args.landmarks, exif=not args.no_exif)
     (fit_bar or bar).close()
     perf = result.performance
     perf.save(args.output)
@@ -61,7 +61,7 @@ def cmd_fit(args) -> int:
         print(f"  frame {k}: {why}")
     print(f"mean reprojection error (inner landmarks): {s['reprojection_px']:.2f} px = "
           f"{s['reprojection_nme']:.4f} of the outer-eye-corner distance")
-    print(f"focal length: {s['focal_px']:.1f} px   identity fit: {s['identity_s']:.2f} s")
+    print(f"focal length: {s['focal_px']:.1f} px ({_focal_source(perf.meta)})   identity fit: {s['identity_s']:.2f} s")
     far = s["identity_norm"] > s["identity_bound"] or s["identity_max_sigma"] > 3.0
     print(f"identity: |u| {s['identity_norm']:.1f} standard deviations (typical {s['identity_bound'] / 1.5:.1f}, "
           f"bound {s['identity_bound']:.1f}); largest vertex deviation {s['identity_max_sigma']:.1f} sd"
@@ -74,6 +74,16 @@ def cmd_fit(args) -> int:
     print(confidence_report(perf, track))
     print(f"time per frame: tracking {s['tracking_ms_per_frame']:.2f} ms + fitting {s['fit_ms_per_frame']:.2f} ms")
     return 0
+
+
+def _focal_source(meta: dict) -> str:
+    """Where ``workbench fit``'s focal length came from, in words."""
+    said = meta.get("exif_focal")
+    how = {"given": "given by --focal", "exif": f"from the photo's EXIF: {said['note'] if said else ''}",
+           "fitted": "fitted"}.get(meta.get("focal_from"), "fitted")
+    if meta.get("focal_from") == "fitted" and said:
+        how += f"; the EXIF's focal length is not used: {said['note']}"
+    return how
 
 
 def confidence_report(perf, track) -> str:
@@ -164,7 +174,10 @@ def add_commands(sub) -> None:
     f.add_argument("input", help="video or image file")
     f.add_argument("-o", "--output", required=True, help="Performance file to write (.npz)")
     f.add_argument("--basis", default="extended", choices=("extended", "sfm"), help="expression basis")
-    f.add_argument("--focal", type=float, help="known focal length in pixels (default: estimated)")
+    f.add_argument("--focal", type=float, help="known focal length in pixels (default: a photo's EXIF where it "
+                                              "can be trusted, else estimated)")
+    f.add_argument("--no-exif", action="store_true", help="estimate the focal length even where a photo's EXIF "
+                                                          "gives it")
     f.add_argument("--one-sided", action="store_true",
                    help="fit the frames forwards only, as a live stream does (default: forwards and then backwards, "
                         "the mean of the two: a head pose closer to the truth and smoother; docs/fitting.md, "

@@ -333,6 +333,7 @@ def make_synthetic(
     still_frames: int = 0,
     noise_px: float = 0.0,
     pose_limits=POSE_LIMITS,
+    focal_factor: float = 1.2,
 ) -> Synthetic:
     """Generate a synthetic performance with known ground truth.
 
@@ -359,6 +360,9 @@ def make_synthetic(
         Standard deviation (pixels) of the noise of ``noisy_landmarks``.
     pose_limits : (3,) float
         Largest absolute yaw, pitch and roll in degrees (default :data:`POSE_LIMITS`).
+    focal_factor : float
+        The camera's focal length in units of the image's longer side (1.2: a 45 degree field of view);
+        the face is moved away with it, so that it fills the same share of the frame.
 
     Returns
     -------
@@ -369,7 +373,7 @@ def make_synthetic(
     w, h = int(size[0]), int(size[1])
     rng = np.random.default_rng(seed)
     T = int(n_frames)
-    focal = 1.2 * max(w, h)
+    focal = focal_factor * max(w, h)
     c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
 
     u = rng.normal(0.0, IDENTITY_SIGMA, size=model.n_identity)

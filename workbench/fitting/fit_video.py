@@ -15,6 +15,7 @@ from workbench.fitting.tracking import (LandmarkDetector, LandmarkTrack, Landmar
 from workbench.model.expressions import expression_basis
 from workbench.model.sfm import FaceModel, load_model
 from workbench.core.io import check_frame_range
+from workbench.video.exif import exif_focal
 from workbench.video.io import open_frames
 
 
@@ -58,6 +59,7 @@ def fit_file(
     on_frame=None,
     on_fit=None,
     landmarks: str | os.PathLike | None = None,
+    exif: bool = True,
 ) -> tuple[FitResult, LandmarkTrack]:
     """Fit the model to every frame of a video or image file.
 
@@ -83,6 +85,11 @@ def fit_file(
         Fit another tracker's 68-point track instead of tracking (an OpenFace CSV, a ``.npy`` or a folder
         of ``.pts``: :mod:`workbench.fitting.landmark_files`). Its landmarks take the correspondences of
         ``detector`` (default dlib's, whose 68 points follow the same iBUG scheme).
+    exif : bool
+        A photo's focal length is taken from its EXIF where that can be trusted
+        (:func:`workbench.video.exif.exif_focal`), unless ``options.focal`` gives one. ``meta["focal_from"]``
+        says where the focal length came from ("given", "exif" or "fitted"), and ``meta["exif_focal"]`` what
+        the EXIF said.
 
     Raises
     ------
@@ -122,11 +129,27 @@ def fit_file(
                 cut_short=cut_short)
     if landmarks is not None:
         meta.update(landmarks_file=str(Path(landmarks).resolve()), correspondences_of=offsets_of)
+    options, meta["focal_from"], meta["exif_focal"] = _focal_source(path, src, options, exif)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
                            (src.width, src.height), options=options, meta=meta, progress=on_fit,
                            confidence=track.confidence, detector=offsets_of)
     result.timings["tracking"] = track.seconds
     return result, track
+
+
+def _focal_source(path: Path, src, options: FitOptions, exif: bool) -> tuple:
+    """``(options, focal_from, exif_focal)``: the options with the focal length of a photo's EXIF where it
+    is trusted and none was given, where the focal length comes from, and what the EXIF said (a dict or
+    None)."""
+    from dataclasses import replace
+
+    if options.focal:
+        return options, "given", None
+    found = exif_focal(path, (src.width, src.height)) if exif and src.is_image else None
+    said = None if found is None else {"pixels": found.pixels, "note": found.note}
+    if found is None or found.pixels is None:
+        return options, "fitted", said
+    return replace(options, focal=float(found.pixels)), "exif", said
 
 
 def find_faces(path: str | os.PathLike, *, detector=None, frames: tuple | None = None, model=None

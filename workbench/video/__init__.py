@@ -4,9 +4,11 @@
 (:class:`FrameSource`); :class:`VideoEncoder` writes H.264 through ffmpeg (or a
 PNG sequence) atomically, with the input's audio carried over;
 :func:`footage_fingerprint` and :func:`footage_mismatch` tell whether a video
-is the footage a Performance was fitted on.
+is the footage a Performance was fitted on; :func:`exif_focal` reads a photo's
+focal length from its EXIF where it can be trusted.
 """
 
+from workbench.video.exif import ExifFocal, exif_focal
 from workbench.video.encode import PRESETS, VideoEncoder, check_room, ffmpeg_exe, fps_fraction, has_audio
 from workbench.video.io import (
     IMAGE_SUFFIXES,
@@ -18,6 +20,6 @@ from workbench.video.io import (
 )
 
 __all__ = [
-    "FrameSource", "IMAGE_SUFFIXES", "PRESETS", "VideoEncoder", "VideoWriter", "check_room", "ffmpeg_exe",
+    "ExifFocal", "FrameSource", "IMAGE_SUFFIXES", "PRESETS", "VideoEncoder", "VideoWriter", "check_room", "exif_focal", "ffmpeg_exe",
     "footage_fingerprint", "footage_mismatch", "fps_fraction", "has_audio", "open_frames",
 ]
