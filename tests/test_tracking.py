@@ -303,3 +303,27 @@ def test_rows_of_a_performance_are_its_frames_and_match_the_footage_and_the_smoo
     whole, chunk = perf.smoothed(1.5), rows.smoothed(1.5)
     np.testing.assert_allclose(chunk.rotation[a - 10:b], whole.rotation[90:150], atol=1e-12)
     np.testing.assert_allclose(chunk.translation[a - 10:b], whole.translation[90:150], atol=1e-12)
+
+
+def test_a_photo_s_small_faces_are_found_as_dlib_s_own_example_finds_them(model):
+    """dlib_examples/2008_004176.jpg (480x438) has 7 faces of 20-30 px between the eyes, too small for
+    the HOG detector at the photo's size (it finds none). A single image is looked at again at twice its
+    size: all 7 are found, as dlib's example found them at upsample 1 (``testing_with_face_landmarks.xml``),
+    and the largest face's 68 points are within 0.5 px of the points that example wrote (measured 0.16 px;
+    on 2008_002470 0.22 px, 2008_007676 0.40 px, and 1.68 px on 2007_007763, whose eyes are 17 px apart)."""
+    import xml.etree.ElementTree as ET
+
+    from workbench.fitting.fit_video import default_detector
+
+    folder = DATA / "faces" / "dlib_examples"
+    image = cv2.imread(str(folder / "2008_004176.jpg"))
+    track = track_frames(iter([(0, image)]), 1, default_detector(), model)
+    assert track.valid[0] and track.faces_found == 7
+    root = ET.parse(folder / "testing_with_face_landmarks.xml").getroot()
+    faces = [np.array([[float(p.get("x")), float(p.get("y"))] for p in sorted(b.iter("part"), key=lambda p: p.get("name"))])
+             for im in root.iter("image") if im.get("file") == "2008_004176.jpg" for b in im.iter("box")]
+    assert len(faces) == 7
+    assert min(np.linalg.norm(track.landmarks[0] - f, axis=1).mean() for f in faces) < 0.5
+    # A video's frames are not enlarged: a frame without a face costs one detection.
+    video = track_frames(iter([(0, image), (1, image)]), 2, default_detector(), model)
+    assert not video.valid.any()

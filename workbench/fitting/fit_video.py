@@ -183,7 +183,7 @@ def find_faces(path: str | os.PathLike, *, detector=None, frames: tuple | None =
     src = open_frames(path)
     start, stop = check_frame_range(path, frames, src.frame_count)
     detector = as_detector(detector)
-    tracker = LandmarkTracker(detector, reference_shape(model))
+    tracker = LandmarkTracker(detector, reference_shape(model), enlarge_small=src.is_image)
     for i, frame in src.frames_tolerant(start, stop):
         if frame is not None:
             boxes = tracker.faces(frame)

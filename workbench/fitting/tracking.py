@@ -115,13 +115,18 @@ class LandmarkTracker:
         detection (a covered lens, a blank or faded frame).
     face : {"largest", "center"} or int
         Which face to follow when a frame has several (:meth:`_choose`).
+    enlarge_small : bool
+        Where a frame no larger than ``detect_size`` shows no face, look again at twice its size: a
+        photo's small faces (dlib's HOG detector finds faces from about 80 px). For a single image; a
+        video's frames without a face would each pay four times the detection.
     """
 
     def __init__(self, detector: LandmarkDetector, reference: np.ndarray, *, detect_size: int = 640,
                  max_residual: float = 0.25, verify_every: int = 6, reanchor_nme: float = 0.03,
                  jump_nme: float = 0.05, same_box: float = 0.08, crop_size: int = 140,
-                 min_contrast: float = 0.4, face="largest"):
+                 min_contrast: float = 0.4, face="largest", enlarge_small: bool = False):
         self.detector = detector
+        self.enlarge_small = enlarge_small
         self.reference = np.asarray(reference, dtype=np.float64)
         self.detect_size = detect_size
         self.max_residual = max_residual
@@ -177,7 +182,8 @@ class LandmarkTracker:
         frame pixels, left to right (so ``face=k`` follows ``boxes[k - 1]``); ``(0, 4)`` for none.
 
         The frame is downscaled to ``detect_size`` first; only when that finds nothing is the
-        full-size frame tried (a small face in a large frame).
+        full-size frame tried (a small face in a large frame), and with ``enlarge_small`` a small frame
+        at twice its size.
         """
         import cv2
 
@@ -190,6 +196,9 @@ class LandmarkTracker:
         if len(boxes) == 0 and scale < 1.0:
             boxes = self.detector.detect(image)
             scale = 1.0
+        elif len(boxes) == 0 and self.enlarge_small:
+            scale = 2.0
+            boxes = self.detector.detect(cv2.resize(image, (2 * w, 2 * h), interpolation=cv2.INTER_LINEAR))
         boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4) / scale
         return boxes[np.argsort((boxes[:, 0] + boxes[:, 2]) / 2, kind="stable")]
 
@@ -479,7 +488,7 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
     """
     import time
 
-    tracker = tracker or LandmarkTracker(detector, reference_shape(model), face=face)
+    tracker = tracker or LandmarkTracker(detector, reference_shape(model), face=face, enlarge_small=n_frames == 1)
     L = np.full((n_frames, 68, 2), np.nan)
     valid = np.zeros(n_frames, bool)
     agreement = np.full(n_frames, np.nan)
