@@ -159,3 +159,27 @@ def test_d18_two_halves_give_one_face(model, d18_fit):
     h = halves_agreement(model, expression_basis(model, "extended"), track, result.performance.image_size)
     print(f"d18 halves: {h['mean_mm']:.2f} mm (p95 {h['p95_mm']:.2f} mm)")
     assert h["mean_mm"] < 1.0
+
+
+def test_a_face_bent_outside_the_model_is_pulled_back_and_says_so(tmp_path, model, d18_fit, capsys):
+    """d18's track stretched 1.6x across (as an anamorphic video shown unstretched would be) bends the
+    face outside the model at the shipped prior (measured on 60 frames: a vertex at 4.75 sd, two beyond
+    3 sd). The identity fit raises its prior until the face lies within the model again (x8: 2.81 sd,
+    |u| 3.3), records it, and ``workbench fit`` says so. d18 as it is needs no raise."""
+    from conftest import D18
+    from workbench.cli import main
+    from workbench.fitting.fit import is_plausible
+
+    perf, track = d18_fit[0].performance, d18_fit[1]
+    assert perf.meta["identity_prior_factor"] == 1.0
+    L = track.landmarks.copy()  # the whole video's track; the fit takes its first 60 frames
+    centre = np.nanmean(L, axis=1, keepdims=True)
+    L = centre + (L - centre) * np.array([1.6, 1.0])
+    np.save(tmp_path / "stretched.npy", L)
+    assert main(["fit", str(D18), "--frames", "0:60", "--landmarks", str(tmp_path / "stretched.npy"),
+                 "-o", str(tmp_path / "s.npz")]) == 0
+    assert "fitted again with the prior x8" in capsys.readouterr().out
+    from workbench.fitting.performance import load_performance
+
+    stretched = load_performance(tmp_path / "s.npz")
+    assert stretched.meta["identity_prior_factor"] == 8.0 and is_plausible(model, stretched.identity)

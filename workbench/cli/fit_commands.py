@@ -67,6 +67,10 @@ def cmd_fit(args) -> int:
           f"bound {s['identity_bound']:.1f}); largest vertex deviation {s['identity_max_sigma']:.1f} sd"
           + ("  -- outside the model's plausible range: the 3D face is not to be trusted (docs/fitting.md)"
              if far else ""))
+    factor = perf.meta.get("identity_prior_factor", 1.0)
+    if factor > 1.0:
+        print(f"  the landmarks bent the face outside the model at the shipped identity prior, so it was fitted "
+              f"again with the prior x{factor:g} (docs/fitting.md, 'Plausible on any clip')")
     if s["reprojection_nme"] > PULLED_BACK_NME:
         print(f"  the prior held the face back: the fitted landmarks stay {s['reprojection_nme']:.3f} of the eye "
               f"distance from the detected ones (0.013-0.018 on the shared clips); the detector's points may "

@@ -21,6 +21,7 @@ from workbench.fitting.fit import (
     FrameFitter,
     fit_landmarks,
     identity_plausibility,
+    is_plausible,
 )
 from workbench.fitting.confidence import landmark_confidence
 from workbench.fitting.fit_video import as_detector, default_detector, find_faces, fit_file, summary
@@ -33,6 +34,6 @@ __all__ = [
     "EXACT_LANDMARKS", "FitOptions", "FitResult", "FitWeights", "FrameFit", "FrameFitter", "FrameState",
     "LOW_CONFIDENCE", "LandmarkDetector", "LandmarkModel", "LandmarkTrack", "LandmarkTracker", "Performance",
     "TrackResult", "as_detector", "check_match", "default_detector", "find_faces", "fit_file", "fit_landmarks",
-    "identity_plausibility", "landmark_confidence", "levenberg_marquardt", "load_landmark_offsets",
+    "identity_plausibility", "is_plausible", "landmark_confidence", "levenberg_marquardt", "load_landmark_offsets",
     "load_performance", "offsets_file", "reference_shape", "save_landmark_offsets", "summary", "track_frames",
 ]

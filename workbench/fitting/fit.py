@@ -15,7 +15,7 @@ Steps (docs/fitting.md):
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -321,6 +321,9 @@ class IdentityFit:
         Landmark confidence per frame (0 where invalid).
     timings : dict
         Seconds of the initial poses (``init``) and the identity fit (``identity``).
+    prior_factor : float
+        How many times the identity prior had to be raised for the face to lie within the model
+        (:func:`fit_keyframes`); 1 where the shipped prior sufficed.
     """
 
     identity: np.ndarray
@@ -332,6 +335,20 @@ class IdentityFit:
     offsets: np.ndarray | None
     confidence: np.ndarray
     timings: dict = field(default_factory=dict)
+    prior_factor: float = 1.0
+
+
+#: The identity prior is raised by this factor at a time, at most :data:`MAX_PRIOR_STEPS` times, until the
+#: fitted face lies within the model (:func:`is_plausible`).
+PRIOR_STEP = 2.0
+MAX_PRIOR_STEPS = 8
+
+
+def is_plausible(model: FaceModel, u: np.ndarray) -> bool:
+    """Whether an identity lies within the model: |u| within 1.5 sqrt(K), and every vertex within the
+    model's 3-sigma envelope (:func:`identity_plausibility`)."""
+    p = identity_plausibility(model, u)
+    return p["norm"] <= p["bound"] and p["max_vertex_sigma"] <= 3.0
 
 
 def _camera_start(image_size: tuple, options: FitOptions) -> tuple:
@@ -412,19 +429,29 @@ def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.nd
     t1 = time.perf_counter()
     key_lms = list(key_landmarks)
     states = [_pnp_state(model, lm, f_init, c, basis.size) for lm in key_lms]
-    if options.focal is None:
-        # Identity and log focal length jointly, with a weak prior towards a typical field of view.
-        _, u, cost, focal = levenberg_marquardt(
-            lmodel, key_lms, states, np.zeros(W.n_identity), f_init, c, W, fit_identity=True, fit_focal=True,
-            focal_prior=W.focal_prior_factor * max(int(image_size[0]), int(image_size[1])),
-            iterations=options.identity_iterations)
-    else:
-        _, u, cost, focal = levenberg_marquardt(
-            lmodel, key_lms, states, np.zeros(W.n_identity), float(options.focal), c, W, fit_identity=True,
-            iterations=options.identity_iterations)
+
+    def solve(weights):
+        if options.focal is None:
+            # Identity and log focal length jointly, with a weak prior towards a typical field of view.
+            return levenberg_marquardt(
+                lmodel, key_lms, [s.copy() for s in states], np.zeros(W.n_identity), f_init, c, weights,
+                fit_identity=True, fit_focal=True,
+                focal_prior=W.focal_prior_factor * max(int(image_size[0]), int(image_size[1])),
+                iterations=options.identity_iterations)[1:]
+        return levenberg_marquardt(
+            lmodel, key_lms, [s.copy() for s in states], np.zeros(W.n_identity), float(options.focal), c, weights,
+            fit_identity=True, iterations=options.identity_iterations)[1:]
+
+    u, cost, focal = solve(W)
+    factor = 1.0
+    # A face that the landmarks bend outside the model (a detector far off, a stretched video) is no face:
+    # the prior is raised until the face is one again (docs/fitting.md, "Plausible on any clip").
+    while factor < PRIOR_STEP ** MAX_PRIOR_STEPS and not is_plausible(model, u):
+        factor *= PRIOR_STEP
+        u, cost, focal = solve(replace(W, identity=W.identity * factor))
     return IdentityFit(u, float(focal), c, np.array([int(image_size[0]), int(image_size[1])]),
                        np.asarray(keyframes), float(cost), offsets, np.asarray(confidence, np.float64),
-                       {"identity": time.perf_counter() - t1})
+                       {"identity": time.perf_counter() - t1}, prior_factor=factor)
 
 
 def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray, valid: np.ndarray,
@@ -521,6 +548,7 @@ def assemble_performance(model: FaceModel, basis: ExpressionBasis, ident: Identi
         model=model.name, model_checksum=model.checksum, expression_basis=basis.name,
         expression_names=list(basis.names), keyframes=[int(k) for k in ident.keyframes],
         weights=options.weights.__dict__, two_sided=bool(options.two_sided), identity_cost=ident.cost,
+        identity_prior_factor=float(ident.prior_factor),
         identity_max_sigma=identity_plausibility(model, ident.identity)["max_vertex_sigma"],
     )
     info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}"
