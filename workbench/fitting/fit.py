@@ -345,8 +345,8 @@ MAX_PRIOR_STEPS = 8
 
 
 def is_plausible(model: FaceModel, u: np.ndarray) -> bool:
-    """Whether an identity lies within the model: |u| within 1.5 sqrt(K), and every vertex within the
-    model's 3-sigma envelope (:func:`identity_plausibility`)."""
+    """Whether an identity lies within the model: the length of u within 1.5 sqrt(K), and every vertex
+    within the model's 3-sigma envelope (:func:`identity_plausibility`)."""
     p = identity_plausibility(model, u)
     return p["norm"] <= p["bound"] and p["max_vertex_sigma"] <= 3.0
 
