@@ -182,7 +182,13 @@ def test_a_chunked_fit_agrees_with_the_single_process_fit(client, tmp_path):
     # The keyframes are chosen over the whole video, as one process chooses them.
     assert len(chunked.meta["keyframes"]) == len(whole.meta["keyframes"])
     assert chunked.meta["detections"] >= whole.meta["detections"]  # each chunk starts with a detection
-    assert chunked.valid.all() and np.abs(chunked.identity - whole.identity).max() < 0.1  # standard deviations
+    # Both detectors' trackers start afresh in each chunk, so the identity moves a little (measured: 0.11
+    # standard deviations at most, 0.06 with dlib alone; 0.14 mm per vertex after alignment).
+    from workbench.evaluate.fit3d import identity_error
+
+    moved = identity_error(chunked.identity_vertices, whole.identity_vertices)["mean_mm"]
+    print(f"chunked against whole identity: {np.abs(chunked.identity - whole.identity).max():.3f} sd, {moved:.3f} mm")
+    assert chunked.valid.all() and np.abs(chunked.identity - whole.identity).max() < 0.2 and moved < 0.2
     # The fit of a chunk, started 10 frames early and ended 10 frames late (for the backward pass), is the
     # fit of the whole video with the same identity and landmarks (measured: 5e-6 px mean, 0.0006 px max;
     # without the 10 frames after, 0.004 px mean and 1.03 px max at a chunk's last frame).

@@ -91,7 +91,8 @@ def test_two_passes_give_d18_a_smoother_head_with_the_same_2d_fit(model, d18_fit
 
     two, track = d18_fit[0].performance, d18_fit[1]
     one = fit_landmarks(model, expression_basis(model, "extended"), track.landmarks, track.valid, two.image_size,
-                        options=FitOptions(two_sided=False), confidence=track.confidence).performance
+                        options=FitOptions(two_sided=False), confidence=track.confidence,
+                        companion=track.companion).performance
     assert two.meta["two_sided"] and not one.meta["two_sided"]
     assert np.allclose(two.identity, one.identity)  # the identity fit has no temporal terms
     nme = [float(np.nanmean(normalised_error(p.fitted_landmarks, p.landmarks, model.inner_landmarks))) for p in (one, two)]

@@ -31,9 +31,13 @@ def write_openface_csv(path, landmarks, confidence, success, *, faces=1, points=
 
 
 def test_an_openface_csv_of_dlibs_landmarks_fits_exactly_as_the_dlib_fit(d18_fit, model, tmp_path):
+    """Another tracker's track is fitted with its points alone, so it is compared with dlib's fit with no
+    second detector for the identity (FitOptions.identity_companion None)."""
+    from workbench.fitting.fit import FitOptions
     from workbench.fitting.fit_video import fit_file
 
-    result, track = d18_fit
+    track = d18_fit[1]
+    result = fit_file(D18, model=model, options=FitOptions(identity_companion=None))[0]
     csv_path = tmp_path / "d18_openface.csv"
     write_openface_csv(csv_path, track.landmarks, track.confidence, track.valid, faces=2)
     imported, itrack = fit_file(D18, model=model, landmarks=csv_path)

@@ -60,14 +60,16 @@ def test_redrawn_contour_follows_the_stroke(setup):
 
 
 def test_sketch_constraints_still_hold_and_undo(setup):
-    perf, sk, edit, cam, lines, sil, _, stroke, _, refined, erase = setup
+    perf, sk, edit, cam, lines, sil, (a, b), stroke, _, refined, erase = setup
     res, ids = reprojection_residual(perf, refined, 40)
     edited = sk.edited[ids]
     print(f"t0 residual of the sketch's landmarks after refining: {res[edited].mean():.3f} px")
     assert res[edited].mean() < 1.0
     assert refined.meta["refinements"][0]["constraints"] > 10
+    # A second refinement of the same line, now where the first put it (at the stroke): 1.5 mm further out.
+    further = stroke + 0.5 * (stroke - sil.points2d[a:b])
     twice = refine(refined, cam, extract_contours(refined.edited_identity_vertices, refined.triangles, cam),
-                   erase, stroke)
+                   {"stroke": stroke.tolist(), "width": 12}, further)
     assert len(twice.meta["refinements"]) == 2 and len(twice.targets) > len(refined.targets)
     back = undo_refinement(undo_refinement(twice))
     np.testing.assert_allclose(back.edited_identity_vertices, edit.edited_identity_vertices, atol=1e-8)

@@ -50,25 +50,30 @@ def chunk_ranges(start: int, stop: int, chunk_frames: int = CHUNK_FRAMES) -> lis
 
 
 def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAMES, detector: str | None = None,
-                face="largest"):
+                face="largest", companion: str | None = None):
     """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames
-    ``max(0, a - warm) <= t < min(b + warm, stop)``: its warm-up rows, the chunk's, its lead-out rows.
+    ``max(0, a - warm) <= t < min(b + warm, stop)``: its warm-up rows, the chunk's, its lead-out rows; with
+    the second detector's track of them (``track.companion``) where ``companion`` names one
+    (:func:`workbench.fitting.fit_video.track_companion`).
 
     It is tracked one frame further (within the video), since the confidence of a frame looks at its
     successor: the confidence of every frame of the chunk is then the whole video's formula on the chunk's
     own track, and a border between two chunks' tracks is never scored as motion.
     """
     from workbench.batch.tasks import worker_detector
+    from workbench.fitting.fit_video import track_companion
     from workbench.fitting.tracking import track_frames
     from workbench.model.sfm import load_model
     from workbench.video.io import open_frames
 
-    src = open_frames(video)
+    src, model = open_frames(video), load_model()
     a0, b0 = max(0, a - warm), min(b + warm, stop)
     b1 = min(b0 + 1, stop)
     track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
-                         load_model(), face=face)
-    return track.rows(0, b0 - a0)
+                         model, face=face).rows(0, b0 - a0)
+    if companion is not None and companion != track.detector_name:
+        track.companion = track_companion(src, a0, b0, track, companion, model, face)[0]
+    return track
 
 
 def _summary(track, own: tuple, image_size: tuple) -> dict:
@@ -80,24 +85,28 @@ def _summary(track, own: tuple, image_size: tuple) -> dict:
 
     own = track.rows(*own)
     return {"valid": own.valid, "confidence": own.confidence, "stats": own.stats(),
-            "rotations": initial_rotations(load_model(), own.landmarks, own.valid, image_size)}
+            "rotations": initial_rotations(load_model(), own.landmarks, own.valid, image_size),
+            "companion_valid": None if own.companion is None else own.companion.valid}
 
 
-def _landmarks_at(track, rows: np.ndarray) -> np.ndarray:
-    """(On the track's worker) the landmarks of ``rows``, (n, 68, 2)."""
-    return track.landmarks[rows]
+def _landmarks_at(track, rows: np.ndarray) -> tuple:
+    """(On the track's worker) the landmarks of ``rows``, (n, 68, 2), and the companion's (or None)."""
+    return track.landmarks[rows], None if track.companion is None else track.companion.landmarks[rows]
 
 
 def _identity(key_landmarks: list, keys: np.ndarray, image_size: tuple, confidence: np.ndarray, detector_name: str,
-              basis: str):
-    """(On a worker) the identity fit from the keyframes' landmarks."""
+              basis: str, companion: str | None):
+    """(On a worker) the identity fit from the keyframes' landmarks (and the companion's)."""
     from workbench.fitting.fit import fit_keyframes
     from workbench.model.expressions import expression_basis
     from workbench.model.sfm import load_model
 
     model = load_model()
-    return fit_keyframes(model, expression_basis(model, basis), np.concatenate(key_landmarks), keys, image_size,
-                         confidence, detector=detector_name)
+    both = None if companion is None else (np.concatenate([k[1] for k in key_landmarks]), companion)
+    ident = fit_keyframes(model, expression_basis(model, basis), np.concatenate([k[0] for k in key_landmarks]), keys,
+                          image_size, confidence, detector=detector_name, companion=both)
+    ident.companion = companion
+    return ident
 
 
 def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, own: tuple, *, basis: str = "extended") -> dict:
@@ -167,7 +176,7 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     from workbench.batch.engine import prepare
     from workbench.core.errors import InputFileError
     from workbench.core.io import check_frame_range
-    from workbench.fitting.fit import select_keyframes
+    from workbench.fitting.fit import FitOptions, select_keyframes
     from workbench.fitting.fit_video import DEFAULT_DETECTOR, track_meta
     from workbench.fitting.performance import join_performances
     from workbench.fitting.tracking import LandmarkTrack
@@ -180,18 +189,26 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     ranges = chunk_ranges(start, stop, chunk_frames)
     owns = [(a - max(0, a - warm), b - max(0, a - warm)) for a, b in ranges]  # each chunk's rows of its track
     name, size = detector or DEFAULT_DETECTOR, (src.width, src.height)
-    tracks = [client.submit(track_chunk, video, a, b, stop, warm=warm, detector=detector, face=face, pure=False)
-              for a, b in ranges]
+    companion = FitOptions().identity_companion
+    companion = None if companion == name else companion
+    tracks = [client.submit(track_chunk, video, a, b, stop, warm=warm, detector=detector, face=face,
+                            companion=companion, pure=False) for a, b in ranges]
     summaries = client.gather([client.submit(_summary, tr, k, size, pure=False) for tr, k in zip(tracks, owns)])
     valid = np.concatenate([s["valid"] for s in summaries])
     if not valid.any():
         raise InputFileError(video, f"no face found in any of its {stop - start} frames")
     conf = np.concatenate([s["confidence"] for s in summaries])
-    keys = select_keyframes(np.concatenate([s["rotations"] for s in summaries]), valid, conf)
+    # The identity's keyframes among the frames where both detectors found the face, as in one process
+    # (fit_identity); the first detector alone where the companion found none (or is not installed).
+    both = None if any(s["companion_valid"] is None for s in summaries) else \
+        valid & np.concatenate([s["companion_valid"] for s in summaries])
+    if both is None or not both.any():
+        both, companion = valid, None
+    keys = select_keyframes(np.concatenate([s["rotations"] for s in summaries]), both, conf)
     edges = [a - start for a, _ in ranges] + [stop - start]
     at = [client.submit(_landmarks_at, tr, keys[(keys >= lo) & (keys < hi)] - lo + k[0], pure=False)
           for tr, k, lo, hi in zip(tracks, owns, edges[:-1], edges[1:])]
-    ident = client.submit(_identity, at, keys, size, conf, name, basis, pure=False)
+    ident = client.submit(_identity, at, keys, size, conf, name, basis, companion, pure=False)
     paths = [str(output.parent / f".{output.stem}.part{i:04d}.npz") for i in range(len(ranges))]
     try:
         parts = [client.submit(_fit_part, ident, tr, k, p, a, name, basis, pure=False)

@@ -123,20 +123,26 @@ def halves_agreement(model, basis, track, image_size, *, options=None) -> dict:
     for a, b in ((0, T // 2), (T // 2, T)):
         conf = None if track.confidence is None else track.confidence[a:b]
         perf = fit_landmarks(model, basis, track.landmarks[a:b], track.valid[a:b], image_size, options=options,
-                             confidence=conf).performance
+                             confidence=conf, companion=None if track.companion is None else track.companion.rows(a, b)
+                             ).performance
         meshes.append(perf.identity_vertices)
     return identity_error(meshes[0], meshes[1])
 
 
 def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: float = 40.0,
-                     size: tuple = (480, 480), workdir=None, detector=None):
+                     size: tuple = (480, 480), workdir=None, detector=None, companion="default"):
     """(Synthetic, LandmarkTrack): a rendered synthetic video (:func:`make_synthetic`, head turns up to
     ``yaw`` degrees, pitch 10, roll 5) written as H.264 and tracked by ``detector`` (a name or a
-    detector; default the shipped one)."""
+    detector; default the shipped one), and by the ``companion`` detector for the identity
+    (``track.companion``; "default": ``FitOptions().identity_companion``; None: none), as
+    :func:`~workbench.fitting.fit_video.fit_file` tracks a video."""
     from workbench.evaluate.synth import make_synthetic, write_synthetic
+    from workbench.fitting.fit import FitOptions
     from workbench.fitting.tracking import track_frames
-    from workbench.fitting.fit_video import as_detector
+    from workbench.fitting.fit_video import as_detector, track_companion
     from workbench.video.io import open_frames
+
+    companion = FitOptions().identity_companion if companion == "default" else companion
 
     syn = make_synthetic(model, basis, n_frames=n_frames, size=size, seed=seed, texture=str(texture),
                          pose_limits=(yaw, 10.0, 5.0))
@@ -144,6 +150,8 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
         video, _ = write_synthetic(syn, tmp)
         src = open_frames(video)
         track = track_frames(src.frames(0, src.frame_count), src.frame_count, as_detector(detector), model)
+        if companion is not None and companion != track.detector_name:
+            track.companion = track_companion(src, 0, src.frame_count, track, companion, model, "largest")[0]
     return syn, track
 
 
@@ -227,7 +235,8 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
                                    workdir=workdir))
     truth = model.identity_mesh(syn.identity)
     valid = np.asarray(track.valid, bool)
-    ident = fit_identity(model, basis, track.landmarks, valid, size, options=options, confidence=track.confidence)
+    ident = fit_identity(model, basis, track.landmarks, valid, size, options=options, confidence=track.confidence,
+                         companion=track.companion)
     frames = fit_frames(model, basis, ident, track.landmarks, valid, options=options)
     perf = assemble_performance(model, basis, ident, frames, track.landmarks, valid, options=options)
     v = perf.valid
@@ -270,7 +279,7 @@ def learn_detector_offsets(model, basis, cases, detector: str, output) -> np.nda
     from workbench import __version__
     from workbench.fitting.correspondences import save_landmark_offsets
 
-    tracked = [render_and_track(model, basis, seed=sd, texture=tx, detector=detector) for sd, tx in cases]
+    tracked = [render_and_track(model, basis, seed=sd, texture=tx, detector=detector, companion=None) for sd, tx in cases]
     offsets = learn_landmark_offsets(model, tracked)
     save_landmark_offsets(output, offsets, detector, {
         "renders": [{"seed": int(sd), "texture": Path(tx).name} for sd, tx in cases],

@@ -24,6 +24,7 @@ from workbench.core.camera import R_FRONTAL, head_angles, project, rodrigues, ro
 from workbench.fitting.correspondences import DEFAULT_DETECTOR, FROM_DETECTOR, resolve_offsets
 from workbench.fitting.performance import LOW_CONFIDENCE, Performance
 from workbench.fitting.solver import FitWeights, FrameState, LandmarkModel, fit_frame, levenberg_marquardt
+from workbench.fitting.tracking import Companion
 from workbench.model.expressions import ExpressionBasis
 from workbench.model.sfm import FaceModel
 
@@ -49,6 +50,12 @@ class FitOptions:
         "detector" (default): the offsets shipped with the detector that made
         the landmarks (:mod:`workbench.fitting.correspondences`). None: on the
         vertices (docs/fitting.md, "The fit in 3D", measures both).
+    identity_companion : str or None
+        A second landmark detector (a plugin name), independent of the first: steps 1-3 (the identity
+        and focal length) fit the mean of the two detectors' points on each keyframe, with the mean of
+        their offsets; step 4 fits the first detector's alone. Each detector's errors on a face are its
+        own, and dlib's favour a long focal length where MediaPipe's favour a short one
+        (docs/fitting.md, "Two detectors for the identity"). None: the first detector alone.
     two_sided : bool
         Step 4 runs over the track forwards and then backwards, and each frame's pose and
         expression are the mean of the two passes' (:func:`fit_frames`): a causal pass lags a
@@ -64,6 +71,7 @@ class FitOptions:
     frame_iterations: int = 6
     identity_iterations: int = 12
     landmark_offsets: np.ndarray | str | None = FROM_DETECTOR
+    identity_companion: str | None = "mediapipe"
     two_sided: bool = True
 
 
@@ -73,7 +81,28 @@ class FitOptions:
 #: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D"). Step 4 runs
 #: forwards only, as before issue 15, so that the renders' textures (fitted with these) stay as they were.
 EXACT_LANDMARKS = FitOptions(weights=FitWeights(identity=1.0, focal=20.0, per_frame_priors=False),
-                             landmark_offsets=None, two_sided=False)
+                             landmark_offsets=None, identity_companion=None, two_sided=False)
+
+
+def identity_points(key_landmarks: np.ndarray, offsets: np.ndarray | None, companion_landmarks: np.ndarray,
+                    companion_offsets: np.ndarray | None) -> tuple:
+    """``(landmarks, offsets)`` that steps 1-3 fit with a companion detector: the mean of the two
+    detectors' points on each keyframe, and the mean of their offsets (mm, model frame).
+
+    A point of a detector is its vertex plus the detector's offset plus an error. The mean of the two
+    detectors' points is then the vertex plus the mean offset plus the mean of the two errors (to first
+    order in the offsets, which are a few millimetres).
+
+    Parameters
+    ----------
+    key_landmarks, companion_landmarks : (n, 68, 2) float
+        The keyframes' points of each detector (both found the face on every keyframe).
+    offsets, companion_offsets : (68, 3) float or None (on the vertices)
+    """
+    zero = np.zeros((68, 3))
+    a = zero if offsets is None else np.asarray(offsets, np.float64)
+    b = zero if companion_offsets is None else np.asarray(companion_offsets, np.float64)
+    return 0.5 * (np.asarray(key_landmarks) + np.asarray(companion_landmarks)), 0.5 * (a + b)
 
 
 def identity_plausibility(model: FaceModel, u: np.ndarray) -> dict:
@@ -324,6 +353,8 @@ class IdentityFit:
     prior_factor : float
         How many times the identity prior had to be raised for the face to lie within the model
         (:func:`fit_keyframes`); 1 where the shipped prior sufficed.
+    companion : str or None
+        The second detector whose points were averaged in (:attr:`FitOptions.identity_companion`).
     """
 
     identity: np.ndarray
@@ -336,6 +367,7 @@ class IdentityFit:
     confidence: np.ndarray
     timings: dict = field(default_factory=dict)
     prior_factor: float = 1.0
+    companion: str | None = None
 
 
 #: The identity prior is raised by this factor at a time, at most :data:`MAX_PRIOR_STEPS` times, until the
@@ -410,7 +442,7 @@ def select_keyframes(rotations: np.ndarray, valid: np.ndarray, confidence: np.nd
 
 def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.ndarray, keyframes: np.ndarray,
                   image_size: tuple, confidence: np.ndarray, *, options: FitOptions = FitOptions(),
-                  detector: str | None = None) -> IdentityFit:
+                  detector: str | None = None, companion: tuple | None = None) -> IdentityFit:
     """Step 3: the identity and focal length from the keyframes' landmarks.
 
     Parameters
@@ -421,13 +453,19 @@ def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.nd
     image_size : (2,) int
     confidence : (T,) float
         Every frame's (0 where invalid): the IdentityFit keeps it.
+    companion : (companion_key_landmarks (n, 68, 2), detector name), optional
+        A second detector's points on the same keyframes: the fit takes the mean of the two
+        (:func:`identity_points`). The IdentityFit's offsets stay the first detector's, for step 4.
     """
     W = options.weights
     f_init, c = _camera_start(image_size, options)
     offsets = resolve_offsets(options.landmark_offsets, detector)
-    lmodel = LandmarkModel(model, basis, offsets)
+    points, fit_offsets = np.asarray(key_landmarks), offsets
+    if companion is not None:
+        points, fit_offsets = identity_points(points, offsets, companion[0], resolve_offsets(FROM_DETECTOR, companion[1]))
+    lmodel = LandmarkModel(model, basis, fit_offsets)
     t1 = time.perf_counter()
-    key_lms = list(key_landmarks)
+    key_lms = list(points)
     states = [_pnp_state(model, lm, f_init, c, basis.size) for lm in key_lms]
 
     def solve(weights):
@@ -456,19 +494,25 @@ def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.nd
 
 def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray, valid: np.ndarray,
                  image_size: tuple, *, options: FitOptions = FitOptions(), confidence: np.ndarray | None = None,
-                 detector: str | None = None) -> IdentityFit:
+                 detector: str | None = None, companion: Companion | None = None) -> IdentityFit:
     """The identity and focal length of a landmark track, from keyframes over all of it (steps 1-3:
     :func:`initial_rotations`, :func:`select_keyframes`, :func:`fit_keyframes`).
 
-    Parameters as :func:`fit_landmarks`.
+    Parameters as :func:`fit_landmarks`. With a ``companion``, the keyframes are chosen among the frames
+    where both detectors found the face (all valid frames where the companion found none).
     """
     valid = np.asarray(valid, bool)
     t0 = time.perf_counter()
     R = initial_rotations(model, landmarks, valid, image_size, options=options)
-    keys = select_keyframes(R, valid, confidence, options=options)
+    both = valid if companion is None else valid & np.asarray(companion.valid, bool)
+    if not both.any():
+        both, companion = valid, None
+    keys = select_keyframes(R, both, confidence, options=options)
     init = time.perf_counter() - t0
     conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
-    ident = fit_keyframes(model, basis, landmarks[keys], keys, image_size, conf, options=options, detector=detector)
+    ident = fit_keyframes(model, basis, landmarks[keys], keys, image_size, conf, options=options, detector=detector,
+                          companion=None if companion is None else (companion.landmarks[keys], companion.detector))
+    ident.companion = None if companion is None else companion.detector
     ident.timings = {"init": init, **ident.timings}
     return ident
 
@@ -549,6 +593,7 @@ def assemble_performance(model: FaceModel, basis: ExpressionBasis, ident: Identi
         expression_names=list(basis.names), keyframes=[int(k) for k in ident.keyframes],
         weights=options.weights.__dict__, two_sided=bool(options.two_sided), identity_cost=ident.cost,
         identity_prior_factor=float(ident.prior_factor),
+        identity_detectors=[detector or DEFAULT_DETECTOR] + ([ident.companion] if ident.companion else []),
         identity_max_sigma=identity_plausibility(model, ident.identity)["max_vertex_sigma"],
     )
     info["landmark_offsets_from"] = (f"detector {detector or DEFAULT_DETECTOR}"
@@ -578,6 +623,7 @@ def fit_landmarks(
     progress=None,
     confidence: np.ndarray | None = None,
     detector: str | None = None,
+    companion: Companion | None = None,
 ) -> FitResult:
     """Fit the model to a landmark track: :func:`fit_identity`, then :func:`fit_frames`.
 
@@ -604,6 +650,9 @@ def fit_landmarks(
         The detector that made the landmarks: its shipped offsets are used when
         ``options.landmark_offsets`` is "detector" (default
         :data:`~workbench.fitting.correspondences.DEFAULT_DETECTOR`).
+    companion : Companion, optional
+        A second detector's track over the same frames, for steps 1-3
+        (:attr:`FitOptions.identity_companion`).
 
     Returns
     -------
@@ -611,7 +660,7 @@ def fit_landmarks(
     """
     valid = np.asarray(valid, bool).copy()
     ident = fit_identity(model, basis, landmarks, valid, image_size, options=options, confidence=confidence,
-                         detector=detector)
+                         detector=detector, companion=companion)
     frames = fit_frames(model, basis, ident, landmarks, valid, options=options, progress=progress)
     timings = dict(ident.timings, frames=frames["seconds"],
                    per_frame_ms=1000 * frames["seconds"] / max(int(valid.sum()), 1))

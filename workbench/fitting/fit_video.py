@@ -130,11 +130,48 @@ def fit_file(
     if landmarks is not None:
         meta.update(landmarks_file=str(Path(landmarks).resolve()), correspondences_of=offsets_of)
     options, meta["focal_from"], meta["exif_focal"] = _focal_source(path, src, options, exif)
+    # A photo is fitted with the first detector alone: on single frames the mean of the two detectors was
+    # worse (docs/fitting.md, "Two detectors for the identity").
+    if options.identity_companion and not src.is_image and landmarks is None \
+            and options.identity_companion != offsets_of:
+        track.companion, meta["identity_companion_missing"] = track_companion(
+            src, start, start + len(track.valid), track, options.identity_companion, model, face)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
                            (src.width, src.height), options=options, meta=meta, progress=on_fit,
-                           confidence=track.confidence, detector=offsets_of)
+                           confidence=track.confidence, detector=offsets_of, companion=track.companion)
     result.timings["tracking"] = track.seconds
     return result, track
+
+
+#: A companion's points further than this from the first detector's (inner NME) are of another face, or
+#: lost: that frame does not join the identity fit. On the renders of docs/fitting.md the two detectors
+#: differ by a median of 0.03 and at most 0.17, at the largest head turns; another face is a whole face away.
+COMPANION_AGREEMENT_NME = 0.25
+
+
+def track_companion(src, start: int, stop: int, track: LandmarkTrack, name: str, model: FaceModel, face) -> tuple:
+    """``(Companion or None, why None)``: the second detector ``name``'s track of frames
+    ``start <= f < stop`` of ``src`` (:attr:`FitOptions.identity_companion`), a second pass over them.
+
+    A frame where the two detectors disagree by more than :data:`COMPANION_AGREEMENT_NME` is left out of
+    the companion (it follows another face there, or lost it). Where the detector is not installed (its
+    weights not fetched) the fit goes on with the first detector alone, and the second value says why.
+    """
+    from workbench.core.errors import WorkbenchError
+    from workbench.fitting.tracking import Companion
+    from workbench.model.landmarks import normalised_error
+
+    try:
+        detector = as_detector(name)
+    except WorkbenchError as exc:
+        return None, str(exc)
+    second = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
+                          model, face=face)
+    both = second.valid & track.valid
+    if both.any():
+        agree = normalised_error(second.landmarks[both], track.landmarks[both], model.inner_landmarks)
+        both[np.flatnonzero(both)[agree > COMPANION_AGREEMENT_NME]] = False
+    return Companion(np.where(both[:, None, None], second.landmarks, np.nan), both, detector.name), None
 
 
 def _focal_source(path: Path, src, options: FitOptions, exif: bool) -> tuple:

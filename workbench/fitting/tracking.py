@@ -393,6 +393,31 @@ def reference_shape(model) -> np.ndarray:
 
 
 @dataclass
+class Companion:
+    """The landmark track of a second detector over the same frames as a :class:`LandmarkTrack`
+    (:attr:`workbench.fitting.fit.FitOptions.identity_companion`).
+
+    Attributes
+    ----------
+    landmarks : (T, 68, 2) float
+        NaN where it is not used.
+    valid : (T,) bool
+        Where it found the face and agrees with the first detector
+        (:func:`workbench.fitting.fit_video.track_companion`).
+    detector : str
+        The plugin's name (its shipped offsets are used).
+    """
+
+    landmarks: np.ndarray
+    valid: np.ndarray
+    detector: str
+
+    def rows(self, a: int, b: int) -> "Companion":
+        """Frames ``a <= t < b``, re-indexed from 0."""
+        return Companion(self.landmarks[a:b], self.valid[a:b], self.detector)
+
+
+@dataclass
 class LandmarkTrack:
     """Landmarks of every frame of a source.
 
@@ -420,6 +445,9 @@ class LandmarkTrack:
         Image support of each frame (:class:`TrackResult`); NaN where invalid.
     faces_found, face_rank : int or None
         Faces in the first frame with one, and the followed face's place from the left (1-based).
+    companion : Companion or None
+        A second detector's track of the same frames, for the identity
+        (:attr:`workbench.fitting.fit.FitOptions.identity_companion`).
     """
 
     landmarks: np.ndarray
@@ -435,6 +463,7 @@ class LandmarkTrack:
     support: np.ndarray | None = None
     faces_found: int | None = None
     face_rank: int | None = None
+    companion: Companion | None = None
 
     @property
     def n_reanchors(self) -> int:
@@ -449,7 +478,8 @@ class LandmarkTrack:
     def rows(self, a: int, b: int) -> "LandmarkTrack":
         """The track of frames ``a <= t < b``, re-indexed from 0 (a chunk less its warm-up frames)."""
         cut = {f: (None if getattr(self, f) is None else getattr(self, f)[a:b]) for f in self._ARRAYS}
-        return dataclasses.replace(self, reasons={k - a: v for k, v in self.reasons.items() if a <= k < b}, **cut)
+        return dataclasses.replace(self, reasons={k - a: v for k, v in self.reasons.items() if a <= k < b},
+                                   companion=None if self.companion is None else self.companion.rows(a, b), **cut)
 
     def stats(self) -> dict:
         """What a Performance's meta records of the track (:func:`~workbench.fitting.fit_video.track_meta`):
