@@ -7,7 +7,7 @@ Each identity (the neutral face the fit finds for a whole video) is drawn shaded
 drawing (``workbench contours``) on it, from the front and from the side (yaw 70). "before" is the fit that takes
 dlib's points to lie on the SFM landmark vertices, with the priors counted once
 (``EXACT_LANDMARKS``, the defaults until issue 15); "after" is the shipped fit (dlib's learnt
-offsets, per-keyframe priors). The synthetic rows are bench renders (90 frames, head turns up to
+offsets, per-keyframe priors, the identity fitted to the mean of dlib's and MediaPipe's points). The synthetic rows are bench renders (90 frames, head turns up to
 40 degrees of yaw, tracked by dlib) with the true neutral face first; each fitted face is aligned
 to the truth (similarity) and its error is written under it.
 
@@ -51,7 +51,8 @@ def drawing(V: np.ndarray, yaw: float, caption: str) -> np.ndarray:
 def identity(track, size, options) -> tuple[np.ndarray, float]:
     """Neutral face (N, 3) fitted to a landmark track, and its |u|."""
     perf = fit_landmarks(model, basis, track.landmarks, track.valid, size, options=options,
-                         confidence=track.confidence).performance
+                         confidence=track.confidence,
+                         companion=track.companion if options.identity_companion else None).performance
     return perf.identity_vertices, float(np.linalg.norm(perf.identity))
 
 
