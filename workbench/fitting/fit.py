@@ -56,6 +56,9 @@ class FitOptions:
         their offsets; step 4 fits the first detector's alone. Each detector's errors on a face are its
         own, and dlib's favour a long focal length where MediaPipe's favour a short one
         (docs/fitting.md, "Two detectors for the identity"). None: the first detector alone.
+    pull_back : bool
+        Fit the identity again with a stronger prior where it lies outside the model
+        (:func:`fit_keyframes`, docs/fitting.md, "Plausible on any clip").
     two_sided : bool
         Step 4 runs over the track forwards and then backwards, and each frame's pose and
         expression are the mean of the two passes' (:func:`fit_frames`): a causal pass lags a
@@ -72,16 +75,18 @@ class FitOptions:
     identity_iterations: int = 12
     landmark_offsets: np.ndarray | str | None = FROM_DETECTOR
     identity_companion: str | None = "mediapipe"
+    pull_back: bool = True
     two_sided: bool = True
 
 
 #: Options for landmarks that are exact projections of the SFM landmark vertices plus independent noise
 #: (synthetic ground truth, or a detector calibrated onto the vertices): no offsets, and the priors count
 #: once, since independent errors do average out over the keyframes. The defaults instead assume a real
-#: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D"). Step 4 runs
-#: forwards only, as before issue 15, so that the renders' textures (fitted with these) stay as they were.
+#: detector, whose bias is shared by every frame (docs/fitting.md, "The fit in 3D"). Everything else is
+#: as before issue 15 too (one detector, no pull-back, step 4 forwards only), so that the renders'
+#: textures, fitted with these, stay as they were.
 EXACT_LANDMARKS = FitOptions(weights=FitWeights(identity=1.0, focal=20.0, per_frame_priors=False),
-                             landmark_offsets=None, identity_companion=None, two_sided=False)
+                             landmark_offsets=None, identity_companion=None, pull_back=False, two_sided=False)
 
 
 def identity_points(key_landmarks: np.ndarray, offsets: np.ndarray | None, companion_landmarks: np.ndarray,
@@ -484,7 +489,7 @@ def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.nd
     factor = 1.0
     # A face that the landmarks bend outside the model (a detector far off, a stretched video) is no face:
     # the prior is raised until the face is one again (docs/fitting.md, "Plausible on any clip").
-    while factor < PRIOR_STEP ** MAX_PRIOR_STEPS and not is_plausible(model, u):
+    while options.pull_back and factor < PRIOR_STEP ** MAX_PRIOR_STEPS and not is_plausible(model, u):
         factor *= PRIOR_STEP
         u, cost, focal = solve(replace(W, identity=W.identity * factor))
     return IdentityFit(u, float(focal), c, np.array([int(image_size[0]), int(image_size[1])]),
