@@ -183,3 +183,21 @@ def test_a_face_bent_outside_the_model_is_pulled_back_and_says_so(tmp_path, mode
 
     stretched = load_performance(tmp_path / "s.npz")
     assert stretched.meta["identity_prior_factor"] == 8.0 and is_plausible(model, stretched.identity)
+
+
+def test_d18_identity_is_fitted_to_both_detectors_and_to_dlib_alone_without_the_second(model, d18_fit):
+    """The identity and focal length come from the mean of dlib's and MediaPipe's points
+    (docs/fitting.md, "Two detectors for the identity"); step 4 and the Performance keep dlib's. Where the
+    second detector cannot be loaded (its weights not fetched: here a name with no plugin), the fit goes
+    on with dlib alone and says why."""
+    from conftest import D18
+    from workbench.fitting.fit import FitOptions
+    from workbench.fitting.fit_video import fit_file
+
+    perf, track = d18_fit[0].performance, d18_fit[1]
+    assert perf.meta["identity_detectors"] == ["dlib", "mediapipe"] and perf.meta["identity_companion_missing"] is None
+    assert track.companion.detector == "mediapipe" and track.companion.valid.sum() >= 200
+    assert np.array_equal(perf.landmarks[perf.valid], track.landmarks[track.valid])  # dlib's points, as tracked
+    alone = fit_file(D18, model=model, frames=(0, 40), options=FitOptions(identity_companion="nosuch"))[0].performance
+    assert alone.meta["identity_detectors"] == ["dlib"]
+    assert "no plugin 'nosuch'" in alone.meta["identity_companion_missing"]

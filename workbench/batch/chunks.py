@@ -103,10 +103,8 @@ def _identity(key_landmarks: list, keys: np.ndarray, image_size: tuple, confiden
 
     model = load_model()
     both = None if companion is None else (np.concatenate([k[1] for k in key_landmarks]), companion)
-    ident = fit_keyframes(model, expression_basis(model, basis), np.concatenate([k[0] for k in key_landmarks]), keys,
-                          image_size, confidence, detector=detector_name, companion=both)
-    ident.companion = companion
-    return ident
+    return fit_keyframes(model, expression_basis(model, basis), np.concatenate([k[0] for k in key_landmarks]), keys,
+                         image_size, confidence, detector=detector_name, companion=both)
 
 
 def fit_chunk(ident, landmarks: np.ndarray, valid: np.ndarray, own: tuple, *, basis: str = "extended") -> dict:

@@ -494,7 +494,8 @@ def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.nd
         u, cost, focal = solve(replace(W, identity=W.identity * factor))
     return IdentityFit(u, float(focal), c, np.array([int(image_size[0]), int(image_size[1])]),
                        np.asarray(keyframes), float(cost), offsets, np.asarray(confidence, np.float64),
-                       {"identity": time.perf_counter() - t1}, prior_factor=factor)
+                       {"identity": time.perf_counter() - t1}, prior_factor=factor,
+                       companion=None if companion is None else companion[1])
 
 
 def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray, valid: np.ndarray,
@@ -517,7 +518,6 @@ def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray
     conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
     ident = fit_keyframes(model, basis, landmarks[keys], keys, image_size, conf, options=options, detector=detector,
                           companion=None if companion is None else (companion.landmarks[keys], companion.detector))
-    ident.companion = None if companion is None else companion.detector
     ident.timings = {"init": init, **ident.timings}
     return ident
 
