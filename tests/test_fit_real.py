@@ -109,3 +109,6 @@ def test_workbench_fit_one_sided_writes_a_one_pass_fit(tmp_path):
     assert main(["fit", str(D18), "--frames", "0:30", "--one-sided", "-o", str(out)]) == 0
     perf = load_performance(out)
     assert not perf.meta["two_sided"] and perf.n_frames == 30 and perf.valid.all()
+    assert perf.meta["identity_detectors"] == ["dlib", "mediapipe"]
+    assert main(["fit", str(D18), "--frames", "0:30", "--one-detector", "-o", str(out)]) == 0
+    assert load_performance(out).meta["identity_detectors"] == ["dlib"]

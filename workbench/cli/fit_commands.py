@@ -36,7 +36,8 @@ def cmd_fit(args) -> int:
         fit_bar.n = k
         fit_bar.refresh() if k == n or k % 10 == 0 else None
 
-    options = FitOptions(focal=args.focal or None, two_sided=not args.one_sided)
+    options = FitOptions(focal=args.focal or None, two_sided=not args.one_sided,
+                         identity_companion=None if args.one_detector else FitOptions().identity_companion)
     result, track = fit_file(args.input, basis=args.basis, options=options, frames=args.frames,
                              detector=args.detector, face=args.face, on_frame=bar.update, on_fit=on_fit,
                              landmarks=args.landmarks, exif=not args.no_exif)
@@ -180,6 +181,10 @@ def add_commands(sub) -> None:
     f.add_argument("--basis", default="extended", choices=("extended", "sfm"), help="expression basis")
     f.add_argument("--focal", type=float, help="known focal length in pixels (default: a photo's EXIF where it "
                                               "can be trusted, else estimated)")
+    f.add_argument("--one-detector", action="store_true",
+                   help="fit the identity to the tracking detector's points alone, not to their mean with "
+                        "MediaPipe's: a closer 2D fit and a steadier outline when streaming with the edit, a less "
+                        "accurate 3D face and focal length (docs/fitting.md, 'Two detectors for the identity')")
     f.add_argument("--no-exif", action="store_true", help="estimate the focal length even where a photo's EXIF "
                                                           "gives it")
     f.add_argument("--one-sided", action="store_true",
