@@ -100,7 +100,7 @@ def test_two_passes_give_d18_a_smoother_head_with_the_same_2d_fit(model, d18_fit
     assert _roughness(two.rotation) < 0.95 * _roughness(one.rotation)
 
 
-def test_workbench_fit_one_sided_writes_a_one_pass_fit(tmp_path):
+def test_workbench_fit_one_sided_writes_a_one_pass_fit(tmp_path, capsys):
     from conftest import D18
     from workbench.cli import main
     from workbench.fitting.performance import load_performance
@@ -110,5 +110,7 @@ def test_workbench_fit_one_sided_writes_a_one_pass_fit(tmp_path):
     perf = load_performance(out)
     assert not perf.meta["two_sided"] and perf.n_frames == 30 and perf.valid.all()
     assert perf.meta["identity_detectors"] == ["dlib", "mediapipe"]
+    assert "fitted to the points of dlib and mediapipe" in capsys.readouterr().out
     assert main(["fit", str(D18), "--frames", "0:30", "--one-detector", "-o", str(out)]) == 0
     assert load_performance(out).meta["identity_detectors"] == ["dlib"]
+    assert "fitted to the points of dlib\n" in capsys.readouterr().out

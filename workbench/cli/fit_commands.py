@@ -68,6 +68,9 @@ def cmd_fit(args) -> int:
           f"bound {s['identity_bound']:.1f}); largest vertex deviation {s['identity_max_sigma']:.1f} sd"
           + ("  -- outside the model's plausible range: the 3D face is not to be trusted (docs/fitting.md)"
              if far else ""))
+    used, missing = perf.meta.get("identity_detectors") or [], perf.meta.get("identity_companion_missing")
+    print(f"  fitted to the points of {' and '.join(used) or 'one detector'}"
+          + (f" (the second detector is not used: {missing})" if missing else ""))
     factor = perf.meta.get("identity_prior_factor", 1.0)
     if factor > 1.0:
         print(f"  the landmarks bent the face outside the model at the shipped identity prior, so it was fitted "
