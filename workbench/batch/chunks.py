@@ -71,8 +71,7 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
     b1 = min(b0 + 1, stop)
     track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
                          model, face=face).rows(0, b0 - a0)
-    if companion is not None and companion != track.detector_name:
-        track.companion = track_companion(src, a0, b0, track, companion, model, face)[0]
+    track.companion = track_companion(src, a0, b0, track, companion, model, face)[0]
     return track
 
 
@@ -188,7 +187,6 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     owns = [(a - max(0, a - warm), b - max(0, a - warm)) for a, b in ranges]  # each chunk's rows of its track
     name, size = detector or DEFAULT_DETECTOR, (src.width, src.height)
     companion = FitOptions().identity_companion
-    companion = None if companion == name else companion
     tracks = [client.submit(track_chunk, video, a, b, stop, warm=warm, detector=detector, face=face,
                             companion=companion, pure=False) for a, b in ranges]
     summaries = client.gather([client.submit(_summary, tr, k, size, pure=False) for tr, k in zip(tracks, owns)])

@@ -62,7 +62,7 @@ def cmd_fit(args) -> int:
         print(f"  frame {k}: {why}")
     print(f"mean reprojection error (inner landmarks): {s['reprojection_px']:.2f} px = "
           f"{s['reprojection_nme']:.4f} of the outer-eye-corner distance")
-    print(f"focal length: {s['focal_px']:.1f} px ({_focal_source(perf.meta)})   identity fit: {s['identity_s']:.2f} s")
+    print(f"focal length: {s['focal_px']:.1f} px ({_focal_words(perf.meta)})   identity fit: {s['identity_s']:.2f} s")
     far = s["identity_norm"] > s["identity_bound"] or s["identity_max_sigma"] > 3.0
     print(f"identity: |u| {s['identity_norm']:.1f} standard deviations (typical {s['identity_bound'] / 1.5:.1f}, "
           f"bound {s['identity_bound']:.1f}); largest vertex deviation {s['identity_max_sigma']:.1f} sd"
@@ -84,7 +84,7 @@ def cmd_fit(args) -> int:
     return 0
 
 
-def _focal_source(meta: dict) -> str:
+def _focal_words(meta: dict) -> str:
     """Where ``workbench fit``'s focal length came from, in words."""
     said = meta.get("exif_focal")
     how = {"given": "given by --focal", "exif": f"from the photo's EXIF: {said['note'] if said else ''}",

@@ -150,8 +150,7 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
         video, _ = write_synthetic(syn, tmp)
         src = open_frames(video)
         track = track_frames(src.frames(0, src.frame_count), src.frame_count, as_detector(detector), model)
-        if companion is not None and companion != track.detector_name:
-            track.companion = track_companion(src, 0, src.frame_count, track, companion, model, "largest")[0]
+        track.companion = track_companion(src, 0, src.frame_count, track, companion, model, "largest")[0]
     return syn, track
 
 
@@ -279,7 +278,8 @@ def learn_detector_offsets(model, basis, cases, detector: str, output) -> np.nda
     from workbench import __version__
     from workbench.fitting.correspondences import save_landmark_offsets
 
-    tracked = [render_and_track(model, basis, seed=sd, texture=tx, detector=detector, companion=None) for sd, tx in cases]
+    tracked = [render_and_track(model, basis, seed=sd, texture=tx, detector=detector, companion=None)
+               for sd, tx in cases]
     offsets = learn_landmark_offsets(model, tracked)
     save_landmark_offsets(output, offsets, detector, {
         "renders": [{"seed": int(sd), "texture": Path(tx).name} for sd, tx in cases],

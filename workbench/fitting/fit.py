@@ -467,23 +467,23 @@ def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.nd
     offsets = resolve_offsets(options.landmark_offsets, detector)
     points, fit_offsets = np.asarray(key_landmarks), offsets
     if companion is not None:
-        points, fit_offsets = identity_points(points, offsets, companion[0], resolve_offsets(FROM_DETECTOR, companion[1]))
+        points, fit_offsets = identity_points(points, offsets, companion[0],
+                                              resolve_offsets(FROM_DETECTOR, companion[1]))
     lmodel = LandmarkModel(model, basis, fit_offsets)
     t1 = time.perf_counter()
     key_lms = list(points)
     states = [_pnp_state(model, lm, f_init, c, basis.size) for lm in key_lms]
 
+    # Without a known focal length, identity and log focal length jointly, with a weak prior towards a
+    # typical field of view.
+    focal_terms = {"fit_focal": True,
+                   "focal_prior": W.focal_prior_factor * max(int(image_size[0]), int(image_size[1]))} \
+        if options.focal is None else {}
+
     def solve(weights):
-        if options.focal is None:
-            # Identity and log focal length jointly, with a weak prior towards a typical field of view.
-            return levenberg_marquardt(
-                lmodel, key_lms, [s.copy() for s in states], np.zeros(W.n_identity), f_init, c, weights,
-                fit_identity=True, fit_focal=True,
-                focal_prior=W.focal_prior_factor * max(int(image_size[0]), int(image_size[1])),
-                iterations=options.identity_iterations)[1:]
-        return levenberg_marquardt(
-            lmodel, key_lms, [s.copy() for s in states], np.zeros(W.n_identity), float(options.focal), c, weights,
-            fit_identity=True, iterations=options.identity_iterations)[1:]
+        return levenberg_marquardt(lmodel, key_lms, [s.copy() for s in states], np.zeros(W.n_identity),
+                                   float(f_init), c, weights, fit_identity=True,
+                                   iterations=options.identity_iterations, **focal_terms)[1:]
 
     u, cost, focal = solve(W)
     factor = 1.0

@@ -7,12 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.errors import InputFileError
+from workbench.core.errors import InputFileError, WorkbenchError
 from workbench.fitting.correspondences import DEFAULT_DETECTOR
 from workbench.fitting.fit import FitOptions, FitResult, fit_landmarks
-from workbench.fitting.tracking import (LandmarkDetector, LandmarkTrack, LandmarkTracker, reference_shape,
-                                         track_frames)
+from workbench.fitting.tracking import (Companion, LandmarkDetector, LandmarkTrack, LandmarkTracker,
+                                         reference_shape, track_frames)
 from workbench.model.expressions import expression_basis
+from workbench.model.landmarks import normalised_error
 from workbench.model.sfm import FaceModel, load_model
 from workbench.core.io import check_frame_range
 from workbench.video.exif import exif_focal
@@ -131,9 +132,8 @@ def fit_file(
         meta.update(landmarks_file=str(Path(landmarks).resolve()), correspondences_of=offsets_of)
     options, meta["focal_from"], meta["exif_focal"] = _focal_source(path, src, options, exif)
     # A photo is fitted with the first detector alone: on single frames the mean of the two detectors was
-    # worse (docs/fitting.md, "Two detectors for the identity").
-    if options.identity_companion and not src.is_image and landmarks is None \
-            and options.identity_companion != offsets_of:
+    # worse (docs/fitting.md, "Two detectors for the identity"); another tracker's track has its points only.
+    if not src.is_image and landmarks is None:
         track.companion, meta["identity_companion_missing"] = track_companion(
             src, start, start + len(track.valid), track, options.identity_companion, model, face)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
@@ -149,18 +149,18 @@ def fit_file(
 COMPANION_AGREEMENT_NME = 0.25
 
 
-def track_companion(src, start: int, stop: int, track: LandmarkTrack, name: str, model: FaceModel, face) -> tuple:
+def track_companion(src, start: int, stop: int, track: LandmarkTrack, name: str | None, model: FaceModel,
+                    face) -> tuple:
     """``(Companion or None, why None)``: the second detector ``name``'s track of frames
     ``start <= f < stop`` of ``src`` (:attr:`FitOptions.identity_companion`), a second pass over them.
 
-    A frame where the two detectors disagree by more than :data:`COMPANION_AGREEMENT_NME` is left out of
-    the companion (it follows another face there, or lost it). Where the detector is not installed (its
-    weights not fetched) the fit goes on with the first detector alone, and the second value says why.
+    None where ``name`` is None or the detector that made ``track``. A frame where the two detectors
+    disagree by more than :data:`COMPANION_AGREEMENT_NME` is left out of the companion (it follows
+    another face there, or lost it). Where the detector is not installed (its weights not fetched) the
+    fit goes on with the first detector alone, and the second value says why.
     """
-    from workbench.core.errors import WorkbenchError
-    from workbench.fitting.tracking import Companion
-    from workbench.model.landmarks import normalised_error
-
+    if name is None or name == track.detector_name:
+        return None, None
     try:
         detector = as_detector(name)
     except WorkbenchError as exc:
@@ -231,7 +231,6 @@ def find_faces(path: str | os.PathLike, *, detector=None, frames: tuple | None =
 
 def summary(perf, timings: dict) -> dict:
     """Numbers ``workbench fit`` prints: frames, invalid frames, reprojection error, times."""
-    from workbench.model.landmarks import normalised_error
 
     inner = np.arange(17, 68)
     inner = inner[np.all(np.isfinite(perf.fitted_landmarks[perf.valid][:, inner, 0]), axis=0)] \
