@@ -327,3 +327,35 @@ def test_a_photo_s_small_faces_are_found_as_dlib_s_own_example_finds_them(model)
     # A video's frames are not enlarged: a frame without a face costs one detection.
     video = track_frames(iter([(0, image), (1, image)]), 2, default_detector(), model)
     assert not video.valid.any()
+
+
+def test_a_second_detector_is_tracked_on_the_same_decoded_frames(model, mediapipe):
+    """The identity's companion (FitOptions.identity_companion) rides on the first detector's decode: each
+    frame is decoded once, and the companion's points are those of its own pass, where both agree."""
+    from workbench.fitting.fit_video import default_detector
+    from workbench.fitting.tracking import COMPANION_AGREEMENT_NME
+
+    frames = [f for _, f in open_frames(D18).frames(0, 60)]
+    given = []
+
+    def decoded():
+        for i, f in enumerate(frames):
+            given.append(i)
+            yield i, f
+
+    ticks = []
+    both = track_frames(decoded(), len(frames), default_detector(), model, companion=mediapipe,
+                        progress=lambda: ticks.append(1))
+    alone = track_frames(enumerate(frames), len(frames), default_detector(), model)
+    own = track_frames(enumerate(frames), len(frames), mediapipe, model)
+    c = both.companion
+    assert given == list(range(60)) and len(ticks) == 60
+    np.testing.assert_array_equal(both.landmarks, alone.landmarks)  # the first tracker is untouched
+    assert c.detector == "mediapipe" and c.valid.sum() >= 55 and c.seconds > 0
+    np.testing.assert_array_equal(c.landmarks[c.valid], own.landmarks[c.valid])
+    assert np.isnan(c.landmarks[~c.valid]).all()
+    agree = normalised_error(c.landmarks[c.valid], both.landmarks[c.valid], model.inner_landmarks)
+    assert agree.max() <= COMPANION_AGREEMENT_NME
+    assert (c.valid == (own.valid & both.valid)).all()  # on d18 the two never disagree by that much
+    half = both.rows(10, 40)
+    assert half.companion.landmarks.shape == (30, 68, 2) and half.companion.seconds == c.seconds

@@ -54,14 +54,14 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
     """(On a worker) the :class:`~workbench.fitting.tracking.LandmarkTrack` of video frames
     ``max(0, a - warm) <= t < min(b + warm, stop)``: its warm-up rows, the chunk's, its lead-out rows; with
     the second detector's track of them (``track.companion``) where ``companion`` names one
-    (:func:`workbench.fitting.fit_video.track_companion`).
+    (:func:`workbench.fitting.fit_video.companion_detector`).
 
     It is tracked one frame further (within the video), since the confidence of a frame looks at its
     successor: the confidence of every frame of the chunk is then the whole video's formula on the chunk's
     own track, and a border between two chunks' tracks is never scored as motion.
     """
     from workbench.batch.tasks import worker_detector
-    from workbench.fitting.fit_video import track_companion
+    from workbench.fitting.fit_video import companion_detector
     from workbench.fitting.tracking import track_frames
     from workbench.model.sfm import load_model
     from workbench.video.io import open_frames
@@ -69,10 +69,9 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
     src, model = open_frames(video), load_model()
     a0, b0 = max(0, a - warm), min(b + warm, stop)
     b1 = min(b0 + 1, stop)
-    track = track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, worker_detector(detector),
-                         model, face=face).rows(0, b0 - a0)
-    track.companion = track_companion(src, a0, b0, track, companion, model, face)[0]
-    return track
+    first = worker_detector(detector)
+    return track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, first, model, face=face,
+                        companion=companion_detector(companion, first)[0]).rows(0, b0 - a0)
 
 
 def _summary(track, own: tuple, image_size: tuple) -> dict:

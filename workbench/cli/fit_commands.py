@@ -80,7 +80,9 @@ def cmd_fit(args) -> int:
               f"distance from the detected ones (0.013-0.018 on the shared clips); the detector's points may "
               f"be off, or the face is unlike the model's (docs/fitting.md)")
     print(confidence_report(perf, track))
-    print(f"time per frame: tracking {s['tracking_ms_per_frame']:.2f} ms + fitting {s['fit_ms_per_frame']:.2f} ms")
+    second = f" (+ {s['companion_ms_per_frame']:.2f} ms the second detector)" if s["companion_ms_per_frame"] else ""
+    print(f"time per frame: tracking {s['tracking_ms_per_frame']:.2f} ms{second} + fitting "
+          f"{s['fit_ms_per_frame']:.2f} ms")
     return 0
 
 

@@ -139,7 +139,7 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
     from workbench.evaluate.synth import make_synthetic, write_synthetic
     from workbench.fitting.fit import FitOptions
     from workbench.fitting.tracking import track_frames
-    from workbench.fitting.fit_video import as_detector, track_companion
+    from workbench.fitting.fit_video import as_detector, companion_detector
     from workbench.video.io import open_frames
 
     companion = FitOptions().identity_companion if companion == "default" else companion
@@ -149,8 +149,9 @@ def render_and_track(model, basis, *, seed: int, texture, n_frames: int = 90, ya
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
         video, _ = write_synthetic(syn, tmp)
         src = open_frames(video)
-        track = track_frames(src.frames(0, src.frame_count), src.frame_count, as_detector(detector), model)
-        track.companion = track_companion(src, 0, src.frame_count, track, companion, model, "largest")[0]
+        first = as_detector(detector)
+        track = track_frames(src.frames(0, src.frame_count), src.frame_count, first, model,
+                             companion=companion_detector(companion, first)[0])
     return syn, track
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from workbench.core.errors import InputFileError, WorkbenchError
 from workbench.fitting.correspondences import DEFAULT_DETECTOR
 from workbench.fitting.fit import FitOptions, FitResult, fit_landmarks
-from workbench.fitting.tracking import (Companion, LandmarkDetector, LandmarkTrack, LandmarkTracker,
+from workbench.fitting.tracking import (LandmarkDetector, LandmarkTrack, LandmarkTracker,
                                          reference_shape, track_frames)
 from workbench.model.expressions import expression_basis
 from workbench.model.landmarks import normalised_error
@@ -110,8 +110,11 @@ def fit_file(
         offsets_of = detector if isinstance(detector, str) else getattr(detector, "name", None) or DEFAULT_DETECTOR
     else:
         detector = as_detector(detector)
+        # A photo is fitted with the first detector alone: on single frames the mean of the two detectors
+        # was worse (docs/fitting.md, "Two detectors for the identity").
+        second, missing = (None, None) if src.is_image else companion_detector(options.identity_companion, detector)
         track = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start,
-                             detector, model, progress=on_frame, face=face)
+                             detector, model, progress=on_frame, face=face, companion=second)
         offsets_of = detector.name
     bad = sorted(k for k, why in track.reasons.items() if why == "frame could not be decoded")
     cut_short = None
@@ -128,50 +131,34 @@ def fit_file(
         raise InputFileError(path, f"no face found in any of its {stop - start} frames")
     meta = dict(track_meta(src, start, stop, track.stats(), detector=track.detector_name or offsets_of, face=face),
                 cut_short=cut_short)
-    if landmarks is not None:
+    if landmarks is not None:  # another tracker's track: its points alone
         meta.update(landmarks_file=str(Path(landmarks).resolve()), correspondences_of=offsets_of)
+    else:
+        meta["identity_companion_missing"] = missing
     options, meta["focal_from"], meta["exif_focal"] = _focal_source(path, src, options, exif)
-    # A photo is fitted with the first detector alone: on single frames the mean of the two detectors was
-    # worse (docs/fitting.md, "Two detectors for the identity"); another tracker's track has its points only.
-    if not src.is_image and landmarks is None:
-        track.companion, meta["identity_companion_missing"] = track_companion(
-            src, start, start + len(track.valid), track, options.identity_companion, model, face)
     result = fit_landmarks(model, expression_basis(model, basis), track.landmarks, track.valid,
                            (src.width, src.height), options=options, meta=meta, progress=on_fit,
                            confidence=track.confidence, detector=offsets_of, companion=track.companion)
     result.timings["tracking"] = track.seconds
+    result.timings["tracking_companion"] = 0.0 if track.companion is None else track.companion.seconds
     return result, track
 
 
-#: A companion's points further than this from the first detector's (inner NME) are of another face, or
-#: lost: that frame does not join the identity fit. On the renders of docs/fitting.md the two detectors
-#: differ by a median of 0.03 and at most 0.17, at the largest head turns; another face is a whole face away.
-COMPANION_AGREEMENT_NME = 0.25
+def companion_detector(name: str | None, detector) -> tuple:
+    """``(LandmarkDetector or None, why None)``: the second detector ``name`` for the identity
+    (:attr:`FitOptions.identity_companion`), to be tracked beside ``detector`` (a detector or its name) on
+    the same frames (:func:`~workbench.fitting.tracking.track_frames`).
 
-
-def track_companion(src, start: int, stop: int, track: LandmarkTrack, name: str | None, model: FaceModel,
-                    face) -> tuple:
-    """``(Companion or None, why None)``: the second detector ``name``'s track of frames
-    ``start <= f < stop`` of ``src`` (:attr:`FitOptions.identity_companion`), a second pass over them.
-
-    None where ``name`` is None or the detector that made ``track``. A frame where the two detectors
-    disagree by more than :data:`COMPANION_AGREEMENT_NME` is left out of the companion (it follows
-    another face there, or lost it). Where the detector is not installed (its weights not fetched) the
-    fit goes on with the first detector alone, and the second value says why.
+    None where ``name`` is None or ``detector``'s own. Where it is not installed (its weights not fetched)
+    the fit goes on with the first detector alone, and the second value says why.
     """
-    if name is None or name == track.detector_name:
+    own = detector if isinstance(detector, str) or detector is None else getattr(detector, "name", None)
+    if name is None or name == (own or DEFAULT_DETECTOR):
         return None, None
     try:
-        detector = as_detector(name)
+        return as_detector(name), None
     except WorkbenchError as exc:
         return None, str(exc)
-    second = track_frames(((i - start, f) for i, f in src.frames_tolerant(start, stop)), stop - start, detector,
-                          model, face=face)
-    both = second.valid & track.valid
-    if both.any():
-        agree = normalised_error(second.landmarks[both], track.landmarks[both], model.inner_landmarks)
-        both[np.flatnonzero(both)[agree > COMPANION_AGREEMENT_NME]] = False
-    return Companion(np.where(both[:, None, None], second.landmarks, np.nan), both, detector.name), None
 
 
 def _focal_source(path: Path, src, options: FitOptions, exif: bool) -> tuple:
@@ -254,6 +241,7 @@ def summary(perf, timings: dict) -> dict:
         "identity_bound": 1.5 * float(np.sqrt(len(perf.identity))),
         "identity_max_sigma": float(perf.meta.get("identity_max_sigma", float("nan"))),
         "tracking_ms_per_frame": 1000 * timings.get("tracking", 0.0) / max(perf.n_frames, 1),
+        "companion_ms_per_frame": 1000 * timings.get("tracking_companion", 0.0) / max(perf.n_frames, 1),
         "fit_ms_per_frame": timings.get("per_frame_ms", float("nan")),
         "identity_s": timings.get("identity", float("nan")),
     }

@@ -402,19 +402,21 @@ class Companion:
     landmarks : (T, 68, 2) float
         NaN where it is not used.
     valid : (T,) bool
-        Where it found the face and agrees with the first detector
-        (:func:`workbench.fitting.fit_video.track_companion`).
+        Where it found the face and agrees with the first detector (:data:`COMPANION_AGREEMENT_NME`).
     detector : str
         The plugin's name (its shipped offsets are used).
+    seconds : float
+        Wall time of its tracking (decoding excluded: it shares the first detector's frames).
     """
 
     landmarks: np.ndarray
     valid: np.ndarray
     detector: str
+    seconds: float = 0.0
 
     def rows(self, a: int, b: int) -> "Companion":
         """Frames ``a <= t < b``, re-indexed from 0."""
-        return Companion(self.landmarks[a:b], self.valid[a:b], self.detector)
+        return dataclasses.replace(self, landmarks=self.landmarks[a:b], valid=self.valid[a:b])
 
 
 @dataclass
@@ -497,8 +499,50 @@ class LandmarkTrack:
                     detections=sum(st["detections"] for st in stats), reanchors=sum(st["reanchors"] for st in stats))
 
 
+#: A companion's points further than this from the first detector's (inner NME) are of another face, or
+#: lost: that frame does not join the identity fit. On the renders of docs/fitting.md the two detectors
+#: differ by a median of 0.03 and at most 0.17, at the largest head turns; another face is a whole face away.
+COMPANION_AGREEMENT_NME = 0.25
+
+
+class _Recorder:
+    """One tracker's results over the frames of :func:`track_frames`, frame by frame."""
+
+    def __init__(self, tracker: LandmarkTracker, n_frames: int):
+        self.tracker, self.spent, self.reasons = tracker, 0.0, {}
+        self.L = np.full((n_frames, 68, 2), np.nan)
+        self.valid, self.checked, self.reanchored = (np.zeros(n_frames, bool) for _ in range(3))
+        self.agreement, self.support = np.full(n_frames, np.nan), np.full(n_frames, np.nan)
+
+    def add(self, i: int, frame) -> None:
+        import time
+
+        if frame is None:  # an undecodable frame (see FrameSource.frames_tolerant)
+            self.reasons[int(i)] = "frame could not be decoded"
+            self.tracker.reset()
+            return
+        t0 = time.perf_counter()
+        res = self.tracker.update(frame)
+        self.spent += time.perf_counter() - t0
+        if res.points is None:
+            self.reasons[int(i)] = res.reason
+        else:
+            self.L[i], self.valid[i] = res.points, True
+            self.agreement[i], self.checked[i], self.reanchored[i] = res.agreement, res.checked, res.reanchored
+            self.support[i] = res.support
+
+    def track(self) -> LandmarkTrack:
+        t = self.tracker
+        conf = landmark_confidence(self.L, self.valid, t.reference, self.support)
+        return LandmarkTrack(self.L, self.valid, self.reasons, t.n_detections, self.spent, self.checked,
+                             self.agreement, self.reanchored, conf,
+                             getattr(t.detector, "name", type(t.detector).__name__), self.support, t.faces_found,
+                             t.face_rank)
+
+
 def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, progress=None,
-                 tracker: LandmarkTracker | None = None, face="largest") -> LandmarkTrack:
+                 tracker: LandmarkTracker | None = None, face="largest",
+                 companion: LandmarkDetector | None = None) -> LandmarkTrack:
     """Track landmarks through an iterable of ``(index, BGR frame)``.
 
     Parameters
@@ -515,37 +559,31 @@ def track_frames(frames, n_frames: int, detector: LandmarkDetector, model, *, pr
         A configured tracker (default: :class:`LandmarkTracker` with its defaults and ``face``).
     face : {"largest", "center"} or int
         Which face to follow where there are several (:class:`LandmarkTracker`).
+    companion : LandmarkDetector, optional
+        A second detector, tracked on the same decoded frames by a tracker of its own (with the defaults
+        and ``face``): the track's :attr:`~LandmarkTrack.companion`, for the identity
+        (:attr:`workbench.fitting.fit.FitOptions.identity_companion`). A frame where the two detectors
+        disagree by more than :data:`COMPANION_AGREEMENT_NME` is left out of it: the second follows
+        another face there, or lost it.
     """
-    import time
+    def tracker_of(d):
+        return LandmarkTracker(d, reference_shape(model), face=face, enlarge_small=n_frames == 1)
 
-    tracker = tracker or LandmarkTracker(detector, reference_shape(model), face=face, enlarge_small=n_frames == 1)
-    L = np.full((n_frames, 68, 2), np.nan)
-    valid = np.zeros(n_frames, bool)
-    agreement = np.full(n_frames, np.nan)
-    checked = np.zeros(n_frames, bool)
-    reanchored = np.zeros(n_frames, bool)
-    support = np.full(n_frames, np.nan)
-    reasons = {}
-    spent = 0.0
+    recorders = [_Recorder(tracker or tracker_of(detector), n_frames)]
+    if companion is not None:
+        recorders.append(_Recorder(tracker_of(companion), n_frames))
     for i, frame in frames:
-        if frame is None:  # an undecodable frame (see FrameSource.frames_tolerant)
-            reasons[int(i)] = "frame could not be decoded"
-            tracker.reset()
-            if progress is not None:
-                progress()
-            continue
-        t0 = time.perf_counter()
-        res = tracker.update(frame)
-        spent += time.perf_counter() - t0
-        if res.points is None:
-            reasons[int(i)] = res.reason
-        else:
-            L[i], valid[i] = res.points, True
-            agreement[i], checked[i], reanchored[i] = res.agreement, res.checked, res.reanchored
-            support[i] = res.support
+        for r in recorders:
+            r.add(i, frame)
         if progress is not None:
             progress()
-    conf = landmark_confidence(L, valid, tracker.reference, support)
-    return LandmarkTrack(L, valid, reasons, tracker.n_detections, spent, checked, agreement, reanchored, conf,
-                         getattr(detector, "name", type(detector).__name__), support, tracker.faces_found,
-                         tracker.face_rank)
+    track = recorders[0].track()
+    if companion is not None:
+        second = recorders[1].track()
+        both = second.valid & track.valid
+        if both.any():
+            agree = normalised_error(second.landmarks[both], track.landmarks[both], model.inner_landmarks)
+            both[np.flatnonzero(both)[agree > COMPANION_AGREEMENT_NME]] = False
+        track.companion = Companion(np.where(both[:, None, None], second.landmarks, np.nan), both,
+                                    second.detector_name, second.seconds)
+    return track
