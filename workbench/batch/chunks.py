@@ -71,7 +71,7 @@ def track_chunk(video: str, a: int, b: int, stop: int, *, warm: int = WARM_FRAME
     b1 = min(b0 + 1, stop)
     first = worker_detector(detector)
     return track_frames(((i - a0, f) for i, f in src.frames_tolerant(a0, b1)), b1 - a0, first, model, face=face,
-                        companion=companion_detector(companion, first)[0]).rows(0, b0 - a0)
+                        companion=companion_detector(companion, first, worker_detector)[0]).rows(0, b0 - a0)
 
 
 def _summary(track, own: tuple, image_size: tuple) -> dict:

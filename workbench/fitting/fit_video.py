@@ -144,19 +144,20 @@ def fit_file(
     return result, track
 
 
-def companion_detector(name: str | None, detector) -> tuple:
+def companion_detector(name: str | None, detector, load=None) -> tuple:
     """``(LandmarkDetector or None, why None)``: the second detector ``name`` for the identity
     (:attr:`FitOptions.identity_companion`), to be tracked beside ``detector`` (a detector or its name) on
     the same frames (:func:`~workbench.fitting.tracking.track_frames`).
 
     None where ``name`` is None or ``detector``'s own. Where it is not installed (its weights not fetched)
-    the fit goes on with the first detector alone, and the second value says why.
+    the fit goes on with the first detector alone, and the second value says why. ``load`` makes the
+    detector from its name (default :func:`as_detector`; a batch worker's keeps one per process).
     """
     own = detector if isinstance(detector, str) or detector is None else getattr(detector, "name", None)
     if name is None or name == (own or DEFAULT_DETECTOR):
         return None, None
     try:
-        return as_detector(name), None
+        return (load or as_detector)(name), None
     except WorkbenchError as exc:
         return None, str(exc)
 
