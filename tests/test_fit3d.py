@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from workbench.core.camera import project, rodrigues
 from workbench.evaluate.fit3d import identity_error, similarity_align, size_gauge
@@ -108,7 +109,9 @@ def test_a_render_tracked_by_dlib_is_fitted_closer_than_the_mean_face(model):
     report renders the ratio is 0.95 (docs/fitting.md).
 
     The rotation is judged against the same landmarks fitted with the true identity and focal length
-    (measured: 1.32 / 3.19 deg median / p90 against 2.18 / 3.65 given the truth)."""
+    (measured: 1.32 / 3.19 deg median / p90 against 2.18 / 3.65 given the truth), and so is the fitted
+    mesh's place in the image (``mesh_image_error``, measured 0.0269 against 0.0204 of the eye-corner
+    distance given the truth; 0.0260 with dlib's identity alone)."""
     from workbench.core.paths import shared_dir
     from workbench.evaluate.bench_fit import ROTATION_GIVEN_TRUTH
     from workbench.evaluate.fit3d import rendered_case
@@ -123,6 +126,7 @@ def test_a_render_tracked_by_dlib_is_fitted_closer_than_the_mean_face(model):
     for k in ("median", "p90"):
         assert r["rotation_deg"][k] <= ROTATION_GIVEN_TRUTH * r["rotation_deg_given_truth"][k]
     assert r["ours"]["mean_mm"] < 0.9 * r["mean_face"]["mean_mm"]
+    assert r["mesh_2d"]["given_truth"] < r["mesh_2d"]["ours"] <= 1.4 * r["mesh_2d"]["given_truth"]
     assert r["plausibility"]["norm"] <= r["plausibility"]["bound"] and r["plausibility"]["max_vertex_sigma"] <= 3.0
 
 
@@ -201,3 +205,21 @@ def test_d18_identity_is_fitted_to_both_detectors_and_to_dlib_alone_without_the_
     alone = fit_file(D18, model=model, frames=(0, 40), options=FitOptions(identity_companion="nosuch"))[0].performance
     assert alone.meta["identity_detectors"] == ["dlib"]
     assert "no plugin 'nosuch'" in alone.meta["identity_companion_missing"]
+
+
+def test_the_mesh_image_error_is_zero_for_the_truth_and_measures_a_shift(model):
+    """``mesh_image_error`` of the true frames is 0; a principal point moved by (3, 4) px moves every vertex's
+    projection by 5 px, so the error is 5 px over the eye-corner distance."""
+    from workbench.evaluate.fit3d import mesh_image_error
+    from workbench.evaluate.synth import make_synthetic
+    from workbench.model.expressions import expression_basis
+
+    basis = expression_basis(model, "extended")
+    syn = make_synthetic(model, basis, n_frames=4, seed=3)
+    truth = {"identity_vertices": model.identity_mesh(syn.identity), "expression": syn.expression,
+             "rotation": syn.rotation, "translation": syn.translation}
+    valid = np.ones(4, bool)
+    assert mesh_image_error(syn, basis, truth, syn.focal, syn.principal_point, valid) < 1e-9
+    eyes = np.linalg.norm(syn.landmarks[:, 45] - syn.landmarks[:, 36], axis=1)
+    moved = mesh_image_error(syn, basis, truth, syn.focal, syn.principal_point + [3.0, 4.0], valid)
+    assert moved == pytest.approx(np.mean(5.0 / eyes), rel=1e-9)

@@ -299,6 +299,11 @@ def _print_3d(rows: list, clips: list, gauge: dict | None = None) -> None:
         if all("eos_per_frame" in r for r in rows):
             print("  eos per frame, the same: " + " ".join(
                 f"{r['eos_per_frame']['scale'] / r['mean_face']['scale']:.3f}" for r in rows))
+    fmt = lambda k: " ".join(f"{k(r):.4f}" for r in rows)  # noqa: E731
+    print("2D against the truth (each vertex of the fitted mesh against the true mesh in the image, / eye-corner "
+          f"distance): ours {fmt(lambda r: r['mesh_2d']['ours'])}; given the true identity and focal "
+          f"{fmt(lambda r: r['mesh_2d']['given_truth'])}. NME against dlib's own points, for comparison: "
+          f"{fmt(lambda r: r['nme']['inner'])}")
     print("\n== 3D: real clips (one identity per video) ==")
     print(f"{'clip':24s} {'frames':>6s} {'|u|':>6s} {'bound':>6s} {'>3sd':>5s} {'max vertex sd':>13s} "
           f"{'halves mm':>9s} {'NME inner':>9s} {'eos':>7s} {'jaw':>7s} {'eos |u|':>7s}")

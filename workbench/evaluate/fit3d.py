@@ -72,6 +72,41 @@ def identity_error(fitted: np.ndarray, truth: np.ndarray) -> dict:
     return {"mean_mm": float(d.mean()), "p95_mm": float(np.percentile(d, 95)), "scale": s}
 
 
+def mesh_image_error(syn, basis, frames: dict, focal: float, principal_point, valid: np.ndarray) -> float:
+    """How far the fitted face lies from the true one *in the image*: over the ``valid`` frames of a
+    render, the mean distance between the projections of each vertex of the fitted and of the true mesh,
+    divided by the true outer-eye-corner distance.
+
+    The landmark NME measures the fit against the detector's points, and so rewards a face bent to
+    follow the detector's errors; this measures it against the face that was rendered (docs/fitting.md,
+    "2D accuracy against the truth").
+
+    Parameters
+    ----------
+    syn : Synthetic
+    basis : ExpressionBasis
+        The basis ``frames`` were fitted with.
+    frames : dict
+        :func:`~workbench.fitting.fit.fit_frames`'s result: ``identity_vertices`` (N, 3) mm, ``expression``
+        (T, E), ``rotation`` (T, 3, 3), ``translation`` (T, 3) mm.
+    focal : float
+        The fit's focal length, px.
+    principal_point : (2,) float
+    valid : (T,) bool
+    """
+    from workbench.core.camera import project, transform
+
+    errors = []
+    for t in np.flatnonzero(valid):
+        X = transform(frames["identity_vertices"] + np.tensordot(frames["expression"][t], basis.shapes, 1),
+                      frames["rotation"][t], frames["translation"][t])
+        p = project(X, focal, principal_point)
+        q = project(syn.camera_vertices(t), syn.focal, syn.principal_point)
+        eyes = np.linalg.norm(syn.landmarks[t, 45] - syn.landmarks[t, 36])
+        errors.append(np.linalg.norm(p - q, axis=1).mean() / eyes)
+    return float(np.mean(errors))
+
+
 def size_gauge(model) -> dict:
     """How nearly the identity basis changes the face's size without changing its shape.
 
@@ -221,7 +256,8 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         ``rotation_deg_one_sided``: ours with step 4 run forwards only, as a stream fits
         (``FitOptions.two_sided`` False);
         ``focal_error`` (relative); ``nme`` (inner, jaw) of ours against the tracked landmarks;
-        ``valid`` frames.
+        ``mesh_2d``: :func:`mesh_image_error` of ours (``ours``) and of the fit given the true identity and
+        focal length (``given_truth``); ``valid`` frames.
     """
     from dataclasses import replace
 
@@ -257,6 +293,8 @@ def rendered_case(model, basis, *, seed: int, texture, n_frames: int = 90, yaw: 
         "nme": {"inner": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks,
                                                            model.inner_landmarks))),
                 "jaw": float(np.nanmean(normalised_error(perf.fitted_landmarks, perf.landmarks, JAW)))},
+        "mesh_2d": {"ours": mesh_image_error(syn, basis, frames, perf.focal, perf.principal_point, v),
+                    "given_truth": mesh_image_error(syn, basis, given, float(syn.focal), ident.principal_point, v)},
         "plausibility": identity_plausibility(model, perf.identity),
         "true_yaw_range": float(np.ptp(np.degrees(np.arcsin(np.clip(syn.rotation[:, 0, 2], -1, 1))))),
     }
