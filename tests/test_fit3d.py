@@ -207,6 +207,24 @@ def test_d18_identity_is_fitted_to_both_detectors_and_to_dlib_alone_without_the_
     assert "no plugin 'nosuch'" in alone.meta["identity_companion_missing"]
 
 
+def test_tracked_by_mediapipe_the_identity_takes_dlib_as_its_companion(model):
+    """The pair is dlib and MediaPipe whichever tracks: ``--detector mediapipe`` fits the identity to the
+    mean of both too (on the tuning renders 0.931 -> 0.816 of the mean face's error), and step 4 keeps
+    MediaPipe's points."""
+    from conftest import D18
+    from workbench.fitting.fit_video import companion_detector, fit_file
+
+    assert companion_detector("mediapipe", "mediapipe")[0].name == "dlib"
+    assert companion_detector("mediapipe", "dlib")[0].name == "mediapipe"
+    assert companion_detector("mediapipe", None)[0].name == "mediapipe"  # None: the default, dlib
+    assert companion_detector("dlib", "dlib") == (None, None) and companion_detector(None, "mediapipe") == (None, None)
+    perf, track = fit_file(D18, model=model, frames=(0, 60), detector="mediapipe")
+    perf = perf.performance
+    assert perf.meta["identity_detectors"] == ["mediapipe", "dlib"] and perf.meta["detector"] == "mediapipe"
+    assert track.companion.detector == "dlib" and track.companion.valid.sum() >= 55
+    assert np.array_equal(perf.landmarks[perf.valid], track.landmarks[track.valid])  # MediaPipe's, as tracked
+
+
 def test_the_mesh_image_error_is_zero_for_the_truth_and_measures_a_shift(model):
     """``mesh_image_error`` of the true frames is 0; a principal point moved by (3, 4) px moves every vertex's
     projection by 5 px, so the error is 5 px over the eye-corner distance."""

@@ -55,7 +55,9 @@ class FitOptions:
         and focal length) fit the mean of the two detectors' points on each keyframe, with the mean of
         their offsets; step 4 fits the first detector's alone. Each detector's errors on a face are its
         own, and dlib's favour a long focal length where MediaPipe's favour a short one
-        (docs/fitting.md, "Two detectors for the identity"). None: the first detector alone.
+        (docs/fitting.md, "Two detectors for the identity"). Where it names the first detector itself,
+        the other of the pair (dlib) is the companion (:func:`~workbench.fitting.fit_video.companion_detector`).
+        None: the first detector alone.
     pull_back : bool
         Fit the identity again with a stronger prior where it lies outside the model
         (:func:`fit_keyframes`, docs/fitting.md, "Plausible on any clip").

@@ -149,12 +149,19 @@ def companion_detector(name: str | None, detector, load=None) -> tuple:
     (:attr:`FitOptions.identity_companion`), to be tracked beside ``detector`` (a detector or its name) on
     the same frames (:func:`~workbench.fitting.tracking.track_frames`).
 
-    None where ``name`` is None or ``detector``'s own. Where it is not installed (its weights not fetched)
-    the fit goes on with the first detector alone, and the second value says why. ``load`` makes the
-    detector from its name (default :func:`as_detector`; a batch worker's keeps one per process).
+    None where ``name`` is None. Where ``name`` is ``detector``'s own (``--detector mediapipe``), the
+    companion is :data:`DEFAULT_DETECTOR` instead: the pair is the same, and so is their mean (on the
+    tuning renders, tracked by MediaPipe: identity 0.931 -> 0.816 of the mean face's error, focal error
+    21 -> 16 %; docs/fitting.md, "Two detectors for the identity"). Where it is not installed (its
+    weights not fetched) the fit goes on with the first detector alone, and the second value says why.
+    ``load`` makes the detector from its name (default :func:`as_detector`; a batch worker's keeps one
+    per process).
     """
-    own = detector if isinstance(detector, str) or detector is None else getattr(detector, "name", None)
-    if name is None or name == (own or DEFAULT_DETECTOR):
+    own = (detector if isinstance(detector, str) or detector is None else getattr(detector, "name", None)) \
+        or DEFAULT_DETECTOR
+    if name == own:
+        name = None if own == DEFAULT_DETECTOR else DEFAULT_DETECTOR
+    if name is None:
         return None, None
     try:
         return (load or as_detector)(name), None
