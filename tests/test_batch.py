@@ -213,6 +213,20 @@ def test_a_chunked_fit_agrees_with_the_single_process_fit(client, tmp_path):
         assert mc[border - 1] <= 1.25 * mw[border - 1] + 0.5, (border, mc[border - 1], mw[border - 1])
 
 
+def test_a_chunked_fit_tracked_by_mediapipe_takes_dlib_as_the_identity_companion(client, tmp_path):
+    """As in one process (companion_detector): tracked by MediaPipe, the chunks track dlib beside it and the
+    identity is fitted to the mean of both, with each detector's own offsets."""
+    from workbench.batch.chunks import fit_chunked
+    from workbench.fitting.fit_video import fit_file
+
+    fit_chunked(client, D18, tmp_path / "d18.perf.npz", frames=(0, 80), chunk_frames=40, detector="mediapipe")
+    chunked = load_performance(tmp_path / "d18.perf.npz")
+    whole = fit_file(D18, frames=(0, 80), detector="mediapipe")[0].performance
+    assert chunked.meta["identity_detectors"] == whole.meta["identity_detectors"] == ["mediapipe", "dlib"]
+    print(f"chunked against whole identity: {np.abs(chunked.identity - whole.identity).max():.3f} sd")
+    assert chunked.valid.all() and np.abs(chunked.identity - whole.identity).max() < 0.2
+
+
 def test_a_batch_fit_job_over_chunk_frames_is_fitted_in_chunks(client, tmp_path):
     job = Job("fit", "d13", {"video": str(D13)}, {"chunk_frames": 150})
     report = run([job], tmp_path, client, progress=False)

@@ -84,7 +84,8 @@ def _summary(track, own: tuple, image_size: tuple) -> dict:
     own = track.rows(*own)
     return {"valid": own.valid, "confidence": own.confidence, "stats": own.stats(),
             "rotations": initial_rotations(load_model(), own.landmarks, own.valid, image_size),
-            "companion_valid": None if own.companion is None else own.companion.valid}
+            "companion_valid": None if own.companion is None else own.companion.valid,
+            "companion_detector": None if own.companion is None else own.companion.detector}
 
 
 def _landmarks_at(track, rows: np.ndarray) -> tuple:
@@ -194,9 +195,11 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
         raise InputFileError(video, f"no face found in any of its {stop - start} frames")
     conf = np.concatenate([s["confidence"] for s in summaries])
     # The identity's keyframes among the frames where both detectors found the face, as in one process
-    # (fit_identity); the first detector alone where the companion found none (or is not installed).
+    # (fit_identity); the first detector alone where the companion found none (or is not installed). The
+    # companion is the one the chunks tracked (dlib where MediaPipe tracks: companion_detector).
     both = None if any(s["companion_valid"] is None for s in summaries) else \
         valid & np.concatenate([s["companion_valid"] for s in summaries])
+    companion = summaries[0]["companion_detector"]
     if both is None or not both.any():
         both, companion = valid, None
     keys = select_keyframes(np.concatenate([s["rotations"] for s in summaries]), both, conf)
