@@ -173,7 +173,7 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     from workbench.batch.engine import prepare
     from workbench.core.errors import InputFileError
     from workbench.core.io import check_frame_range
-    from workbench.fitting.fit import FitOptions, select_keyframes
+    from workbench.fitting.fit import FitOptions, identity_frames, select_keyframes
     from workbench.fitting.fit_video import DEFAULT_DETECTOR, track_meta
     from workbench.fitting.performance import join_performances
     from workbench.fitting.tracking import LandmarkTrack
@@ -197,11 +197,9 @@ def fit_chunked(client, video: str | os.PathLike, output: str | os.PathLike, *, 
     # The identity's keyframes among the frames where both detectors found the face, as in one process
     # (fit_identity); the first detector alone where the companion found none (or is not installed). The
     # companion is the one the chunks tracked (dlib where MediaPipe tracks: companion_detector).
-    both = None if any(s["companion_valid"] is None for s in summaries) else \
-        valid & np.concatenate([s["companion_valid"] for s in summaries])
-    companion = summaries[0]["companion_detector"]
-    if both is None or not both.any():
-        both, companion = valid, None
+    both, joined = identity_frames(valid, None if any(s["companion_valid"] is None for s in summaries)
+                                   else np.concatenate([s["companion_valid"] for s in summaries]))
+    companion = summaries[0]["companion_detector"] if joined else None
     keys = select_keyframes(np.concatenate([s["rotations"] for s in summaries]), both, conf)
     edges = [a - start for a, _ in ranges] + [stop - start]
     at = [client.submit(_landmarks_at, tr, keys[(keys >= lo) & (keys < hi)] - lo + k[0], pure=False)

@@ -188,8 +188,9 @@ def add_commands(sub) -> None:
                                               "can be trusted, else estimated)")
     f.add_argument("--one-detector", action="store_true",
                    help="fit the identity to the tracking detector's points alone, not to their mean with "
-                        "the other detector's (MediaPipe's; dlib's with --detector mediapipe): a closer 2D fit and a steadier outline when streaming with the edit, a less "
-                        "accurate 3D face and focal length (docs/fitting.md, 'Two detectors for the identity')")
+                        "the other detector's (MediaPipe's; dlib's with --detector mediapipe): a closer 2D fit "
+                        "and a steadier outline when streaming with the edit, a less accurate 3D face and focal "
+                        "length (docs/fitting.md, 'Two detectors for the identity')")
     f.add_argument("--no-exif", action="store_true", help="estimate the focal length even where a photo's EXIF "
                                                           "gives it")
     f.add_argument("--one-sided", action="store_true",

@@ -500,6 +500,20 @@ def fit_keyframes(model: FaceModel, basis: ExpressionBasis, key_landmarks: np.nd
                        companion=None if companion is None else companion[1])
 
 
+def identity_frames(valid: np.ndarray, companion_valid: np.ndarray | None) -> tuple:
+    """``(frames, with_companion)``: the frames (T,) bool the identity's keyframes are chosen among.
+
+    Where both detectors found the face, when there is a companion (``companion_valid``, (T,) bool) and it
+    found the face at least once; else every ``valid`` frame, and the first detector alone.
+    """
+    valid = np.asarray(valid, bool)
+    if companion_valid is not None:
+        both = valid & np.asarray(companion_valid, bool)
+        if both.any():
+            return both, True
+    return valid, False
+
+
 def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray, valid: np.ndarray,
                  image_size: tuple, *, options: FitOptions = FitOptions(), confidence: np.ndarray | None = None,
                  detector: str | None = None, companion: Companion | None = None) -> IdentityFit:
@@ -512,9 +526,8 @@ def fit_identity(model: FaceModel, basis: ExpressionBasis, landmarks: np.ndarray
     valid = np.asarray(valid, bool)
     t0 = time.perf_counter()
     R = initial_rotations(model, landmarks, valid, image_size, options=options)
-    both = valid if companion is None else valid & np.asarray(companion.valid, bool)
-    if not both.any():
-        both, companion = valid, None
+    both, joined = identity_frames(valid, None if companion is None else companion.valid)
+    companion = companion if joined else None
     keys = select_keyframes(R, both, confidence, options=options)
     init = time.perf_counter() - t0
     conf = valid.astype(np.float64) if confidence is None else np.where(valid, confidence, 0.0)
