@@ -49,12 +49,15 @@ def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
     edit, _ = d18_edit
     n = 45
     outs = {}
+    native_names = set()
     for name, e in (("edit", edit), ("none", _no_edit(edit))):
         src = FileStream(D13, max_frames=n)
         ed = StreamEditor(model, e, (src.width, src.height), StreamSettings(report_every=0))
         got, masks = [], []
 
         def keep(i, res, ed=ed, got=got, masks=masks):
+            if i == 10:  # every stage has started by now: what `top -H` shows
+                native_names.update(p.read_text().strip() for p in Path("/proc/self/task").glob("*/comm"))
             got.append(res.image)
             X, Xh = ed.meshes(res.fit)
             from workbench.render.background import face_hull_mask
@@ -71,6 +74,7 @@ def test_d13_stream_with_d18_edit(model, d18_edit, tmp_path):
         assert open_frames(path).frame_count == n
         assert {"landmarks", "fit", "render", "pipeline", "decode", "encode"} <= set(s.ms)
         outs[name] = (got, masks)
+    assert {"wb-decode", "wb-fit", "wb-encode", "wb-raster_0", "wb-ffmpeg-log"} <= native_names, native_names
     inputs = _frames(D13, n)
     k = np.ones((9, 9), np.uint8)
     for t in (5, 25, n - 1):

@@ -36,11 +36,12 @@ import numba
 import numpy as np
 
 from workbench.core.camera import project
+from workbench.core.threads import name_this_thread
 from workbench.render.background import background_map
 from workbench.render.isomap import extract_isomap, texture_pixels, texture_raster
 from workbench.render.raster import rasterize
 
-_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-raster")
+_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-raster", initializer=name_this_thread)
 
 
 #: The renderer's smoothing of a one-sided fit (frames): the best content distance of forward fits on

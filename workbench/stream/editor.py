@@ -313,7 +313,10 @@ class StreamEditor:
             from concurrent.futures import ThreadPoolExecutor
 
             if self._worker is None:
-                self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-mean-isomap")
+                from workbench.core.threads import name_this_thread
+
+                self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-mean-isomap",
+                                                  initializer=name_this_thread)
             self._pending = self._worker.submit(self._add_to_mean, frame.copy(), X.copy())
             self._mean_added += 1
             self._next_mean = self._faces + self.settings.mean_every * 2 ** (self._mean_added - 1)

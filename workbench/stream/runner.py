@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from workbench.core.threads import name_this_thread
 from workbench.stream.editor import STEPS, FrameResult, StreamEditor, StreamSettings
 from workbench.stream.process_stats import _cpu_seconds, _Reservoir, peak_rss_mb, rss_mb
 from workbench.stream.report import StreamSummary, _line, final_report
@@ -123,11 +124,16 @@ class StreamRunner:
             raise self.error
         return self._finish()
 
+    def _enter(self, role: str) -> None:
+        """A worker thread starts: note its native id (the CPU split) and give it its native name (``top -H``)."""
+        self.tids[role] = threading.get_native_id()
+        name_this_thread()
+
     # ------------------------------------------------------------------------------- decode thread
 
     def _read(self) -> None:
         """Decode thread: the source's frames into ``q_in`` until it ends or the run stops."""
-        self.tids["decode"] = threading.get_native_id()
+        self._enter("decode")
         try:
             while not self.stop.is_set():
                 t0 = time.perf_counter()
@@ -177,7 +183,7 @@ class StreamRunner:
 
     def _analyse(self) -> None:
         """Stage-1 thread (``overlap``): landmarks and fit of each frame of ``q_in``, into ``q_mid``."""
-        self.tids["fit"] = threading.get_native_id()
+        self._enter("fit")
         try:
             while True:
                 item = self.q_in.get()
@@ -244,7 +250,7 @@ class StreamRunner:
 
     def _write(self) -> None:
         """Encode thread: the frames of ``q_out`` to the sink (timed) until the end marker."""
-        self.tids["encode"] = threading.get_native_id()
+        self._enter("encode")
         try:
             while True:
                 item = self.q_out.get()

@@ -47,6 +47,7 @@ import numpy as np
 
 from workbench.core.errors import InputFileError
 from workbench.core.io import atomic_path
+from workbench.core.threads import name_this_thread
 
 __all__ = ["VideoEncoder", "has_audio", "ffmpeg_exe", "fps_fraction", "mux_audio"]
 
@@ -431,10 +432,12 @@ class VideoEncoder:
             raise InputFileError(self.path, f"cannot run ffmpeg ({cmd[0]}): {e.strerror or e}") from e
         # Drain stderr in a thread: a full pipe would block ffmpeg and so our writes (deadlock);
         # only the last lines are kept, so memory stays bounded.
-        self._stderr_thread = threading.Thread(target=self._drain, args=(self._proc.stderr,), daemon=True)
+        self._stderr_thread = threading.Thread(target=self._drain, args=(self._proc.stderr,), daemon=True,
+                                               name="workbench-ffmpeg-log")
         self._stderr_thread.start()
 
     def _drain(self, pipe) -> None:
+        name_this_thread()
         for line in iter(pipe.readline, b""):
             self._stderr.append(line.decode("utf-8", "replace").rstrip())
         pipe.close()
