@@ -13,7 +13,7 @@ import sys
 import threading
 
 _PR_SET_NAME = 15  # prctl(2): the calling thread's name, at most 15 bytes
-_LIBC = None
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
 
 
 def native_name(name: str) -> bytes:
@@ -39,12 +39,9 @@ def name_this_thread(name: str | None = None) -> None:
         Default: the thread's Python name (``threading.current_thread().name``), through
         :func:`native_name`. Also usable as a ``ThreadPoolExecutor`` initializer.
     """
-    global _LIBC
-    if not sys.platform.startswith("linux"):
+    if _LIBC is None:
         return
     try:
-        if _LIBC is None:
-            _LIBC = ctypes.CDLL(None, use_errno=True)
         _LIBC.prctl(_PR_SET_NAME, ctypes.c_char_p(native_name(name or threading.current_thread().name)), 0, 0, 0)
     except (OSError, AttributeError):  # no libc prctl: the name is only a convenience
         pass
