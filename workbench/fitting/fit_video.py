@@ -107,7 +107,7 @@ def fit_file(
 
         track = read_landmark_track(landmarks, src.frame_count, (src.width, src.height), model,
                                     frames=(start, stop))
-        offsets_of = detector if isinstance(detector, str) else getattr(detector, "name", None) or DEFAULT_DETECTOR
+        offsets_of = detector_name(detector)
     else:
         detector = as_detector(detector)
         # A photo is fitted with the first detector alone: on single frames the mean of the two detectors
@@ -144,6 +144,11 @@ def fit_file(
     return result, track
 
 
+def detector_name(detector) -> str:
+    """The plugin name of ``detector`` (a :class:`LandmarkDetector`, its name, or None for the default)."""
+    return (detector if isinstance(detector, str) else getattr(detector, "name", None)) or DEFAULT_DETECTOR
+
+
 def companion_detector(name: str | None, detector, load=None) -> tuple:
     """``(LandmarkDetector or None, why None)``: the second detector ``name`` for the identity
     (:attr:`FitOptions.identity_companion`), to be tracked beside ``detector`` (a detector or its name) on
@@ -157,8 +162,7 @@ def companion_detector(name: str | None, detector, load=None) -> tuple:
     ``load`` makes the detector from its name (default :func:`as_detector`; a batch worker's keeps one
     per process).
     """
-    own = (detector if isinstance(detector, str) or detector is None else getattr(detector, "name", None)) \
-        or DEFAULT_DETECTOR
+    own = detector_name(detector)
     if name == own:
         name = None if own == DEFAULT_DETECTOR else DEFAULT_DETECTOR
     if name is None:
